@@ -1,0 +1,126 @@
+//! `vmsr bench tick [--json]`: per-tick latency on one thread of what the robot does every
+//! tick — preprocess a camera frame, run α, run π with h fed back — on the shipped models.
+//! `tools/bench_ort.py` times the same work under onnxruntime for comparison.
+
+use std::path::PathBuf;
+use std::time::Instant;
+use vmsr::control::Preprocessor;
+use vmsr::nets::{self, Affordance, Subroutine};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Folder holding affordance.onnx and subroutine.onnx.
+    #[arg(long, default_value = "models")]
+    pub models: PathBuf,
+    /// Timed ticks.
+    #[arg(long, default_value_t = 2000)]
+    pub ticks: usize,
+    /// Untimed ticks first.
+    #[arg(long, default_value_t = 100)]
+    pub warmup: usize,
+    /// Camera frame width (resized to the model's if different).
+    #[arg(long, default_value_t = 80)]
+    pub width: u32,
+    /// Camera frame height.
+    #[arg(long, default_value_t = 60)]
+    pub height: u32,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    anyhow::ensure!(args.ticks >= 1, "--ticks must be at least 1");
+    anyhow::ensure!(
+        args.width >= 1 && args.height >= 1,
+        "--width and --height must be at least 1"
+    );
+    let [_, aff_path, sub_path] = nets::model_paths(&args.models);
+    let mut affordance = Affordance::load(&aff_path, 1)?;
+    let mut subroutine = Subroutine::load(&sub_path, 1, vmsr::agent::MAX_HIDDEN)?;
+    nets::check_agree(affordance.model(), subroutine.model())?;
+    let preprocessor = Preprocessor::new(subroutine.model().contract().input);
+    let frame = image::RgbImage::from_fn(args.width, args.height, |x, y| {
+        image::Rgb([
+            (x * 3 % 256) as u8,
+            (y * 5 % 256) as u8,
+            ((x + y) % 256) as u8,
+        ])
+    });
+    let hidden = subroutine.hidden_size();
+    let mut h = vec![0f32; hidden];
+    let total = args.warmup + args.ticks;
+    let mut times = [
+        Vec::with_capacity(total),
+        Vec::with_capacity(total),
+        Vec::with_capacity(total),
+        Vec::with_capacity(total),
+    ];
+    for tick in 0..total {
+        let t0 = Instant::now();
+        preprocessor.write(&frame, subroutine.obs_mut()?)?;
+        let t1 = Instant::now();
+        affordance.obs_mut()?.copy_from_slice(subroutine.obs_mut()?);
+        let logits = affordance.run()?;
+        let z = vmsr::agent::argmax(logits);
+        let t2 = Instant::now();
+        subroutine.set_z_and_prev_action(z, vmsr::Action::Forward)?;
+        subroutine.h_mut()?.copy_from_slice(&h);
+        let (_, h_next) = subroutine.run()?;
+        h.copy_from_slice(h_next);
+        let t3 = Instant::now();
+        if tick >= args.warmup {
+            let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
+            times[0].push(ms(t0, t3));
+            times[1].push(ms(t0, t1));
+            times[2].push(ms(t1, t2));
+            times[3].push(ms(t2, t3));
+        }
+    }
+    for t in times.iter_mut() {
+        t.sort_by(f64::total_cmp);
+    }
+    let pct = |v: &[f64], q: f64| v[((v.len() - 1) as f64 * q).round() as usize];
+    let [tick, pre, aff, sub] = &times;
+    let c = subroutine.model().contract();
+    if args.json {
+        let out = serde_json::json!({
+            "runtime": "tract",
+            "threads": 1,
+            "models": args.models,
+            "image": {"width": c.input.width, "height": c.input.height},
+            "frame": {"width": args.width, "height": args.height},
+            "hidden_size": hidden,
+            "ticks": args.ticks,
+            "tick_p50_ms": pct(tick, 0.5),
+            "tick_p99_ms": pct(tick, 0.99),
+            "tick_mean_ms": tick.iter().sum::<f64>() / tick.len() as f64,
+            "preprocess_p50_ms": pct(pre, 0.5),
+            "affordance_p50_ms": pct(aff, 0.5),
+            "subroutine_p50_ms": pct(sub, 0.5),
+        });
+        println!("{out}");
+    } else {
+        println!(
+            "tract, 1 thread, {} ticks, models {} ({}x{}, Hd {hidden}), frame {}x{}",
+            args.ticks,
+            args.models.display(),
+            c.input.width,
+            c.input.height,
+            args.width,
+            args.height
+        );
+        println!(
+            "tick p50 {:.3} ms  p99 {:.3} ms",
+            pct(tick, 0.5),
+            pct(tick, 0.99)
+        );
+        println!(
+            "  preprocess p50 {:.3} ms, affordance p50 {:.3} ms, subroutine p50 {:.3} ms",
+            pct(pre, 0.5),
+            pct(aff, 0.5),
+            pct(sub, 0.5)
+        );
+    }
+    Ok(())
+}

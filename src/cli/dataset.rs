@@ -1,0 +1,172 @@
+//! `vmsr dataset interact|walks|index`: make the training datasets (see `vmsr::sim::dataset`
+//! for the format, sharding and crash safety).
+
+use anyhow::Context;
+use std::path::PathBuf;
+use vmsr::sim::dataset::{self, DatasetKind, DatasetSpec, RunOptions, ShardSelection};
+
+/// Walk clips in the paper's video dataset (217K clips), for the time estimate.
+const PAPER_WALK_CLIPS: f64 = 217_000.0;
+
+#[derive(clap::Subcommand)]
+pub enum Command {
+    /// Random interaction for the inverse model: L uniform left/right/forward actions per start.
+    Interact(InteractArgs),
+    /// Expert walks (the egocentric videos): L expert moves per clip, frames only.
+    Walks(WalksArgs),
+    /// Rebuild DIR/manifest.json from the shard sidecars (after a multi-machine run).
+    Index {
+        /// The dataset folder.
+        dir: PathBuf,
+    },
+}
+
+#[derive(clap::Args)]
+pub struct InteractArgs {
+    /// Split whose buildings are used.
+    #[arg(long, default_value = "train-inverse")]
+    pub split: String,
+    /// Random start locations (episodes).
+    #[arg(long, default_value_t = 1500)]
+    pub starts: usize,
+    /// Actions per start (an episode has steps + 1 frames).
+    #[arg(long, default_value_t = 30)]
+    pub steps: usize,
+    #[command(flatten)]
+    pub common: CommonArgs,
+}
+
+#[derive(clap::Args)]
+pub struct WalksArgs {
+    /// Split whose buildings are used.
+    #[arg(long, default_value = "train-video")]
+    pub split: String,
+    /// Number of walk clips (episodes).
+    #[arg(long)]
+    pub clips: usize,
+    /// Moves per clip (a clip has len + 1 frames).
+    #[arg(long, default_value_t = 40)]
+    pub len: usize,
+    #[command(flatten)]
+    pub common: CommonArgs,
+}
+
+#[derive(clap::Args)]
+pub struct CommonArgs {
+    /// Output folder (created if missing).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Dataset seed; with the other settings it decides every byte.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Make only shards k with k % n == i (several processes or machines share one dataset).
+    #[arg(long, default_value = "0/1")]
+    pub shard: ShardSelection,
+    /// Worker threads on this machine; 0 = all cores.
+    #[arg(long, default_value_t = 0)]
+    pub jobs: usize,
+    /// Frame width in pixels (the models' input size).
+    #[arg(long, default_value_t = 80)]
+    pub width: u32,
+    /// Frame height in pixels.
+    #[arg(long, default_value_t = 60)]
+    pub height: u32,
+    /// Horizontal field of view, degrees.
+    #[arg(long, default_value_t = 60.0)]
+    pub hfov: f32,
+    /// Episodes per shard.
+    #[arg(long, default_value_t = 100)]
+    pub per_shard: usize,
+    /// Replace a complete dataset, or shards of a different one, in the output folder.
+    #[arg(long)]
+    pub force: bool,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+pub fn run(cmd: Command) -> anyhow::Result<()> {
+    match cmd {
+        Command::Interact(a) => make(DatasetKind::Interact, a.split, a.starts, a.steps, a.common),
+        Command::Walks(a) => make(DatasetKind::Walks, a.split, a.clips, a.len, a.common),
+        Command::Index { dir } => {
+            let manifest = dataset::index(&dir)
+                .with_context(|| format!("cannot index dataset {}", dir.display()))?;
+            println!(
+                "{}: {} {} episodes in {} shards; wrote {}",
+                dir.display(),
+                manifest.episodes,
+                manifest.kind.name(),
+                manifest.shards.len(),
+                dir.join("manifest.json").display()
+            );
+            Ok(())
+        }
+    }
+}
+
+fn make(
+    kind: DatasetKind,
+    split: String,
+    episodes: usize,
+    steps: usize,
+    c: CommonArgs,
+) -> anyhow::Result<()> {
+    let spec = DatasetSpec {
+        kind,
+        split,
+        seed: c.seed,
+        episodes,
+        steps,
+        width: c.width,
+        height: c.height,
+        hfov_deg: c.hfov,
+        per_shard: c.per_shard,
+    };
+    let options = RunOptions {
+        shards: c.shard,
+        jobs: c.jobs,
+        force: c.force,
+        progress: !c.quiet,
+    };
+    let report = dataset::generate(&c.out, &spec, &options).with_context(|| {
+        format!(
+            "cannot make the {} dataset in {}",
+            kind.name(),
+            c.out.display()
+        )
+    })?;
+    let secs = report.seconds.max(1e-9);
+    println!(
+        "{}: {} shards written, {} already done; {} episodes, {} frames in {:.1} s \
+         ({:.1} episodes/s, {:.0} frames/s)",
+        c.out.display(),
+        report.shards_written,
+        report.shards_skipped,
+        report.episodes_written,
+        report.frames_written,
+        report.seconds,
+        report.episodes_written as f64 / secs,
+        report.frames_written as f64 / secs,
+    );
+    if kind == DatasetKind::Walks && report.episodes_written > 0 {
+        let hours = PAPER_WALK_CLIPS / (report.episodes_written as f64 / secs) / 3600.0;
+        println!(
+            "at this rate the paper's {PAPER_WALK_CLIPS} clips of {} frames at {}x{} would take \
+             {hours:.2} h here with the same --jobs",
+            steps + 1,
+            c.width,
+            c.height
+        );
+    }
+    if report.manifest_written {
+        println!("complete: {}", c.out.join("manifest.json").display());
+    } else {
+        println!(
+            "other shards are not done yet; the process that finishes last writes manifest.json \
+             (or run `vmsr dataset index {}`)",
+            c.out.display()
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,148 @@
+//! `vmsr explore`: the main job. Runs the shipped subroutines in a simulated building, prints a
+//! short summary (steps, forwards, collisions, collision rate, max geodesic distance from the
+//! start, ADT) and writes `run.jsonl`, `trajectory.png` and `summary.json` into an output
+//! folder whose path it prints. Defaults come from the config (`firmware_config/sim.toml`).
+
+use anyhow::{bail, Context};
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+use vmsr::agent::{Agent, AgentSettings};
+use vmsr::config::{Backend, Config};
+use vmsr::control::RunLog;
+use vmsr::eval::{run_sim_episode, start_pose};
+use vmsr::nets::{self, Affordance, Subroutine};
+use vmsr::sim::{splits, topdown, Building};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Config file (robot, camera, building, agent).
+    #[arg(long, default_value = "firmware_config/sim.toml")]
+    pub config: PathBuf,
+    /// A named building (see `vmsr sim list`); default: the config's `[sim] building`.
+    #[arg(long)]
+    pub building: Option<String>,
+    /// A ROS map_server YAML to explore instead of a named building.
+    #[arg(long, conflicts_with = "building")]
+    pub map: Option<PathBuf>,
+    /// Episode length; default: the config's `[agent] steps` (408).
+    #[arg(long)]
+    pub steps: Option<u32>,
+    /// Seed for the start pose and the agent's sampling; default: the config's `[agent] seed`.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Output folder; default `runs/explore-<building>-<seed>/`.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Model folder; default: the config's `[agent] models`.
+    #[arg(long)]
+    pub models: Option<PathBuf>,
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let config = Config::load(&args.config)?;
+    if config.backend != Backend::Sim {
+        bail!(
+            "{}: backend is {:?}; `vmsr explore` drives the simulator and needs backend = \"sim\"",
+            args.config.display(),
+            config.backend
+        );
+    }
+    let steps = args.steps.unwrap_or(config.agent.steps);
+    anyhow::ensure!(steps >= 1, "--steps must be at least 1");
+    let seed = args.seed.unwrap_or(config.agent.seed);
+    let models = args.models.clone().unwrap_or(config.agent.models.clone());
+    let building = Arc::new(load_building(&args, &config)?);
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(format!("runs/explore-{}-{seed}", building.name)));
+
+    let mut agent = load_agent(&models, &config, seed)?;
+    let start = start_pose(&building, config.robot.radius_m, seed);
+    std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+    let log_path = out.join("run.jsonl");
+    let log_file = std::fs::File::create(&log_path)
+        .with_context(|| format!("cannot create {}", log_path.display()))?;
+    let mut log = RunLog::new(BufWriter::new(log_file));
+
+    let started = Instant::now();
+    let rollout = run_sim_episode(&building, &config, &mut agent, start, seed, steps, &mut log)
+        .with_context(|| format!("exploring {}", building.name))?;
+    let wall_s = started.elapsed().as_secs_f64();
+    let m = rollout.metrics(&building);
+
+    let picture = topdown::draw(&building, &[&rollout.report.poses]);
+    let png = out.join("trajectory.png");
+    picture
+        .save(&png)
+        .with_context(|| format!("cannot write {}", png.display()))?;
+    let summary = serde_json::json!({
+        "building": building.name,
+        "seed": seed,
+        "steps": steps,
+        "start": rollout.start,
+        "models": models,
+        "config": args.config,
+        "z": config.agent.z,
+        "action": config.agent.action,
+        "metrics": m,
+        "timing": {
+            "wall_s": wall_s,
+            "tick_mean_ms": wall_s * 1e3 / steps as f64,
+        },
+        "software": format!("vmsr {}", env!("CARGO_PKG_VERSION")),
+    });
+    let summary_path = out.join("summary.json");
+    std::fs::write(&summary_path, format!("{summary:#}\n"))
+        .with_context(|| format!("cannot write {}", summary_path.display()))?;
+
+    println!(
+        "explored {} for {} steps (seed {seed})",
+        building.name, m.steps
+    );
+    println!(
+        "forward moves {}, collisions {}, collision rate {:.1} %",
+        m.forwards,
+        m.collisions,
+        m.collision_rate * 100.0
+    );
+    println!(
+        "max geodesic distance from start {:.2} m, ADT {:.2} m",
+        m.max_geodesic_m, m.adt_m
+    );
+    println!("wrote {}", out.display());
+    Ok(())
+}
+
+fn load_building(args: &Args, config: &Config) -> anyhow::Result<Building> {
+    if let Some(map) = args.map.as_ref().or(config.sim.map.as_ref()) {
+        if args.building.is_none() {
+            return load_map(map);
+        }
+    }
+    let name = args.building.as_deref().unwrap_or(&config.sim.building);
+    splits::building(name).with_context(|| format!("cannot make building `{name}`"))
+}
+
+fn load_map(path: &Path) -> anyhow::Result<Building> {
+    vmsr::sim::rosmap::load(path).with_context(|| format!("cannot load map {}", path.display()))
+}
+
+fn load_agent(models: &Path, config: &Config, seed: u64) -> anyhow::Result<Agent> {
+    anyhow::ensure!(
+        models.is_dir(),
+        "model folder {} does not exist (set [agent] models in the config or pass --models)",
+        models.display()
+    );
+    let [_, aff_path, sub_path] = nets::model_paths(models);
+    let affordance = Affordance::load(&aff_path, 1)?;
+    let subroutine = Subroutine::load(&sub_path, 1, vmsr::agent::MAX_HIDDEN)?;
+    let settings = AgentSettings {
+        z: config.agent.z.clone(),
+        action: config.agent.action,
+        seed,
+    };
+    Ok(Agent::new(affordance, subroutine, settings)?)
+}

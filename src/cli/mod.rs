@@ -1,0 +1,9 @@
+//! One file per subcommand: argument struct and `run`.
+
+pub mod bench_sim;
+pub mod bench_tick;
+pub mod check_models;
+pub mod dataset;
+pub mod explore;
+pub mod label;
+pub mod sim;

@@ -1,0 +1,160 @@
+//! `vmsr sim view` (what the robot sees, and the floor plan, as PNGs) and `vmsr sim list`.
+
+use anyhow::{bail, Context};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use std::path::PathBuf;
+use std::sync::Arc;
+use vmsr::config::Config;
+use vmsr::pose::Pose;
+use vmsr::sim::render::{CameraModel, Renderer};
+use vmsr::sim::robot::random_free_pose;
+use vmsr::sim::{splits, topdown, RegionKind};
+
+#[derive(clap::Subcommand)]
+pub enum Command {
+    /// Write a first-person frame and the top-down map of a building as PNGs.
+    View(ViewArgs),
+    /// List the splits and their buildings.
+    List,
+}
+
+#[derive(clap::Args)]
+pub struct ViewArgs {
+    /// A named building (see `vmsr sim list`).
+    #[arg(long, default_value = "test")]
+    pub building: String,
+    /// Output folder (created if missing).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Config whose camera (height, pitch, field of view) is used.
+    #[arg(long, default_value = "firmware_config/sim.toml")]
+    pub config: PathBuf,
+    /// Seed of the random free pose (when --x/--y are not given).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Camera position, metres (with --y); default: a random free pose.
+    #[arg(long, requires = "y", allow_hyphen_values = true)]
+    pub x: Option<f32>,
+    #[arg(long, requires = "x", allow_hyphen_values = true)]
+    pub y: Option<f32>,
+    /// Heading, degrees counter-clockwise from east.
+    #[arg(long, allow_hyphen_values = true)]
+    pub heading: Option<f32>,
+    /// Width of the large first-person picture (the model-size frame is also written).
+    #[arg(long, default_value_t = 320)]
+    pub width: u32,
+    /// Height of the large first-person picture.
+    #[arg(long, default_value_t = 240)]
+    pub height: u32,
+}
+
+pub fn run(cmd: Command) -> anyhow::Result<()> {
+    match cmd {
+        Command::View(args) => view(args),
+        Command::List => list(),
+    }
+}
+
+fn view(args: ViewArgs) -> anyhow::Result<()> {
+    let config = Config::load(&args.config)?;
+    let building = Arc::new(splits::building(&args.building)?);
+    let mut rng = ChaCha8Rng::seed_from_u64(args.seed);
+    let random = random_free_pose(&building, config.robot.radius_m, &mut rng);
+    let pose = match (args.x, args.y) {
+        (Some(x), Some(y)) => {
+            if !building.disc_is_free(x, y, 0.0) {
+                bail!(
+                    "--x {x} --y {y}: not a free place in building `{}` (its floor spans {:?} m)",
+                    building.name,
+                    building.size_m()
+                );
+            }
+            Pose::new(x, y, args.heading.map_or(random.heading, f32::to_radians))
+        }
+        _ => Pose::new(
+            random.x,
+            random.y,
+            args.heading.map_or(random.heading, f32::to_radians),
+        ),
+    };
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create output folder {}", args.out.display()))?;
+    let model_camera = CameraModel::from(&config.camera);
+    let large_camera = CameraModel {
+        width: args.width,
+        height: args.height,
+        ..model_camera
+    };
+    let renderer = Renderer::new(Arc::clone(&building), large_camera)?;
+    let mut frame = image::RgbImage::new(1, 1);
+    let save = |name: &str, img: &image::RgbImage| -> anyhow::Result<PathBuf> {
+        let path = args.out.join(name);
+        img.save(&path)
+            .with_context(|| format!("cannot write {}", path.display()))?;
+        Ok(path)
+    };
+    renderer.render(&pose, &mut frame);
+    let first = save("first-person.png", &frame)?;
+    renderer
+        .with_camera(model_camera)?
+        .render(&pose, &mut frame);
+    let small = save("first-person-model-size.png", &frame)?;
+    // Four quarter turns from the same place, side by side.
+    let quarter = renderer.with_camera(model_camera)?;
+    let (w, h) = (model_camera.width, model_camera.height);
+    let mut strip = image::RgbImage::from_pixel(4 * w + 6, h, image::Rgb([255, 255, 255]));
+    for k in 0..4 {
+        let turned = Pose::new(
+            pose.x,
+            pose.y,
+            pose.heading + k as f32 * std::f32::consts::FRAC_PI_2,
+        );
+        quarter.render(&turned, &mut frame);
+        image::imageops::replace(&mut strip, &frame, (k * (w + 2)) as i64, 0);
+    }
+    let around = save("first-person-quarter-turns.png", &strip)?;
+    // The pose on the map: a dot at the camera, a short line along the view.
+    let (dx, dy) = pose.direction();
+    let ray = [pose, Pose::new(pose.x + dx, pose.y + dy, pose.heading)];
+    let map = save("topdown.png", &topdown::draw(&building, &[&ray]))?;
+    println!(
+        "building `{}`, camera at x {:.2} m, y {:.2} m, heading {:.0}°, height {} m, pitch {}°",
+        building.name,
+        pose.x,
+        pose.y,
+        pose.heading.to_degrees(),
+        model_camera.height_m,
+        model_camera.pitch_deg
+    );
+    for p in [first, small, around, map] {
+        println!("wrote {}", p.display());
+    }
+    Ok(())
+}
+
+fn list() -> anyhow::Result<()> {
+    println!(
+        "{:<16} {:<14} {:>12} {:>10} {:>6} {:>6}",
+        "building", "split", "size m", "free m²", "rooms", "regions"
+    );
+    for split in splits::SPLITS {
+        for name in splits::buildings_in(split)? {
+            let b = splits::building(&name)?;
+            let (w, h) = b.size_m();
+            let cell = b.grid.cell_m();
+            let free = b.grid.free_count() as f32 * cell * cell;
+            let count = |kind| b.regions_of_kind(kind).len();
+            println!(
+                "{:<16} {:<14} {:>12} {:>10.0} {:>6} {:>6}",
+                name,
+                split,
+                format!("{w:.0} x {h:.0}"),
+                free,
+                count(RegionKind::Room),
+                b.grid.regions().len()
+            );
+        }
+    }
+    Ok(())
+}

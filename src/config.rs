@@ -1,0 +1,297 @@
+//! Typed configuration from `firmware_config/*.toml`.
+//!
+//! Unknown keys are refused by serde (`deny_unknown_fields`, the message names the key), and
+//! every number is range-checked in [`Config::validate`], which names the key that is wrong.
+//! The `backend` key chooses the simulator or the real robot without touching code.
+
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// Why a config file was refused.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("cannot read config {path}: {source}")]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("config {path}: {message}")]
+    Parse { path: PathBuf, message: String },
+    #[error("config {path}: key `{key}` = {value}: {expected}")]
+    Range {
+        path: PathBuf,
+        key: &'static str,
+        value: String,
+        expected: &'static str,
+    },
+}
+
+/// Which world the control loop runs against.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Backend {
+    /// The built-in simulator, stepped directly.
+    Sim,
+    /// An iRobot Create 2 over a serial port (a real robot or the emulator's pty).
+    Create2,
+}
+
+/// The whole config file.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    pub backend: Backend,
+    pub robot: RobotConfig,
+    pub camera: CameraConfig,
+    #[serde(default)]
+    pub sim: SimConfig,
+    #[serde(default)]
+    pub agent: AgentConfig,
+}
+
+/// The robot body and its discrete moves (paper: θ = 30°, x = 40 cm).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotConfig {
+    /// Radius of the robot's disc, metres.
+    pub radius_m: f32,
+    /// Length of one forward step, metres.
+    pub step_m: f32,
+    /// Rotation of one left or right turn, degrees.
+    pub turn_deg: f32,
+    /// Actuation noise: standard deviation as a fraction of the step and turn, truncated at ±2σ
+    /// (0 disables; the paper's code used up to 0.2 of the move).
+    #[serde(default)]
+    pub noise: f32,
+}
+
+/// The RGB camera on the robot.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraConfig {
+    /// Height of the optical centre above the floor, metres.
+    pub height_m: f32,
+    /// Elevation from the horizontal, degrees (negative looks down).
+    pub pitch_deg: f32,
+    /// Horizontal field of view, degrees.
+    pub hfov_deg: f32,
+    /// Frame width in pixels delivered by the camera (resized to the models' input size).
+    pub width: u32,
+    /// Frame height in pixels.
+    pub height: u32,
+}
+
+/// The simulated world.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimConfig {
+    /// A named building (`test`, `val`, `train-video-0`, ...), used unless `map` is set.
+    pub building: String,
+    /// A ROS map_server YAML file to load instead of a named building.
+    pub map: Option<PathBuf>,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        SimConfig {
+            building: "test".into(),
+            map: None,
+        }
+    }
+}
+
+/// How z is chosen each subroutine period.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ZMode {
+    /// Sample z from the affordance model's softmax (the paper's method).
+    Affordance,
+    /// Sample z uniformly (ablation).
+    Uniform,
+    /// Always the given subroutine (ablation, consistency studies).
+    Fixed(usize),
+}
+
+/// How an action is taken from π's logits.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ActionMode {
+    Sample,
+    Argmax,
+}
+
+/// The subroutine executor.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AgentConfig {
+    /// Folder holding `inverse.onnx`, `affordance.onnx`, `subroutine.onnx`.
+    pub models: PathBuf,
+    pub z: ZMode,
+    pub action: ActionMode,
+    /// Steps per episode for `vmsr explore`.
+    pub steps: u32,
+    /// Seed for z and action sampling and the start pose.
+    pub seed: u64,
+}
+
+impl Default for AgentConfig {
+    fn default() -> Self {
+        AgentConfig {
+            models: "models".into(),
+            z: ZMode::Affordance,
+            action: ActionMode::Sample,
+            steps: 408,
+            seed: 0,
+        }
+    }
+}
+
+impl Config {
+    /// Reads, parses and validates a config file.
+    pub fn load(path: &Path) -> Result<Config, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.to_owned(),
+            source,
+        })?;
+        Config::parse(&text, path)
+    }
+
+    /// Parses and validates config text; `path` is only used in messages.
+    pub fn parse(text: &str, path: &Path) -> Result<Config, ConfigError> {
+        let config: Config = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            path: path.to_owned(),
+            message: e.to_string().trim_end().to_string(),
+        })?;
+        config.validate(path)?;
+        Ok(config)
+    }
+
+    /// Range checks; the error names the offending key.
+    pub fn validate(&self, path: &Path) -> Result<(), ConfigError> {
+        let check = |ok: bool, key: &'static str, value: f64, expected: &'static str| {
+            if ok {
+                Ok(())
+            } else {
+                Err(ConfigError::Range {
+                    path: path.to_owned(),
+                    key,
+                    value: value.to_string(),
+                    expected,
+                })
+            }
+        };
+        let r = &self.robot;
+        check(
+            r.radius_m > 0.01 && r.radius_m <= 1.0,
+            "robot.radius_m",
+            r.radius_m.into(),
+            "expected 0.01 < radius <= 1.0 m",
+        )?;
+        check(
+            r.step_m > 0.0 && r.step_m <= 2.0,
+            "robot.step_m",
+            r.step_m.into(),
+            "expected 0 < step <= 2.0 m",
+        )?;
+        check(
+            r.turn_deg > 0.0 && r.turn_deg <= 180.0,
+            "robot.turn_deg",
+            r.turn_deg.into(),
+            "expected 0 < turn <= 180 degrees",
+        )?;
+        check(
+            (0.0..=0.5).contains(&r.noise),
+            "robot.noise",
+            r.noise.into(),
+            "expected a fraction in [0, 0.5]",
+        )?;
+        let c = &self.camera;
+        check(
+            c.height_m > 0.0 && c.height_m <= 3.0,
+            "camera.height_m",
+            c.height_m.into(),
+            "expected 0 < height <= 3 m",
+        )?;
+        check(
+            (-80.0..=80.0).contains(&c.pitch_deg),
+            "camera.pitch_deg",
+            c.pitch_deg.into(),
+            "expected -80 <= pitch <= 80 degrees",
+        )?;
+        check(
+            c.hfov_deg >= 10.0 && c.hfov_deg <= 170.0,
+            "camera.hfov_deg",
+            c.hfov_deg.into(),
+            "expected 10 <= fov <= 170 degrees",
+        )?;
+        check(
+            (8..=4096).contains(&c.width),
+            "camera.width",
+            c.width.into(),
+            "expected 8..=4096 pixels",
+        )?;
+        check(
+            (8..=4096).contains(&c.height),
+            "camera.height",
+            c.height.into(),
+            "expected 8..=4096 pixels",
+        )?;
+        check(
+            self.agent.steps > 0,
+            "agent.steps",
+            self.agent.steps.into(),
+            "expected at least 1 step",
+        )?;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const GOOD: &str = r#"
+backend = "sim"
+[robot]
+radius_m = 0.18
+step_m = 0.4
+turn_deg = 30
+[camera]
+height_m = 1.2
+pitch_deg = -15
+hfov_deg = 60
+width = 80
+height = 60
+"#;
+
+    #[test]
+    fn shipped_sim_config_parses() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("firmware_config/sim.toml");
+        Config::load(&path).unwrap();
+    }
+
+    #[test]
+    fn good_config_parses_with_defaults() {
+        let c = Config::parse(GOOD, Path::new("x.toml")).unwrap();
+        assert_eq!(c.agent.steps, 408);
+        assert_eq!(c.sim.building, "test");
+    }
+
+    #[test]
+    fn unknown_key_is_named() {
+        let text = GOOD.replace("turn_deg = 30", "turn_deg = 30\nwheel_size = 3");
+        let e = Config::parse(&text, Path::new("x.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("wheel_size"), "{e}");
+    }
+
+    #[test]
+    fn out_of_range_value_is_named() {
+        let text = GOOD.replace("radius_m = 0.18", "radius_m = -1");
+        let e = Config::parse(&text, Path::new("x.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("robot.radius_m"), "{e}");
+    }
+}

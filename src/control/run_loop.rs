@@ -1,0 +1,160 @@
+//! The control loop: capture → preprocess → executor → `Base::execute` → log, generic over the
+//! `Camera` and `Base` traits. On any error the base is told to stop before the error returns.
+//! Buffers (frame, pose track) are allocated when the loop is built, not per tick.
+
+use super::preprocess::{PreprocessError, Preprocessor};
+use super::run_log::{RunLog, StepRecord};
+use crate::agent::{Agent, AgentError, Decision};
+use crate::hal::{Base, Camera, Outcome};
+use crate::pose::Pose;
+use image::RgbImage;
+use std::io::Write;
+
+/// Why the loop stopped early. The device errors keep their own types (and `kind()`).
+#[derive(Debug, thiserror::Error)]
+pub enum LoopError<CE: std::error::Error + 'static, BE: std::error::Error + 'static> {
+    #[error("camera: {0}")]
+    Camera(#[source] CE),
+    #[error("base: {0}")]
+    Base(#[source] BE),
+    #[error("agent: {0}")]
+    Agent(#[from] AgentError),
+    #[error("preprocess: {0}")]
+    Preprocess(#[from] PreprocessError),
+    #[error("run log: {0}")]
+    Log(#[source] std::io::Error),
+}
+
+/// What one tick did.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Tick {
+    pub decision: Decision,
+    pub outcome: Outcome,
+    pub pose: Option<Pose>,
+}
+
+/// Counts and the pose track of one episode.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct EpisodeReport {
+    pub steps: u32,
+    pub forwards: u32,
+    /// Forward steps that collided (or bumped, or met a cliff).
+    pub collisions: u32,
+    /// Start pose then the pose after every step, where the base knows it.
+    pub poses: Vec<Pose>,
+}
+
+/// The loop over one camera and one base.
+pub struct ControlLoop<C: Camera, B: Base> {
+    camera: C,
+    base: B,
+    frame: RgbImage,
+    preprocessor: Preprocessor,
+    /// Seconds per tick, for the log's nominal time.
+    tick_s: f64,
+}
+
+impl<C: Camera, B: Base> ControlLoop<C, B> {
+    /// A loop for `agent`'s input size; `frame_size` is the camera's (width, height).
+    pub fn new(camera: C, base: B, agent: &Agent, frame_size: (u32, u32), tick_s: f64) -> Self {
+        ControlLoop {
+            camera,
+            base,
+            frame: RgbImage::new(frame_size.0, frame_size.1),
+            preprocessor: Preprocessor::new(agent.input_spec()),
+            tick_s,
+        }
+    }
+
+    pub fn base(&self) -> &B {
+        &self.base
+    }
+
+    pub fn camera(&self) -> &C {
+        &self.camera
+    }
+
+    /// The last captured frame.
+    pub fn frame(&self) -> &RgbImage {
+        &self.frame
+    }
+
+    pub fn into_parts(self) -> (C, B) {
+        (self.camera, self.base)
+    }
+
+    /// One tick: capture, preprocess, decide, act.
+    pub fn tick(&mut self, agent: &mut Agent) -> Result<Tick, LoopError<C::Error, B::Error>> {
+        let result = self.tick_inner(agent);
+        if result.is_err() {
+            // Best effort: the original error matters more than a failing stop.
+            let _ = self.base.stop();
+        }
+        result
+    }
+
+    fn tick_inner(&mut self, agent: &mut Agent) -> Result<Tick, LoopError<C::Error, B::Error>> {
+        self.camera
+            .capture(&mut self.frame)
+            .map_err(LoopError::Camera)?;
+        self.preprocessor.write(&self.frame, agent.frame_mut()?)?;
+        let decision = agent.step()?;
+        let outcome = self
+            .base
+            .execute(decision.action)
+            .map_err(LoopError::Base)?;
+        Ok(Tick {
+            decision,
+            outcome,
+            pose: self.base.pose(),
+        })
+    }
+
+    /// Runs an episode of `steps` ticks from the agent's reset state, logging every tick.
+    pub fn run_episode<W: Write>(
+        &mut self,
+        agent: &mut Agent,
+        steps: u32,
+        log: &mut RunLog<W>,
+    ) -> Result<EpisodeReport, LoopError<C::Error, B::Error>> {
+        agent.reset();
+        let mut report = EpisodeReport {
+            poses: Vec::with_capacity(steps as usize + 1),
+            ..EpisodeReport::default()
+        };
+        report.poses.extend(self.base.pose());
+        for step in 0..steps {
+            let tick = self.tick(agent)?;
+            let d = tick.decision;
+            let record = StepRecord {
+                step,
+                time_s: step as f64 * self.tick_s,
+                z: d.z,
+                new_subroutine: d.new_subroutine,
+                affordance_probs: if d.new_subroutine {
+                    agent.affordance_probs()
+                } else {
+                    None
+                },
+                action_probs: d.action_probs,
+                action: d.action,
+                outcome: tick.outcome,
+                pose: tick.pose,
+            };
+            if let Err(e) = log.record(&record) {
+                let _ = self.base.stop();
+                return Err(LoopError::Log(e));
+            }
+            report.steps += 1;
+            if d.action == crate::action::Action::Forward {
+                report.forwards += 1;
+                if tick.outcome.is_collision() {
+                    report.collisions += 1;
+                }
+            }
+            report.poses.extend(tick.pose);
+        }
+        log.flush().map_err(LoopError::Log)?;
+        Ok(report)
+    }
+}

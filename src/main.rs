@@ -1,0 +1,64 @@
+//! `vmsr`: thin command-line front end over the library. Each subcommand lives in `cli/`.
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+mod cli;
+
+#[derive(Parser)]
+#[command(
+    name = "vmsr",
+    version,
+    about = "Visuomotor subroutines on a small robot: runtime, simulator, tools"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Explore a building with the shipped subroutines (the main job).
+    Explore(cli::explore::Args),
+    /// Pseudo-label a video or a walks dataset with the inverse model.
+    Label(cli::label::Args),
+    /// Load each model, check its contract, print it and its single-thread latency.
+    CheckModels(cli::check_models::Args),
+    /// Make datasets for the training tools.
+    #[command(subcommand)]
+    Dataset(cli::dataset::Command),
+    /// Look at the simulator.
+    #[command(subcommand)]
+    Sim(cli::sim::Command),
+    /// Benchmarks.
+    #[command(subcommand)]
+    Bench(BenchCommand),
+}
+
+#[derive(Subcommand)]
+enum BenchCommand {
+    /// Per-tick latency of preprocess + affordance + subroutine step, one thread.
+    Tick(cli::bench_tick::Args),
+    /// Renderer throughput, one thread.
+    Sim(cli::bench_sim::Args),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Explore(args) => cli::explore::run(args),
+        Command::Label(args) => cli::label::run(args),
+        Command::CheckModels(args) => cli::check_models::run(args),
+        Command::Dataset(cmd) => cli::dataset::run(cmd),
+        Command::Sim(cmd) => cli::sim::run(cmd),
+        Command::Bench(BenchCommand::Tick(args)) => cli::bench_tick::run(args),
+        Command::Bench(BenchCommand::Sim(args)) => cli::bench_sim::run(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,289 @@
+//! The three nets (ψ inverse, α affordance, π subroutine) behind the model contract.
+//!
+//! This module knows ONNX and the contract, not the robot: each wrapper exposes its inputs as
+//! preallocated buffers to fill and its outputs as slices, at a batch size fixed at load.
+
+pub mod contract;
+pub mod error;
+pub mod model;
+
+pub use contract::{Contract, InputSpec, Role};
+pub use error::NetError;
+pub use model::Model;
+
+use crate::action::Action;
+use std::path::{Path, PathBuf};
+
+/// File names inside a model folder.
+pub const INVERSE_FILE: &str = "inverse.onnx";
+pub const AFFORDANCE_FILE: &str = "affordance.onnx";
+pub const SUBROUTINE_FILE: &str = "subroutine.onnx";
+
+/// ψ(o_t, o_t+1) → action logits, for pseudo-labelling videos.
+#[derive(Debug)]
+pub struct Inverse {
+    model: Model,
+}
+
+impl Inverse {
+    pub fn load(path: &Path, batch: usize) -> Result<Inverse, NetError> {
+        Ok(Inverse {
+            model: Model::load(path, Role::Inverse, batch)?,
+        })
+    }
+
+    pub fn from_bytes(bytes: &[u8], path: &Path, batch: usize) -> Result<Inverse, NetError> {
+        Ok(Inverse {
+            model: Model::from_bytes(bytes, path, Role::Inverse, batch)?,
+        })
+    }
+
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+
+    /// First frames, NCHW normalised, [N,3,H,W].
+    pub fn obs_t_mut(&mut self) -> Result<&mut [f32], NetError> {
+        self.model.input_mut(0)
+    }
+
+    /// Next frames, NCHW normalised, [N,3,H,W].
+    pub fn obs_next_mut(&mut self) -> Result<&mut [f32], NetError> {
+        self.model.input_mut(1)
+    }
+
+    /// Runs ψ; returns action logits [N,4].
+    pub fn run(&mut self) -> Result<&[f32], NetError> {
+        self.model.run()?;
+        Ok(self.model.output(0))
+    }
+}
+
+/// α(o) → subroutine logits.
+#[derive(Debug)]
+pub struct Affordance {
+    model: Model,
+    k: usize,
+    t: usize,
+}
+
+impl Affordance {
+    pub fn load(path: &Path, batch: usize) -> Result<Affordance, NetError> {
+        Affordance::new(Model::load(path, Role::Affordance, batch)?)
+    }
+
+    pub fn from_bytes(bytes: &[u8], path: &Path, batch: usize) -> Result<Affordance, NetError> {
+        Affordance::new(Model::from_bytes(bytes, path, Role::Affordance, batch)?)
+    }
+
+    fn new(model: Model) -> Result<Affordance, NetError> {
+        let c = model.contract();
+        let (k, t) = (
+            c.num_subroutines.unwrap_or(1),
+            c.subroutine_length.unwrap_or(1),
+        );
+        Ok(Affordance { model, k, t })
+    }
+
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+
+    /// K, the number of subroutines.
+    pub fn num_subroutines(&self) -> usize {
+        self.k
+    }
+
+    /// T, the steps per subroutine the affordance model was trained for.
+    pub fn subroutine_length(&self) -> usize {
+        self.t
+    }
+
+    /// Frames, NCHW normalised, [N,3,H,W].
+    pub fn obs_mut(&mut self) -> Result<&mut [f32], NetError> {
+        self.model.input_mut(0)
+    }
+
+    /// Runs α; returns subroutine logits [N,K].
+    pub fn run(&mut self) -> Result<&[f32], NetError> {
+        self.model.run()?;
+        Ok(self.model.output(0))
+    }
+}
+
+/// π(o, z, a_prev, h) → (action logits, h_next). The recurrent state is an explicit input and
+/// output, never kept inside tract, so the caller's ring buffer owns it.
+#[derive(Debug)]
+pub struct Subroutine {
+    model: Model,
+    k: usize,
+    hidden: usize,
+    t: usize,
+}
+
+impl Subroutine {
+    /// Loads π, refusing a hidden size above `max_hidden` (the ring buffer's slot width).
+    pub fn load(path: &Path, batch: usize, max_hidden: usize) -> Result<Subroutine, NetError> {
+        let bytes = std::fs::read(path).map_err(|cause| NetError::Read {
+            path: path.to_owned(),
+            role: Role::Subroutine.name(),
+            cause,
+        })?;
+        Subroutine::from_bytes(&bytes, path, batch, max_hidden)
+    }
+
+    pub fn from_bytes(
+        bytes: &[u8],
+        path: &Path,
+        batch: usize,
+        max_hidden: usize,
+    ) -> Result<Subroutine, NetError> {
+        let model = Model::from_bytes(bytes, path, Role::Subroutine, batch)?;
+        let c = model.contract();
+        let hidden = c.hidden_size.unwrap_or(0);
+        if hidden > max_hidden {
+            return Err(NetError::HiddenTooLarge {
+                path: path.to_owned(),
+                role: Role::Subroutine.name(),
+                hidden,
+                max: max_hidden,
+            });
+        }
+        let (k, t) = (
+            c.num_subroutines.unwrap_or(1),
+            c.subroutine_length.unwrap_or(1),
+        );
+        Ok(Subroutine {
+            model,
+            k,
+            hidden,
+            t,
+        })
+    }
+
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+
+    pub fn num_subroutines(&self) -> usize {
+        self.k
+    }
+
+    /// Hd, the width of h.
+    pub fn hidden_size(&self) -> usize {
+        self.hidden
+    }
+
+    /// T, steps per subroutine.
+    pub fn subroutine_length(&self) -> usize {
+        self.t
+    }
+
+    /// Frames, NCHW normalised, [N,3,H,W].
+    pub fn obs_mut(&mut self) -> Result<&mut [f32], NetError> {
+        self.model.input_mut(0)
+    }
+
+    /// z one-hot [N,K].
+    pub fn z_mut(&mut self) -> Result<&mut [f32], NetError> {
+        self.model.input_mut(1)
+    }
+
+    /// Previous action one-hot [N,4].
+    pub fn prev_action_mut(&mut self) -> Result<&mut [f32], NetError> {
+        self.model.input_mut(2)
+    }
+
+    /// Hidden state [N,Hd].
+    pub fn h_mut(&mut self) -> Result<&mut [f32], NetError> {
+        self.model.input_mut(3)
+    }
+
+    /// Writes z and the previous action as one-hots for batch row 0..N (all rows the same).
+    pub fn set_z_and_prev_action(&mut self, z: usize, prev: Action) -> Result<(), NetError> {
+        let k = self.k;
+        for (i, v) in self.z_mut()?.iter_mut().enumerate() {
+            *v = if i % k == z { 1.0 } else { 0.0 };
+        }
+        for (i, v) in self.prev_action_mut()?.iter_mut().enumerate() {
+            *v = if i % Action::COUNT == prev.index() {
+                1.0
+            } else {
+                0.0
+            };
+        }
+        Ok(())
+    }
+
+    /// Runs π; returns (action logits [N,4], h_next [N,Hd]).
+    pub fn run(&mut self) -> Result<(&[f32], &[f32]), NetError> {
+        self.model.run()?;
+        Ok((self.model.output(0), self.model.output(1)))
+    }
+}
+
+/// The three nets of a model folder, checked to agree with each other.
+#[derive(Debug)]
+pub struct Nets {
+    pub inverse: Inverse,
+    pub affordance: Affordance,
+    pub subroutine: Subroutine,
+}
+
+/// The three file paths of a model folder.
+pub fn model_paths(dir: &Path) -> [PathBuf; 3] {
+    [
+        dir.join(INVERSE_FILE),
+        dir.join(AFFORDANCE_FILE),
+        dir.join(SUBROUTINE_FILE),
+    ]
+}
+
+impl Nets {
+    /// Loads all three nets from `dir` at batch size `batch`; π's hidden size must fit `max_hidden`.
+    pub fn load(dir: &Path, batch: usize, max_hidden: usize) -> Result<Nets, NetError> {
+        let [inv, aff, sub] = model_paths(dir);
+        let nets = Nets {
+            inverse: Inverse::load(&inv, batch)?,
+            affordance: Affordance::load(&aff, batch)?,
+            subroutine: Subroutine::load(&sub, batch, max_hidden)?,
+        };
+        check_agree(nets.affordance.model(), nets.subroutine.model())?;
+        Ok(nets)
+    }
+}
+
+/// Checks that α and π can share one preprocessed frame and one z: same image size,
+/// normalisation, K and T.
+pub fn check_agree(affordance: &Model, subroutine: &Model) -> Result<(), NetError> {
+    let (a, s) = (affordance.contract(), subroutine.contract());
+    let mismatch = |what: &'static str, first: String, second: String| NetError::Mismatch {
+        what,
+        first: affordance.path().to_owned(),
+        first_value: first,
+        second: subroutine.path().to_owned(),
+        second_value: second,
+    };
+    if a.input != s.input {
+        return Err(mismatch(
+            "image size and normalisation",
+            format!("{:?}", a.input),
+            format!("{:?}", s.input),
+        ));
+    }
+    if a.num_subroutines != s.num_subroutines {
+        return Err(mismatch(
+            "vmsr.num_subroutines",
+            format!("{:?}", a.num_subroutines),
+            format!("{:?}", s.num_subroutines),
+        ));
+    }
+    if a.subroutine_length != s.subroutine_length {
+        return Err(mismatch(
+            "vmsr.subroutine_length",
+            format!("{:?}", a.subroutine_length),
+            format!("{:?}", s.subroutine_length),
+        ));
+    }
+    Ok(())
+}

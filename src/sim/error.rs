@@ -1,0 +1,65 @@
+//! Why the simulator refused a request: every variant names the file, split, building or
+//! setting at fault and what was expected, so a person can fix the input without a debugger.
+
+use std::path::PathBuf;
+
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum SimError {
+    #[error("unknown split `{name}` (known splits: {known})")]
+    UnknownSplit { name: String, known: String },
+
+    #[error("unknown building `{name}` (known buildings: {known})")]
+    UnknownBuilding { name: String, known: String },
+
+    #[error("cannot read {path}: {source}")]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+
+    /// The map YAML is not the flat `key: value` file map_server writes.
+    #[error("{path}:{line}: {message}")]
+    MapYaml {
+        path: PathBuf,
+        line: usize,
+        message: String,
+    },
+
+    /// A map YAML key is missing or has a value map_server would refuse.
+    #[error("{path}: key `{key}`: {message}")]
+    MapKey {
+        path: PathBuf,
+        key: &'static str,
+        message: String,
+    },
+
+    /// The map image is malformed; `offset` is the byte where reading stopped making sense.
+    #[error("{path}: byte {offset}: {message}")]
+    MapImage {
+        path: PathBuf,
+        offset: usize,
+        message: String,
+    },
+
+    #[error("{source_name}: the map has no free space (every cell is occupied or unknown)")]
+    NoFreeSpace { source_name: String },
+
+    /// A building has free space, but not enough of the kind a request needs.
+    #[error("building `{building}`: {message}")]
+    NotEnoughSpace { building: String, message: String },
+
+    /// A setting handed to the simulator is out of its range.
+    #[error("setting `{key}` = {value}: {expected}")]
+    Setting {
+        key: &'static str,
+        value: String,
+        expected: &'static str,
+    },
+}
+
+impl crate::hal::Error for SimError {
+    fn kind(&self) -> crate::hal::ErrorKind {
+        crate::hal::ErrorKind::Other
+    }
+}

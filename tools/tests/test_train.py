@@ -1,0 +1,71 @@
+"""Training stages on synthetic data: ψ really learns, f + π and α run and write checkpoints,
+and a bad dataset stops a stage before its first step."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from synth import write_dataset
+from vmsr_train.checkpoints import load_trained
+from vmsr_train.data import DatasetError, open_dataset
+from vmsr_train.export import export_all
+from vmsr_train.train_affordance import AffordanceArgs
+from vmsr_train.train_affordance import train as train_alpha
+from vmsr_train.train_inverse import InverseArgs
+from vmsr_train.train_inverse import train as train_psi
+from vmsr_train.train_subroutines import SubroutineArgs
+from vmsr_train.train_subroutines import train as train_pi
+
+
+def test_inverse_learns_and_the_stages_chain(tmp_path):
+    interact = write_dataset(tmp_path / "interact", shards=(20, 20), steps=10, h=24, w=32, seed=1)
+    val = write_dataset(tmp_path / "val", shards=(10,), steps=10, h=24, w=32, seed=2)
+    walks = write_dataset(tmp_path / "walks", kind="walks", shards=(8, 8), steps=20, h=24, w=32, seed=3)
+    ck = tmp_path / "ck"
+    r = train_psi(InverseArgs(data=str(interact), val_data=str(val), out=str(ck / "psi.pt"), steps=250, batch=32,
+                              eval_every=125, feature_size=32, lr=2e-3))
+    # Three balanced classes: chance is 1/3. The synthetic shifts are easy to see.
+    assert r["val"]["accuracy"] > 0.7, r["val"]
+    assert r["pairs_per_s"] > 0 and (ck / "psi.json").is_file()
+
+    labels = tmp_path / "labels.npy"
+    np.save(labels, open_dataset(walks).concat("expert"))
+    r = train_pi(SubroutineArgs(walks=str(walks), labels=str(labels), psi=str(ck / "psi.pt"), out_pi=str(ck / "pi.pt"),
+                                out_f=str(ck / "f.pt"), hidden=16, steps=8, batch=4, eval_every=4, val_fraction=0.2))
+    assert r["clips_train"] + r["clips_val"] == 16 * 3
+    assert 0.0 <= r["val"]["z_entropy"] <= r["val"]["z_entropy_max"] + 1e-9
+    assert len(r["curve"]) == 8 and "val_acc" in r["curve"][3]
+    r = train_alpha(AffordanceArgs(walks=str(walks), labels=str(labels), f=str(ck / "f.pt"), out=str(ck / "alpha.pt"),
+                                   steps=5, batch=8, val_fraction=0.2))
+    assert r["val"]["clips"] > 0
+    psi, alpha, pi, spec, producer = load_trained(ck)
+    assert (spec.image_height, spec.image_width, spec.hidden_size) == (24, 32, 16)
+    assert "train_inverse seed=0" in producer and "train_subroutines" in producer
+    errs = export_all(psi, alpha, pi, spec, tmp_path / "models", producer)
+    assert all(e < 1e-4 for e in errs.values())
+    curve = json.loads((ck / "pi.json").read_text())["curve"]
+    assert curve[0]["step"] == 1
+
+
+def test_short_shard_stops_training_before_the_first_step(tmp_path):
+    interact = write_dataset(tmp_path / "interact", shards=(3, 3), steps=5, h=24, w=32)
+    p = interact / "shard-00001-frames.npy"
+    p.write_bytes(p.read_bytes()[:-10])
+    with pytest.raises(DatasetError, match="shard-00001-frames.npy: short file"):
+        train_psi(InverseArgs(data=str(interact), out=str(tmp_path / "psi.pt"), steps=1))
+    assert not (tmp_path / "psi.pt").exists()
+
+
+def test_walks_at_another_image_size_are_refused(tmp_path):
+    interact = write_dataset(tmp_path / "interact", shards=(3,), steps=5, h=24, w=32)
+    train_psi(InverseArgs(data=str(interact), out=str(tmp_path / "psi.pt"), steps=1, feature_size=8))
+    walks = write_dataset(tmp_path / "walks", kind="walks", shards=(3,), steps=20, h=30, w=40)
+    labels = tmp_path / "labels.npy"
+    np.save(labels, np.zeros((3, 20), np.uint8))
+    with pytest.raises(DatasetError, match=r"image 30x40 \(HxW\), but the model takes 24x32"):
+        train_pi(SubroutineArgs(walks=str(walks), labels=str(labels), psi=str(tmp_path / "psi.pt"),
+                                out_pi=str(tmp_path / "pi.pt"), out_f=str(tmp_path / "f.pt"), steps=1))
+    assert not (tmp_path / "pi.pt").exists()

@@ -1,0 +1,223 @@
+"""Export ψ, α, π to self-describing ONNX files (the model contract) and check them.
+
+    python -m vmsr_train.export --fresh --out DIR [--seed 0] [--height 60 --width 80]
+    python -m vmsr_train.export --checkpoints RUN/checkpoints --out DIR
+
+Contract (DESIGN.md "Model contract"): one file per role, NCHW f32 tensors with a dynamic
+batch axis N, and `metadata_props` naming the role, image size, pixel normalisation, action
+names, K, Hd and T. Each file is checked against the PyTorch module on random inputs with
+onnxruntime before it is moved into place, so a file in the output folder is always a good one.
+
+The TorchScript exporter (`dynamo=False`, opset 17) is used: it emits plain Conv/Relu/Gemm/
+Sigmoid/Tanh graphs that tract 0.23 loads and optimises without surprises.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import warnings
+from pathlib import Path
+
+import numpy as np
+import onnx
+import onnxruntime as ort
+import torch
+
+from .nets import (
+    ACTIONS,
+    NUM_ACTIONS,
+    AffordanceModel,
+    InverseModel,
+    ModelSpec,
+    SubroutinePolicy,
+    build_models,
+)
+
+CONTRACT_VERSION = "1"
+OPSET = 17
+FILE_NAMES = {"inverse": "inverse.onnx", "affordance": "affordance.onnx", "subroutine": "subroutine.onnx"}
+
+
+class ExportMismatch(RuntimeError):
+    """onnxruntime and PyTorch disagree on an exported file: the file is not shipped."""
+
+
+def contract_metadata(role: str, spec: ModelSpec, producer: str | None) -> dict[str, str]:
+    """The `vmsr.*` metadata_props for a role (all values strings, as the contract says)."""
+    meta = {
+        "vmsr.role": role,
+        "vmsr.contract": CONTRACT_VERSION,
+        "vmsr.image_height": str(spec.image_height),
+        "vmsr.image_width": str(spec.image_width),
+        "vmsr.pixel_mean": ",".join(f"{v:g}" for v in spec.pixel_mean),
+        "vmsr.pixel_std": ",".join(f"{v:g}" for v in spec.pixel_std),
+        "vmsr.actions": ",".join(ACTIONS),
+    }
+    if role in ("affordance", "subroutine"):
+        meta["vmsr.num_subroutines"] = str(spec.num_subroutines)
+        meta["vmsr.subroutine_length"] = str(spec.subroutine_length)
+    if role == "subroutine":
+        meta["vmsr.hidden_size"] = str(spec.hidden_size)
+    if producer:
+        meta["vmsr.producer"] = producer
+    return meta
+
+
+def example_inputs(role: str, spec: ModelSpec, n: int, seed: int) -> dict[str, np.ndarray]:
+    """Random contract-shaped inputs: normalised-range images, valid one-hots, small h."""
+    rng = np.random.default_rng(seed)
+    h, w = spec.image_height, spec.image_width
+
+    def image() -> np.ndarray:
+        return rng.normal(0.0, 1.0, size=(n, 3, h, w)).astype(np.float32)
+
+    def onehot(k: int) -> np.ndarray:
+        return np.eye(k, dtype=np.float32)[rng.integers(0, k, size=n)]
+
+    if role == "inverse":
+        return {"obs_t": image(), "obs_next": image()}
+    if role == "affordance":
+        return {"obs": image()}
+    if role == "subroutine":
+        return {
+            "obs": image(),
+            "z": onehot(spec.num_subroutines),
+            "prev_action": onehot(NUM_ACTIONS),
+            "h": rng.uniform(-1.0, 1.0, size=(n, spec.hidden_size)).astype(np.float32),
+        }
+    raise ValueError(f"unknown role {role!r}")
+
+
+OUTPUT_NAMES = {
+    "inverse": ["action_logits"],
+    "affordance": ["subroutine_logits"],
+    "subroutine": ["action_logits", "h_next"],
+}
+
+
+def export_role(
+    module: torch.nn.Module,
+    role: str,
+    spec: ModelSpec,
+    path: str | os.PathLike,
+    producer: str | None = None,
+    atol: float = 1e-4,
+) -> float:
+    """Export one net to `path`, write its metadata, check it; returns the max |ort - torch|."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    module = module.eval().to("cpu")
+    inputs = example_inputs(role, spec, n=2, seed=0)
+    names = list(inputs)
+    outputs = OUTPUT_NAMES[role]
+    dynamic = {name: {0: "N"} for name in names + outputs}
+    args = tuple(torch.from_numpy(v) for v in inputs.values())
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the TorchScript exporter's deprecation notice
+        torch.onnx.export(
+            module,
+            args,
+            str(tmp),
+            input_names=names,
+            output_names=outputs,
+            dynamic_axes=dynamic,
+            opset_version=OPSET,
+            do_constant_folding=True,
+            dynamo=False,
+        )
+    model = onnx.load(str(tmp))
+    del model.metadata_props[:]
+    for key, value in contract_metadata(role, spec, producer).items():
+        entry = model.metadata_props.add()
+        entry.key, entry.value = key, value
+    model.producer_name = "vmsr_train"
+    onnx.checker.check_model(model)
+    onnx.save(model, str(tmp))
+    err = parity_error(module, role, spec, tmp)
+    if not err <= atol:
+        tmp.unlink(missing_ok=True)
+        raise ExportMismatch(f"{path}: onnxruntime differs from PyTorch by {err:g} (> {atol:g})")
+    os.replace(tmp, path)
+    return err
+
+
+def parity_error(module: torch.nn.Module, role: str, spec: ModelSpec, path: str | os.PathLike) -> float:
+    """Max abs difference between onnxruntime and PyTorch over batches of 1 and 5 (N dynamic)."""
+    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    worst = 0.0
+    for n, seed in ((1, 1), (5, 2)):
+        inputs = example_inputs(role, spec, n=n, seed=seed)
+        got = session.run(OUTPUT_NAMES[role], inputs)
+        with torch.no_grad():
+            want = module(*(torch.from_numpy(v) for v in inputs.values()))
+        if isinstance(want, torch.Tensor):
+            want = (want,)
+        for g, w in zip(got, want):
+            if g.shape != tuple(w.shape):
+                raise ExportMismatch(f"{path}: output shape {g.shape}, PyTorch gives {tuple(w.shape)}")
+            worst = max(worst, float(np.max(np.abs(g - w.numpy()))))
+    return worst
+
+
+def export_all(
+    psi: InverseModel,
+    alpha: AffordanceModel,
+    pi: SubroutinePolicy,
+    spec: ModelSpec,
+    out_dir: str | os.PathLike,
+    producer: str | None = None,
+) -> dict[str, float]:
+    """Write inverse.onnx, affordance.onnx, subroutine.onnx to `out_dir`; returns parity errors."""
+    out_dir = Path(out_dir)
+    return {
+        role: export_role(net, role, spec, out_dir / FILE_NAMES[role], producer)
+        for role, net in (("inverse", psi), ("affordance", alpha), ("subroutine", pi))
+    }
+
+
+def export_fresh(out_dir: str | os.PathLike, spec: ModelSpec | None = None, seed: int = 0) -> dict[str, float]:
+    """Untrained but contract-complete models (for runtime tests and fixtures)."""
+    spec = spec or ModelSpec()
+    psi, alpha, pi = build_models(spec, seed)
+    return export_all(psi, alpha, pi, spec, out_dir, producer=f"vmsr_train.export fresh seed={seed}")
+
+
+def read_metadata(path: str | os.PathLike) -> dict[str, str]:
+    return {p.key: p.value for p in onnx.load(str(path), load_external_data=False).metadata_props}
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", required=True, help="folder for the three .onnx files")
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--fresh", action="store_true", help="export freshly initialised nets")
+    src.add_argument("--checkpoints", help="folder with psi.pt, alpha.pt, pi.pt from training")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--height", type=int, default=60)
+    p.add_argument("--width", type=int, default=80)
+    p.add_argument("--subroutines", type=int, default=4)
+    p.add_argument("--hidden", type=int, default=128)
+    p.add_argument("--backbone", default="small", choices=["small", "resnet18"])
+    a = p.parse_args(argv)
+    if a.fresh:
+        spec = ModelSpec(
+            image_height=a.height,
+            image_width=a.width,
+            num_subroutines=a.subroutines,
+            hidden_size=a.hidden,
+            backbone=a.backbone,
+        )
+        errs = export_fresh(a.out, spec, a.seed)
+    else:
+        from .checkpoints import load_trained
+
+        psi, alpha, pi, spec, producer = load_trained(a.checkpoints)
+        errs = export_all(psi, alpha, pi, spec, a.out, producer)
+    for role, err in errs.items():
+        print(f"{Path(a.out) / FILE_NAMES[role]}: onnxruntime parity max|diff| = {err:.2e}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,352 @@
+"""The whole training pipeline in one command, from nothing to three checked ONNX models.
+
+    cd tools && ../.venv/bin/python -m vmsr_train.pipeline --out ../runs/ship            # shipped CPU preset
+    cd tools && python -m vmsr_train.pipeline --preset toy --out /tmp/toy                # seconds-scale smoke run
+    cd tools && python -m vmsr_train.pipeline --preset paper --nproc 4 --out ../runs/paper  # GPU, torchrun DDP
+    add --ship ../models to copy the verified models and their note into the repository
+
+Stages, in order (each writes RUN/stamps/<stage>.json):
+    build        cargo build --release (cargo itself decides whether anything changed)
+    interact     vmsr dataset interact, train-inverse buildings      -> RUN/interact
+    interact-val vmsr dataset interact, the val building             -> RUN/interact-val
+    inverse      train ψ                                             -> RUN/checkpoints/psi.pt
+    walks        vmsr dataset walks, train-video buildings           -> RUN/walks
+    label        export ψ, then `vmsr label RUN/walks` (the shipped runtime labels)  -> RUN/labels.npy
+    subroutines  train f + π jointly on clips (T=10, stride 5)       -> RUN/checkpoints/{f,pi}.pt
+    affordance   train α on each clip's first frame                  -> RUN/checkpoints/alpha.pt
+    export       ONNX with contract metadata, onnxruntime parity, `vmsr check-models`  -> RUN/models
+    report       accuracies, z entropy, curves PNG, models/README.md note -> RUN/report.json
+
+A stage is skipped when its stamp records the same key (its settings plus the keys of the
+stages it reads, plus the code that runs it) and its outputs are still there with the sizes
+and mtimes the stamp recorded; so a run that dies resumes at the stage that died, and a
+changed setting re-runs exactly the stages downstream of it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+
+from tqdm import tqdm
+
+TOOLS = Path(__file__).resolve().parents[1]
+REPO = TOOLS.parent
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Every knob of a run. Presets below; any field can be overridden on the command line."""
+
+    seed: int = 0
+    width: int = 80
+    height: int = 60
+    # data (vmsr dataset)
+    interact_starts: int = 1000
+    interact_steps: int = 30
+    val_starts: int = 100
+    walk_clips: int = 2500
+    walk_len: int = 40
+    data_jobs: int = 2
+    # ψ
+    inverse_steps: int = 4000
+    inverse_batch: int = 64
+    # f + π
+    subroutines: int = 4  # K
+    clip_length: int = 10  # T
+    clip_stride: int = 5
+    hidden: int = 128
+    subroutine_steps: int = 2000
+    subroutine_batch: int = 32
+    entropy_bonus: float = 0.1
+    # α
+    affordance_steps: int = 1500
+    affordance_batch: int = 64
+    # nets and hardware
+    backbone: str = "small"
+    feature_size: int = 128
+    lr: float = 1e-3
+    threads: int = 2
+    device: str = "auto"
+
+
+PRESETS = {
+    # Shipped models: sized to finish within 60 minutes on the 2-core dev machine (see README).
+    "ship": Settings(),
+    # End-to-end test: real simulator data, real training steps, real export; about a minute.
+    "toy": Settings(
+        interact_starts=8, interact_steps=10, val_starts=4, walk_clips=8, walk_len=20,
+        inverse_steps=20, inverse_batch=16, subroutine_steps=10, subroutine_batch=8,
+        affordance_steps=10, affordance_batch=16, hidden=32, feature_size=32,
+    ),
+    # The paper's scale (45K interaction samples, 217K walks, ResNet-18 at 224 px): a GPU job.
+    "paper": Settings(
+        width=224, height=224, interact_starts=1500, interact_steps=30, val_starts=300,
+        walk_clips=217_000, walk_len=40, data_jobs=16, inverse_steps=30_000,
+        subroutine_steps=60_000, subroutine_batch=64, affordance_steps=20_000,
+        hidden=256, backbone="resnet18", feature_size=512, threads=0,
+    ),
+}
+
+
+class StageFailed(RuntimeError):
+    pass
+
+
+# ---------------------------------------------------------------- stamps
+
+
+def _digest(obj) -> str:
+    return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def _code_digest(*modules: str) -> str:
+    h = hashlib.sha256()
+    for m in modules:
+        h.update((TOOLS / "vmsr_train" / f"{m}.py").read_bytes())
+    return h.hexdigest()[:16]
+
+
+def _file_states(paths: list[Path]) -> dict[str, list[int]] | None:
+    """Size and mtime of every file under `paths`; None if any path is missing."""
+    states = {}
+    for p in paths:
+        if not p.exists():
+            return None
+        files = sorted(q for q in p.rglob("*") if q.is_file()) if p.is_dir() else [p]
+        for q in files:
+            st = q.stat()
+            states[str(q)] = [st.st_size, st.st_mtime_ns]
+    return states
+
+
+class Run:
+    """A run folder and its stage stamps."""
+
+    def __init__(self, out: Path, settings: Settings, vmsr: Path, nproc: int, force: set[str]):
+        self.out = out
+        self.s = settings
+        self.vmsr = vmsr
+        self.nproc = nproc
+        self.force = force
+        self.keys: dict[str, str] = {}
+        self.timings: dict[str, float] = {}
+        (out / "stamps").mkdir(parents=True, exist_ok=True)
+
+    def stage(self, name: str, settings: dict, upstream: list[str], outputs: list[Path], code: list[str], body) -> None:
+        key = _digest({"settings": settings, "upstream": [self.keys[u] for u in upstream], "code": _code_digest(*code)})
+        self.keys[name] = key
+        stamp_path = self.out / "stamps" / f"{name}.json"
+        if name not in self.force and stamp_path.is_file():
+            stamp = json.loads(stamp_path.read_text())
+            if stamp.get("key") == key and _file_states(outputs) == stamp.get("outputs"):
+                print(f"== {name}: up to date, skipped (stamp {stamp_path})", flush=True)
+                return
+        stamp_path.unlink(missing_ok=True)
+        print(f"== {name}", flush=True)
+        t0 = time.perf_counter()
+        body()
+        elapsed = time.perf_counter() - t0
+        self.timings[name] = elapsed
+        states = _file_states(outputs)
+        if states is None:
+            missing = [str(p) for p in outputs if not p.exists()]
+            raise StageFailed(f"stage {name} finished but did not write {missing}")
+        stamp_path.write_text(json.dumps({"key": key, "settings": settings, "seconds": elapsed, "outputs": states}, indent=1))
+        print(f"== {name}: done in {elapsed:.1f} s", flush=True)
+
+    def sh(self, cmd: list[str], **kw) -> None:
+        print("$ " + " ".join(str(c) for c in cmd), flush=True)
+        r = subprocess.run([str(c) for c in cmd], **kw)
+        if r.returncode != 0:
+            raise StageFailed(f"command failed with exit status {r.returncode}: {' '.join(str(c) for c in cmd)}")
+
+    def python_stage(self, module: str, args: list[str]) -> None:
+        """A training stage as its own process; under torchrun when --nproc > 1 (DDP)."""
+        env = dict(os.environ, PYTHONPATH=str(TOOLS) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+        if self.nproc > 1:
+            cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", f"--nproc_per_node={self.nproc}",
+                   "-m", f"vmsr_train.{module}", *args]
+        else:
+            cmd = [sys.executable, "-m", f"vmsr_train.{module}", *args]
+        self.sh(cmd, env=env)
+
+
+# ---------------------------------------------------------------- stages
+
+
+def vmsr_version(vmsr: Path) -> str:
+    r = subprocess.run([str(vmsr), "--version"], capture_output=True, text=True)
+    return r.stdout.strip() if r.returncode == 0 else "unknown"
+
+
+def fresh_dir(path: Path) -> None:
+    """A dataset stage that is not up to date starts from an empty folder."""
+    if path.exists():
+        shutil.rmtree(path)
+
+
+def run_pipeline(out: Path, s: Settings, vmsr: Path | None, nproc: int, force: set[str], ship: Path | None,
+                 command_line: str) -> dict:
+    out = out.resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    built = vmsr is None
+    vmsr = (vmsr or REPO / "target" / "release" / "vmsr").resolve()
+    run = Run(out, s, vmsr, nproc, force)
+    ck = out / "checkpoints"
+    image = ["--width", s.width, "--height", s.height]
+    stages = tqdm(total=10, desc="pipeline", unit="stage", position=0, leave=True)
+
+    if built:
+        if shutil.which("cargo") is None and not vmsr.is_file():
+            raise StageFailed("cargo is not on PATH and target/release/vmsr does not exist: cannot build the runtime")
+        if shutil.which("cargo") is not None:
+            print("== build", flush=True)
+            run.sh(["cargo", "build", "--release", "--quiet", "--manifest-path", REPO / "Cargo.toml"])
+    if not vmsr.is_file():
+        raise StageFailed(f"{vmsr}: the vmsr binary is missing")
+    run.keys["build"] = _digest(vmsr_version(vmsr))
+    stages.update(1)
+
+    interact, interact_val = out / "interact", out / "interact-val"
+    cfg = {"starts": s.interact_starts, "steps": s.interact_steps, "seed": s.seed, "w": s.width, "h": s.height}
+    run.stage("interact", cfg, ["build"], [interact], [], lambda: (fresh_dir(interact), run.sh([
+        vmsr, "dataset", "interact", "--split", "train-inverse", "--starts", s.interact_starts,
+        "--steps", s.interact_steps, "--out", interact, "--seed", s.seed, "--jobs", s.data_jobs, *image])))
+    stages.update(1)
+    cfg = {"starts": s.val_starts, "steps": s.interact_steps, "seed": s.seed + 1, "w": s.width, "h": s.height}
+    run.stage("interact-val", cfg, ["build"], [interact_val], [], lambda: (fresh_dir(interact_val), run.sh([
+        vmsr, "dataset", "interact", "--split", "val", "--starts", s.val_starts,
+        "--steps", s.interact_steps, "--out", interact_val, "--seed", s.seed + 1, "--jobs", s.data_jobs, *image])))
+    stages.update(1)
+
+    psi = ck / "psi.pt"
+    cfg = {k: getattr(s, k) for k in ("inverse_steps", "inverse_batch", "lr", "seed", "backbone", "feature_size")}
+    run.stage("inverse", cfg, ["interact", "interact-val"], [psi], ["train_inverse", "nets", "data"],
+              lambda: run.python_stage("train_inverse", [
+                  "--data", interact, "--val-data", interact_val, "--out", psi, "--steps", s.inverse_steps,
+                  "--batch", s.inverse_batch, "--lr", s.lr, "--seed", s.seed, "--threads", s.threads,
+                  "--backbone", s.backbone, "--feature-size", s.feature_size, "--device", s.device]))
+    stages.update(1)
+
+    walks = out / "walks"
+    cfg = {"clips": s.walk_clips, "len": s.walk_len, "seed": s.seed + 2, "w": s.width, "h": s.height}
+    run.stage("walks", cfg, ["build"], [walks], [], lambda: (fresh_dir(walks), run.sh([
+        vmsr, "dataset", "walks", "--split", "train-video", "--clips", s.walk_clips, "--len", s.walk_len,
+        "--out", walks, "--seed", s.seed + 2, "--jobs", s.data_jobs, *image])))
+    stages.update(1)
+
+    labels, probs, psi_models = out / "labels.npy", out / "label-probs.npy", out / "psi-model"
+
+    def label() -> None:
+        from .checkpoints import load_checkpoint
+        from .export import export_role
+        from .nets import InverseModel
+
+        net, spec, info = load_checkpoint(psi, InverseModel)
+        export_role(net, "inverse", spec, psi_models / "inverse.onnx", info.get("producer"))
+        run.sh([vmsr, "label", walks, "--out", labels, "--probs", probs, "--models", psi_models])
+
+    run.stage("label", {}, ["inverse", "walks"], [labels, probs], ["export"], label)
+    stages.update(1)
+
+    f_ck, pi_ck = ck / "f.pt", ck / "pi.pt"
+    cfg = {k: getattr(s, k) for k in ("subroutines", "clip_length", "clip_stride", "hidden", "subroutine_steps",
+                                      "subroutine_batch", "entropy_bonus", "lr", "seed")}
+    run.stage("subroutines", cfg, ["label"], [f_ck, pi_ck], ["train_subroutines", "nets", "data"],
+              lambda: run.python_stage("train_subroutines", [
+                  "--walks", walks, "--labels", labels, "--psi", psi, "--out-pi", pi_ck, "--out-f", f_ck,
+                  "--subroutines", s.subroutines, "--clip-length", s.clip_length, "--clip-stride", s.clip_stride,
+                  "--hidden", s.hidden, "--steps", s.subroutine_steps, "--batch", s.subroutine_batch,
+                  "--entropy-bonus", s.entropy_bonus, "--lr", s.lr, "--seed", s.seed, "--threads", s.threads,
+                  "--device", s.device]))
+    stages.update(1)
+
+    alpha_ck = ck / "alpha.pt"
+    cfg = {k: getattr(s, k) for k in ("affordance_steps", "affordance_batch", "clip_stride", "lr", "seed")}
+    run.stage("affordance", cfg, ["subroutines"], [alpha_ck], ["train_affordance", "nets", "data"],
+              lambda: run.python_stage("train_affordance", [
+                  "--walks", walks, "--labels", labels, "--f", f_ck, "--out", alpha_ck,
+                  "--clip-stride", s.clip_stride, "--steps", s.affordance_steps, "--batch", s.affordance_batch,
+                  "--lr", s.lr, "--seed", s.seed, "--threads", s.threads, "--device", s.device]))
+    stages.update(1)
+
+    models = out / "models"
+
+    def export() -> None:
+        from .checkpoints import load_trained
+        from .export import export_all
+
+        net_psi, net_alpha, net_pi, spec, producer = load_trained(ck)
+        errs = export_all(net_psi, net_alpha, net_pi, spec, models, f"{command_line} | {producer}")
+        (out / "parity.json").write_text(json.dumps(errs, indent=1))
+        r = subprocess.run([str(vmsr), "check-models", str(models), "--runs", "20"], capture_output=True, text=True)
+        (out / "check-models.txt").write_text(r.stdout + r.stderr)
+        print(r.stdout + r.stderr, flush=True)
+        if r.returncode != 0:
+            raise StageFailed(f"`vmsr check-models {models}` refused the exported models:\n{r.stdout}{r.stderr}")
+
+    onnx_files = [models / name for name in ("inverse.onnx", "affordance.onnx", "subroutine.onnx")]
+    run.stage("export", {}, ["inverse", "subroutines", "affordance"], [*onnx_files, out / "parity.json"], ["export", "nets"],
+              export)
+    stages.update(1)
+
+    report_path = out / "report.json"
+
+    def report() -> None:
+        from .report import write_report
+
+        write_report(out, s, command_line, run.timings, vmsr)
+
+    run.stage("report", asdict(s), ["export", "label", "interact-val"], [report_path], ["report"], report)
+    stages.update(1)
+    stages.close()
+
+    if ship is not None:
+        ship = ship.resolve()
+        ship.mkdir(parents=True, exist_ok=True)
+        for name in ("inverse.onnx", "affordance.onnx", "subroutine.onnx", "README.md", "curves.png"):
+            shutil.copy2(models / name, ship / name)
+        print(f"== shipped to {ship}", flush=True)
+    return json.loads(report_path.read_text())
+
+
+def _stop(signum, frame):
+    """SIGTERM unwinds like Ctrl-C, so subprocess.run kills the running stage's process too."""
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
+def main(argv: list[str] | None = None) -> None:
+    signal.signal(signal.SIGTERM, _stop)
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", required=True, type=Path, help="run folder (data, checkpoints, stamps, models, report)")
+    p.add_argument("--preset", default="ship", choices=sorted(PRESETS))
+    p.add_argument("--vmsr", type=Path, help="use this vmsr binary instead of building target/release/vmsr")
+    p.add_argument("--nproc", type=int, default=1, help="training processes per stage (torchrun DDP)")
+    p.add_argument("--force", default="", help="comma-separated stages to re-run even if up to date")
+    p.add_argument("--ship", type=Path, help="copy the verified models and their note here (e.g. ../models)")
+    for name, value in asdict(Settings()).items():
+        p.add_argument("--" + name.replace("_", "-"), type=type(value), default=None, help=f"override (ship: {value})")
+    a = p.parse_args(argv)
+    overrides = {k: v for k, v in vars(a).items() if k in Settings.__dataclass_fields__ and v is not None}
+    s = replace(PRESETS[a.preset], **overrides)
+    command_line = "python -m vmsr_train.pipeline " + " ".join(sys.argv[1:] if argv is None else argv)
+    force = {x for x in a.force.split(",") if x}
+    try:
+        r = run_pipeline(a.out, s, a.vmsr, a.nproc, force, a.ship, command_line)
+    except StageFailed as e:
+        sys.exit(f"pipeline: {e}")
+    print(json.dumps(r["summary"], indent=1))
+
+
+if __name__ == "__main__":
+    main()

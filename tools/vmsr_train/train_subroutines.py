@@ -1,0 +1,256 @@
+"""Stage 2: learn K subroutines from pseudo-labelled walks: encoder f and policy π jointly (paper 3.2).
+
+    python -m vmsr_train.train_subroutines --walks RUN/walks --labels RUN/labels.npy \
+        --psi RUN/checkpoints/psi.pt --out-pi RUN/checkpoints/pi.pt --out-f RUN/checkpoints/f.pt
+
+Each clip (T=10 pseudo-actions, stride 5) is encoded by f into logits e over K subroutines;
+z = hard Gumbel-softmax(e, τ=1) (one-hot forward, soft gradient backward: straight-through),
+and π, a GRU on frame features ⊕ z ⊕ previous action, is trained with cross-entropy to predict
+the clip's pseudo-actions, teacher-forced. Because the only way f can help π is through z,
+z comes to name the kind of behaviour in the clip.
+
+Collapse guard: the loss subtracts β·H(mean_batch softmax(e)), which rewards using all K
+subroutines across a batch without forcing any one clip to be uncertain. z usage entropy is
+reported (nats; log K is perfectly even).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import math
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+from tqdm import tqdm
+
+from . import cliargs, distributed
+from .checkpoints import load_checkpoint, save_checkpoint
+from .data import Clips, DatasetError, EpisodeFrames, open_dataset, slice_clips
+from .nets import NUM_ACTIONS, InverseModel, ModelSpec, SubroutinePolicy, TrajectoryEncoder, normalise
+
+
+@dataclass
+class SubroutineArgs:
+    walks: str  # walks dataset folder
+    labels: str  # pseudo-labels .npy u8 [episodes, L] from `vmsr label`
+    psi: str  # ψ checkpoint: image size and pixel normalisation are shared with it
+    out_pi: str
+    out_f: str
+    subroutines: int = 4  # K
+    clip_length: int = 10  # T
+    clip_stride: int = 5
+    hidden: int = 128
+    steps: int = 2000
+    batch: int = 32  # clips per step (x T frames)
+    lr: float = 1e-3
+    tau: float = 1.0
+    entropy_bonus: float = 0.1  # β on the batch-average z distribution
+    val_fraction: float = 0.1  # walks held out (by episode) for the reported accuracy
+    seed: int = 0
+    threads: int = 2
+    eval_every: int = 250
+    device: str = "auto"
+
+
+def load_labels(path: str, episodes: int, steps: int) -> np.ndarray:
+    """Pseudo-labels [episodes, L] u8, checked against the walks dataset they label."""
+    p = Path(path)
+    if not p.is_file():
+        raise DatasetError(f"{p}: missing pseudo-labels (run `vmsr label` on the walks first)")
+    labels = np.load(p, mmap_mode="r")
+    if labels.shape != (episodes, steps):
+        raise DatasetError(f"{p}: shape {list(labels.shape)}, expected [{episodes}, {steps}] from the walks manifest")
+    if labels.dtype != np.uint8:
+        raise DatasetError(f"{p}: dtype {labels.dtype}, expected uint8")
+    labels = np.asarray(labels)
+    if labels.size and int(labels.max()) >= NUM_ACTIONS:
+        raise DatasetError(f"{p}: action index {int(labels.max())} >= {NUM_ACTIONS}")
+    return labels
+
+
+def split_clips(clips: Clips, episodes: int, val_fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Clip indices for train / val, split by whole episodes so val frames are unseen."""
+    rng = np.random.default_rng(seed)
+    n_val = int(round(episodes * val_fraction)) if episodes > 1 else 0
+    val_eps = set(rng.permutation(episodes)[:n_val].tolist())
+    is_val = np.array([e in val_eps for e in clips.ep.tolist()], dtype=bool)
+    return np.flatnonzero(~is_val), np.flatnonzero(is_val)
+
+
+def clip_batch(frames: EpisodeFrames, clips: Clips, idx: np.ndarray, spec: ModelSpec, device):
+    """(obs [B,T,3,H,W], actions [B,T], prev one-hot [B,T,4], actions one-hot [B,T,4])."""
+    t = clips.actions.shape[1]
+    obs = normalise(torch.from_numpy(frames.batch(clips.ep[idx], clips.start[idx], t)), spec).to(device)
+    actions = torch.from_numpy(clips.actions[idx]).to(device)
+    prev = torch.cat([torch.from_numpy(clips.prev[idx]).to(device)[:, None], actions[:, :-1]], dim=1)
+    return obs, actions, F.one_hot(prev, NUM_ACTIONS).float(), F.one_hot(actions, NUM_ACTIONS).float()
+
+
+def usage_entropy(z_index: np.ndarray, k: int) -> tuple[float, list[float]]:
+    """Entropy (nats) of how often each subroutine is chosen, and the usage fractions."""
+    counts = np.bincount(z_index, minlength=k).astype(np.float64)
+    p = counts / max(counts.sum(), 1.0)
+    return float(0.0 - (p[p > 0] * np.log(p[p > 0])).sum()) + 0.0, p.tolist()
+
+
+@torch.no_grad()
+def evaluate(f, pi, frames, clips: Clips, idx: np.ndarray, spec: ModelSpec, device, seed: int,
+             batch: int = 64, progress: str | None = None) -> dict:
+    """π's action accuracy on clips `idx` with z = argmax f(clip), and with a random z for contrast."""
+    f.eval()
+    pi.eval()
+    rng = torch.Generator().manual_seed(seed)
+    k = spec.num_subroutines
+    right = right_random = total = 0
+    confusion = np.zeros((NUM_ACTIONS, NUM_ACTIONS), dtype=np.int64)
+    zs = []
+    for i in tqdm(range(0, len(idx), batch), desc=progress, leave=False, disable=progress is None):
+        obs, actions, prev, onehot = clip_batch(frames, clips, idx[i : i + batch], spec, device)
+        z_index = f(onehot).argmax(1)
+        zs.append(z_index.cpu().numpy())
+        pred = pi.unroll(obs, F.one_hot(z_index, k).float(), prev).argmax(-1)
+        z_rand = torch.randint(0, k, (len(z_index),), generator=rng).to(device)
+        pred_rand = pi.unroll(obs, F.one_hot(z_rand, k).float(), prev).argmax(-1)
+        right += int((pred == actions).sum())
+        right_random += int((pred_rand == actions).sum())
+        total += actions.numel()
+        np.add.at(confusion, (actions.cpu().numpy().ravel(), pred.cpu().numpy().ravel()), 1)
+    f.train()
+    pi.train()
+    z_all = np.concatenate(zs) if zs else np.zeros(0, dtype=np.int64)
+    ent, usage = usage_entropy(z_all, k)
+    return {
+        "clips": int(len(idx)),
+        "action_accuracy": right / total if total else None,
+        "action_accuracy_random_z": right_random / total if total else None,
+        "per_class": {
+            name: float(confusion[a, a] / confusion[a].sum()) if confusion[a].sum() else None
+            for a, name in ((1, "left"), (2, "right"), (3, "forward"))
+        },
+        "confusion": confusion.tolist(),
+        "z_entropy": ent,
+        "z_entropy_max": math.log(k),
+        "z_usage": usage,
+    }
+
+
+class ClipModel(nn.Module):
+    """f and π as one module, so one DDP wrapper synchronises both and the gradient path
+    clip -> f -> e -> Gumbel z -> π -> loss stays inside a single forward call."""
+
+    def __init__(self, f: TrajectoryEncoder, pi: SubroutinePolicy, tau: float):
+        super().__init__()
+        self.f, self.pi, self.tau = f, pi, tau
+
+    def forward(self, actions_onehot, obs, prev):
+        e = self.f(actions_onehot)
+        z = F.gumbel_softmax(e, tau=self.tau, hard=True)  # one-hot forward, soft gradient back
+        return e, self.pi.unroll(obs, z, prev)
+
+
+def train(args: SubroutineArgs) -> dict:
+    proc = distributed.setup(args.threads, args.seed, args.device)
+    _, psi_spec, _ = load_checkpoint(args.psi, InverseModel)
+    spec = ModelSpec(
+        image_height=psi_spec.image_height, image_width=psi_spec.image_width,
+        num_subroutines=args.subroutines, hidden_size=args.hidden, subroutine_length=args.clip_length,
+        backbone=psi_spec.backbone, feature_size=psi_spec.feature_size,
+        pixel_mean=psi_spec.pixel_mean, pixel_std=psi_spec.pixel_std,
+    )
+    walks = open_dataset(args.walks, kind="walks", image_size=(spec.image_height, spec.image_width))
+    labels = load_labels(args.labels, walks.episodes, walks.steps)
+    clips = slice_clips(labels, args.clip_length, args.clip_stride)
+    train_idx, val_idx = split_clips(clips, walks.episodes, args.val_fraction, args.seed)
+    if len(train_idx) == 0:
+        raise DatasetError(f"{args.walks}: no training clips (episodes {walks.episodes}, val fraction {args.val_fraction})")
+    frames = EpisodeFrames(walks)
+
+    torch.manual_seed(args.seed)
+    model = distributed.wrap(ClipModel(TrajectoryEncoder(spec), SubroutinePolicy(spec), args.tau), proc)
+    f, pi = distributed.unwrap(model).f, distributed.unwrap(model).pi
+    opt = torch.optim.Adam(model.parameters(), lr=args.lr)
+    rng = np.random.default_rng([args.seed, proc.rank])
+
+    curve = []
+    seen, t0, eval_s = 0, time.perf_counter(), 0.0  # eval time is left out of throughput
+    bar = tqdm(range(1, args.steps + 1), desc="f + π subroutines", disable=not proc.main)
+    for step in bar:
+        idx = train_idx[rng.integers(0, len(train_idx), args.batch)]
+        obs, actions, prev, onehot = clip_batch(frames, clips, idx, spec, proc.device)
+        e, logits = model(onehot, obs, prev)
+        ce = F.cross_entropy(logits.reshape(-1, NUM_ACTIONS), actions.reshape(-1))
+        mean_q = F.softmax(e, dim=1).mean(0)
+        batch_entropy = -(mean_q * torch.log(mean_q + 1e-8)).sum()
+        loss = ce - args.entropy_bonus * batch_entropy
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        seen += obs.shape[0] * obs.shape[1]
+        acc = (logits.argmax(-1) == actions).float().mean().item()
+        point = {"step": step, "loss": ce.item(), "train_acc": acc, "batch_z_entropy": batch_entropy.item()}
+        if proc.main and len(val_idx) and (step % args.eval_every == 0 or step == args.steps):
+            te = time.perf_counter()
+            ev = evaluate(f, pi, frames, clips, val_idx[:512], spec,
+                          proc.device, args.seed)
+            point["val_acc"] = ev["action_accuracy"]
+            point["val_z_entropy"] = ev["z_entropy"]
+            eval_s += time.perf_counter() - te
+        curve.append(point)
+        bar.set_postfix(ce=f"{point['loss']:.3f}", acc=f"{acc:.2f}", Hz=f"{point['batch_z_entropy']:.2f}")
+    elapsed = time.perf_counter() - t0 - eval_s
+    f_net, pi_net = f, pi
+    label_counts = np.bincount(labels.ravel(), minlength=NUM_ACTIONS)
+    result = {
+        "stage": "subroutines",
+        "args": asdict(args),
+        "spec": spec.to_dict(),
+        "clips_train": int(len(train_idx)),
+        "clips_val": int(len(val_idx)),
+        "pseudo_label_fractions": (label_counts / max(label_counts.sum(), 1)).tolist(),
+        "seconds": elapsed,
+        "frames_per_s": seen * proc.world / elapsed,
+        "world": proc.world,
+    }
+    if proc.main:
+        if len(val_idx):
+            result["val"] = evaluate(f_net, pi_net, frames, clips, val_idx, spec, proc.device, args.seed,
+                                     progress="π on held-out walks")
+        result["train_z"] = evaluate_usage(f_net, clips, train_idx, spec, proc.device)
+        producer = (f"train_subroutines seed={args.seed} steps={args.steps} K={args.subroutines} "
+                    f"T={args.clip_length} walks={walks.manifest.get('split')}:{walks.episodes}x{walks.steps}")
+        save_checkpoint(args.out_f, f_net, spec, {"producer": producer, "result": result})
+        save_checkpoint(args.out_pi, pi_net, spec, {"producer": producer, "result": result})
+        Path(args.out_pi).with_suffix(".json").write_text(json.dumps({**result, "curve": curve}, indent=1))
+    distributed.teardown(proc)
+    return {**result, "curve": curve}
+
+
+@torch.no_grad()
+def evaluate_usage(f, clips: Clips, idx: np.ndarray, spec: ModelSpec, device) -> dict:
+    """z usage over the training clips (f only: cheap)."""
+    onehot = F.one_hot(torch.from_numpy(clips.actions[idx]), NUM_ACTIONS).float().to(device)
+    z_index = torch.cat([f(onehot[i : i + 4096]).argmax(1) for i in range(0, len(idx), 4096)]).cpu().numpy()
+    ent, usage = usage_entropy(z_index, spec.num_subroutines)
+    return {"z_entropy": ent, "z_entropy_max": math.log(spec.num_subroutines), "z_usage": usage}
+
+
+def main(argv: list[str] | None = None) -> None:
+    try:
+        r = train(cliargs.parse(SubroutineArgs, argv, __doc__))
+    except DatasetError as e:
+        sys.exit(f"error: {e}")
+    if "val" in r:
+        v = r["val"]
+        print(f"π held-out action accuracy {v['action_accuracy']:.3f} (random z {v['action_accuracy_random_z']:.3f}), "
+              f"z entropy {v['z_entropy']:.3f} / {v['z_entropy_max']:.3f} nats, usage {np.round(v['z_usage'], 3)}")
+    print(f"f + π training: {r['frames_per_s']:.1f} frames/s")
+
+
+if __name__ == "__main__":
+    main()
