@@ -27,6 +27,9 @@ enum Command {
     /// Make datasets for the training tools.
     #[command(subcommand)]
     Dataset(cli::dataset::Command),
+    /// Evaluations (the paper's Table 1).
+    #[command(subcommand)]
+    Eval(cli::eval::Command),
     /// Look at the simulator.
     #[command(subcommand)]
     Sim(cli::sim::Command),
@@ -50,6 +53,7 @@ fn main() -> ExitCode {
         Command::Label(args) => cli::label::run(args),
         Command::CheckModels(args) => cli::check_models::run(args),
         Command::Dataset(cmd) => cli::dataset::run(cmd),
+        Command::Eval(cmd) => cli::eval::run(cmd),
         Command::Sim(cmd) => cli::sim::run(cmd),
         Command::Bench(BenchCommand::Tick(args)) => cli::bench_tick::run(args),
         Command::Bench(BenchCommand::Sim(args)) => cli::bench_sim::run(args),

@@ -3,7 +3,6 @@
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use vmsr::agent::{Agent, AgentSettings};
@@ -69,16 +68,8 @@ fn random_baseline(
 #[test]
 fn shipped_models_explore_far_and_collide_less_than_random() {
     let models = root().join("models");
-    let present = nets::model_paths(&models).iter().all(|p| p.is_file());
-    if !present {
-        // Straight to stderr, past the test harness's capture, so the skip is seen.
-        let _ = writeln!(
-            std::io::stderr(),
-            "\n!!!! SKIPPED shipped_models_explore_far_and_collide_less_than_random: no trained \
-             models in {} (runs once models/*.onnx are shipped) !!!!\n",
-            models.display()
-        );
-        return;
+    for path in nets::model_paths(&models) {
+        assert!(path.is_file(), "shipped model missing: {}", path.display());
     }
     let config = config();
     let building = test_building();

@@ -4,6 +4,7 @@ pub mod bench_sim;
 pub mod bench_tick;
 pub mod check_models;
 pub mod dataset;
+pub mod eval;
 pub mod explore;
 pub mod label;
 pub mod sim;

@@ -91,18 +91,24 @@ def channel_stats(frames_u8: np.ndarray) -> tuple[tuple[float, ...], tuple[float
 
 
 class SmallTrunk(nn.Module):
-    """Four 3x3 stride-2 convs (16-32-64-64) + ReLU, then one FC: cheap on 2 CPU cores."""
+    """Four 3x3 stride-2 convs (16-32-64-64) + ReLU, then one FC: cheap on 2 CPU cores.
+
+    No padding: tract turns every padded conv into a separate Pad copy plus the conv, which
+    made the whole tick ~1.2x slower than onnxruntime; unpadded, the two run level. Images
+    under 31 px (test fixtures) keep padding 1 so four stride-2 convs still fit.
+    """
 
     def __init__(self, in_channels: int, spec: ModelSpec):
         super().__init__()
         chans = [in_channels, 16, 32, 64, 64]
+        pad = 0 if min(spec.image_height, spec.image_width) >= 31 else 1
         layers: list[nn.Module] = []
         for a, b in zip(chans[:-1], chans[1:]):
-            layers += [nn.Conv2d(a, b, 3, stride=2, padding=1), nn.ReLU()]
+            layers += [nn.Conv2d(a, b, 3, stride=2, padding=pad), nn.ReLU()]
         self.convs = nn.Sequential(*layers)
         h, w = spec.image_height, spec.image_width
         for _ in range(4):
-            h, w = (h + 1) // 2, (w + 1) // 2
+            h, w = (h + 2 * pad - 3) // 2 + 1, (w + 2 * pad - 3) // 2 + 1
         self.fc = nn.Linear(64 * h * w, spec.feature_size)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:

@@ -1,0 +1,256 @@
+//! `vmsr eval explore`: the exploration evaluation of the paper's Table 1. Runs every method
+//! from the same starts and headings, prints the table in Markdown and the output folder, and
+//! writes `table.md`, `results.json` (all figures; the same seed gives the same bytes),
+//! `coverage-<method>.png`, `affordance-entropy.png`, `consistency.json` and `timing.json`.
+
+use anyhow::{bail, Context};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+use vmsr::config::{Backend, Config};
+use vmsr::eval::consistency;
+use vmsr::eval::explore::{run_protocol, BatchedAgent, Method, ProtocolSettings, STARTS_PER_UNIT};
+use vmsr::eval::pictures;
+use vmsr::eval::table;
+use vmsr::sim::splits;
+
+#[derive(clap::Subcommand)]
+pub enum Command {
+    /// Table 1: ADT, max distance and collision rate of the baselines and the subroutines.
+    Explore(ExploreArgs),
+}
+
+#[derive(clap::Args)]
+pub struct ExploreArgs {
+    /// Config file (robot, camera, models).
+    #[arg(long, default_value = "firmware_config/sim.toml")]
+    pub config: PathBuf,
+    /// A named building (see `vmsr sim list`).
+    #[arg(long, default_value = "test", conflicts_with = "map")]
+    pub building: String,
+    /// A ROS map_server YAML to evaluate on instead of a named building.
+    #[arg(long)]
+    pub map: Option<PathBuf>,
+    /// Distinct start locations.
+    #[arg(long, default_value_t = 100)]
+    pub starts: usize,
+    /// Rollouts per start, each from its own random heading.
+    #[arg(long, default_value_t = 5)]
+    pub rollouts: usize,
+    /// Steps per rollout.
+    #[arg(long, default_value_t = 408)]
+    pub steps: u32,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Threads (default: all cores). The results do not depend on it.
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Model folder; default: the config's `[agent] models`.
+    #[arg(long)]
+    pub models: Option<PathBuf>,
+    /// Also write the results JSON here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Output folder; default `runs/eval-explore-<building>-<seed>/`.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Starts of the consistency study (at most --starts).
+    #[arg(long, default_value_t = 10)]
+    pub consistency_starts: usize,
+    /// Rollouts per subroutine and start in the consistency study (split in two halves).
+    #[arg(long, default_value_t = 8)]
+    pub consistency_rollouts: usize,
+    /// Steps per consistency rollout.
+    #[arg(long, default_value_t = 40)]
+    pub consistency_steps: u32,
+    /// Lattice spacing of the affordance entropy picture, metres.
+    #[arg(long, default_value_t = 1.0)]
+    pub entropy_spacing: f32,
+}
+
+pub fn run(cmd: Command) -> anyhow::Result<()> {
+    match cmd {
+        Command::Explore(args) => explore(args),
+    }
+}
+
+fn explore(args: ExploreArgs) -> anyhow::Result<()> {
+    let config = Config::load(&args.config)?;
+    if config.backend != Backend::Sim {
+        bail!(
+            "{}: backend is {:?}; `vmsr eval explore` runs in the simulator and needs backend = \"sim\"",
+            args.config.display(),
+            config.backend
+        );
+    }
+    anyhow::ensure!(args.starts >= 1, "--starts must be at least 1, found 0");
+    anyhow::ensure!(args.rollouts >= 1, "--rollouts must be at least 1, found 0");
+    anyhow::ensure!(args.steps >= 1, "--steps must be at least 1, found 0");
+    anyhow::ensure!(
+        args.entropy_spacing.is_finite() && args.entropy_spacing > 0.0,
+        "--entropy-spacing must be a positive number of metres, found {}",
+        args.entropy_spacing
+    );
+    let models = args.models.clone().unwrap_or(config.agent.models.clone());
+    anyhow::ensure!(
+        models.is_dir(),
+        "model folder {} does not exist (pass --models or set [agent] models in {})",
+        models.display(),
+        args.config.display()
+    );
+    let building = Arc::new(match &args.map {
+        Some(map) => vmsr::sim::rosmap::load(map)
+            .with_context(|| format!("cannot load map {}", map.display()))?,
+        None => splits::building(&args.building)
+            .with_context(|| format!("cannot make building `{}`", args.building))?,
+    });
+    let out = args.out.clone().unwrap_or_else(|| {
+        PathBuf::from(format!("runs/eval-explore-{}-{}", building.name, args.seed))
+    });
+    let jobs = args
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .max(1);
+    let settings = ProtocolSettings {
+        starts: args.starts,
+        rollouts: args.rollouts,
+        steps: args.steps,
+        seed: args.seed,
+        jobs,
+        models: models.clone(),
+    };
+
+    let total = (args.starts * args.rollouts * Method::ALL.len()) as u64;
+    let bar = ProgressBar::new(total).with_style(
+        ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} rollouts ({eta})")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let started = Instant::now();
+    let results = run_protocol(&building, &config, &settings, &|n| bar.inc(n))
+        .with_context(|| format!("evaluating exploration in {}", building.name))?;
+    bar.finish_and_clear();
+    let protocol_s = started.elapsed().as_secs_f64();
+
+    let rows = table::summarise(&results, args.seed);
+    let md = table::markdown(&rows);
+    std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+    write(&out.join("table.md"), md.as_bytes())?;
+    let claims = table::ours_beats_baselines(&rows);
+    let per_rollout: Vec<serde_json::Value> = Method::ALL
+        .iter()
+        .zip(&results.results)
+        .map(|(m, per_start)| {
+            serde_json::json!({
+                "method": m.name(),
+                "metrics": per_start.iter().map(|rs| rs.iter().map(|r| r.metrics).collect::<Vec<_>>()).collect::<Vec<_>>(),
+            })
+        })
+        .collect();
+    let json = serde_json::json!({
+        "building": building.name,
+        "map": args.map,
+        "seed": args.seed,
+        "starts": args.starts,
+        "rollouts": args.rollouts,
+        "steps": args.steps,
+        "models": models,
+        "producer": results.producer,
+        "num_subroutines": results.num_subroutines,
+        "subroutine_length": results.subroutine_length,
+        "robot": config.robot,
+        "camera": config.camera,
+        "start_poses": results.starts,
+        "table": rows,
+        "ours_beats_baselines": {
+            "adt": claims[0], "max_distance": claims[1], "collision_rate": claims[2],
+        },
+        "rollouts_metrics": per_rollout,
+        "software": format!("vmsr {}", env!("CARGO_PKG_VERSION")),
+    });
+    let json_text = format!("{json:#}\n");
+    write(&out.join("results.json"), json_text.as_bytes())?;
+    if let Some(path) = &args.json {
+        write(path, json_text.as_bytes())?;
+    }
+
+    let pictures_started = Instant::now();
+    for (m, per_start) in Method::ALL.iter().zip(&results.results) {
+        let tracks: Vec<&[vmsr::Pose]> = per_start
+            .iter()
+            .flatten()
+            .map(|r| r.poses.as_slice())
+            .collect();
+        let png = out.join(format!("coverage-{}.png", m.slug()));
+        pictures::coverage(&building, &tracks)
+            .save(&png)
+            .with_context(|| format!("cannot write {}", png.display()))?;
+    }
+    let batch = STARTS_PER_UNIT.min(args.starts) * args.rollouts;
+    let mut agent = BatchedAgent::load(&models, batch, &building, &config)
+        .with_context(|| format!("loading models from {}", models.display()))?;
+    let samples = pictures::affordance_entropy(
+        &mut agent,
+        &building,
+        config.robot.radius_m,
+        args.entropy_spacing,
+        args.seed,
+    )?;
+    let png = out.join("affordance-entropy.png");
+    pictures::entropy_map(&building, &samples, args.entropy_spacing)
+        .save(&png)
+        .with_context(|| format!("cannot write {}", png.display()))?;
+    let consistency_starts = &results.starts[..args.consistency_starts.min(results.starts.len())];
+    let tracks = consistency::run_study(
+        &mut agent,
+        &building,
+        &config,
+        consistency_starts,
+        args.consistency_rollouts.max(2),
+        args.consistency_steps.max(1),
+        args.seed,
+    )?;
+    let report = consistency::score(&tracks, args.consistency_steps.max(1));
+    write(
+        &out.join("consistency.json"),
+        format!("{:#}\n", serde_json::json!(report)).as_bytes(),
+    )?;
+    let extras_s = pictures_started.elapsed().as_secs_f64();
+    let timing = serde_json::json!({
+        "protocol_wall_s": protocol_s,
+        "pictures_and_consistency_wall_s": extras_s,
+        "jobs": jobs,
+    });
+    write(&out.join("timing.json"), format!("{timing:#}\n").as_bytes())?;
+
+    println!(
+        "exploration in {} ({} starts x {} rollouts x {} steps, seed {}):\n",
+        building.name, args.starts, args.rollouts, args.steps, args.seed
+    );
+    print!("{md}");
+    println!(
+        "\nconsistency: IoU same subroutine {:.2}, different subroutines {:.2} (paper 0.58 vs 0.42)",
+        report.same_subroutine_iou, report.different_subroutine_iou
+    );
+    let verdict = |ok: bool| if ok { "yes" } else { "NO" };
+    println!(
+        "ours beats all baselines: ADT {}, max distance {}, collision rate {}",
+        verdict(claims[0]),
+        verdict(claims[1]),
+        verdict(claims[2])
+    );
+    println!(
+        "protocol {:.1} s on {jobs} threads; pictures and consistency {:.1} s",
+        protocol_s, extras_s
+    );
+    println!("wrote {}", out.display());
+    Ok(())
+}
+
+fn write(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
+    if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("cannot create {}", parent.display()))?;
+    }
+    std::fs::write(path, bytes).with_context(|| format!("cannot write {}", path.display()))
+}
