@@ -196,6 +196,9 @@ fn explore(args: ExploreArgs) -> anyhow::Result<()> {
         args.entropy_spacing,
         args.seed,
     )?;
+    let (entropy_lo, entropy_hi) = pictures::entropy_range(&samples);
+    let entropy_mean =
+        samples.iter().map(|(_, e)| f64::from(*e)).sum::<f64>() / samples.len().max(1) as f64;
     let png = out.join("affordance-entropy.png");
     pictures::entropy_map(&building, &samples, args.entropy_spacing)
         .save(&png)
@@ -211,9 +214,18 @@ fn explore(args: ExploreArgs) -> anyhow::Result<()> {
         args.seed,
     )?;
     let report = consistency::score(&tracks, args.consistency_steps.max(1));
+    let consistency_json = serde_json::json!({
+        "consistency": report,
+        "affordance_entropy": {
+            "samples": samples.len(),
+            "spacing_m": args.entropy_spacing,
+            "normalised_by": "ln K",
+            "min": entropy_lo, "mean": entropy_mean, "max": entropy_hi,
+        },
+    });
     write(
         &out.join("consistency.json"),
-        format!("{:#}\n", serde_json::json!(report)).as_bytes(),
+        format!("{consistency_json:#}\n").as_bytes(),
     )?;
     let extras_s = pictures_started.elapsed().as_secs_f64();
     let timing = serde_json::json!({
@@ -231,6 +243,10 @@ fn explore(args: ExploreArgs) -> anyhow::Result<()> {
     println!(
         "\nconsistency: IoU same subroutine {:.2}, different subroutines {:.2} (paper 0.58 vs 0.42)",
         report.same_subroutine_iou, report.different_subroutine_iou
+    );
+    println!(
+        "affordance entropy / ln K at {} poses: min {entropy_lo:.3}, mean {entropy_mean:.3}, max {entropy_hi:.3}",
+        samples.len()
     );
     let verdict = |ok: bool| if ok { "yes" } else { "NO" };
     println!(

@@ -62,10 +62,7 @@ impl Method {
 
     /// A file-name form of the name (`subroutines-ours`).
     pub fn slug(self) -> String {
-        self.name()
-            .replace(['(', ')'], "")
-            .replace(' ', "-")
-            .to_string()
+        self.name().replace(['(', ')'], "").replace(' ', "-")
     }
 
     fn baseline(self) -> Option<BaselineKind> {
@@ -396,8 +393,8 @@ impl BatchedAgent {
                         }
                     }
                     ZRule::Fixed(fixed) => {
-                        for b in 0..rows {
-                            z[b] = fixed.get(b).copied().unwrap_or(0).min(k - 1);
+                        for (b, zb) in z.iter_mut().enumerate() {
+                            *zb = fixed.get(b).copied().unwrap_or(0).min(k - 1);
                         }
                     }
                 }
@@ -581,8 +578,8 @@ fn run_unit(
         tracks_per_method.push(tracks);
     }
     let mut out: Vec<Vec<Vec<RolloutResult>>> = vec![Vec::new(); Method::ALL.len()];
-    for s in first..last {
-        let field = solver.start_field(&starts[s]);
+    for (s, start) in starts.iter().enumerate().take(last).skip(first) {
+        let field = solver.start_field(start);
         for (m, tracks) in tracks_per_method.iter().enumerate() {
             let per_rollout = keys
                 .iter()

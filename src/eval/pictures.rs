@@ -49,13 +49,18 @@ pub fn affordance_entropy(
     Ok(out)
 }
 
-/// The entropy samples drawn on the map: disc radius and colour (blue → red) grow with entropy.
+/// The entropy samples drawn on the map: disc radius and colour (blue → red) grow with entropy,
+/// stretched over the range the samples span (a near-uniform α would otherwise paint every
+/// disc the same); [`entropy_range`] gives that range for the caption.
 pub fn entropy_map(building: &Building, samples: &[(Pose, f32)], spacing_m: f32) -> RgbImage {
     let mut img = topdown::draw(building, &[]);
+    let (lo, hi) = entropy_range(samples);
+    let span = (hi - lo).max(1e-6);
     let g = &building.grid;
     let scale = img.width() as f32 / g.width().max(1) as f32;
-    let max_r = 0.5 * spacing_m / g.cell_m() * scale;
-    for (pose, e) in samples {
+    let max_r = 0.4 * spacing_m / g.cell_m() * scale;
+    for (pose, entropy) in samples {
+        let e = ((entropy - lo) / span).clamp(0.0, 1.0);
         let (ox, oy) = g.origin();
         let u = (pose.x - ox) / g.cell_m() * scale;
         let v = img.height() as f32 - (pose.y - oy) / g.cell_m() * scale;
@@ -78,4 +83,16 @@ pub fn entropy_map(building: &Building, samples: &[(Pose, f32)], spacing_m: f32)
         }
     }
     img
+}
+
+/// The smallest and largest normalised entropy among `samples` ((0, 1) for none).
+pub fn entropy_range(samples: &[(Pose, f32)]) -> (f32, f32) {
+    if samples.is_empty() {
+        return (0.0, 1.0);
+    }
+    samples
+        .iter()
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), (_, e)| {
+            (lo.min(*e), hi.max(*e))
+        })
 }

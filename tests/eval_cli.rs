@@ -1,0 +1,186 @@
+//! `vmsr eval explore` end to end on a small ROS map with the tiny fixture models: it writes
+//! the table, the JSON (byte-identical for any --jobs), the pictures and the consistency study,
+//! and refuses bad input with a clear message and a non-zero exit.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn vmsr() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_vmsr"));
+    c.current_dir(env!("CARGO_MANIFEST_DIR"));
+    c
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("vmsr-eval-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// A 4 m x 3 m room with a pillar, as a ROS map (5 cm cells, P5 PGM).
+fn room_map(dir: &Path) -> PathBuf {
+    let (w, h) = (80usize, 60usize);
+    let mut pixels = vec![254u8; w * h];
+    for y in 0..h {
+        for x in 0..w {
+            let border = x < 2 || y < 2 || x >= w - 2 || y >= h - 2;
+            let pillar = (35..45).contains(&x) && (25..35).contains(&y);
+            if border || pillar {
+                pixels[y * w + x] = 0;
+            }
+        }
+    }
+    let mut pgm = format!("P5\n{w} {h}\n255\n").into_bytes();
+    pgm.extend_from_slice(&pixels);
+    std::fs::write(dir.join("room.pgm"), pgm).unwrap();
+    let yaml = dir.join("room.yaml");
+    std::fs::write(
+        &yaml,
+        "image: room.pgm\nresolution: 0.05\norigin: [0.0, 0.0, 0.0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n",
+    )
+    .unwrap();
+    yaml
+}
+
+fn eval(map: &Path, out: &Path, extra: &[&str]) -> Output {
+    vmsr()
+        .args([
+            "eval",
+            "explore",
+            "--models",
+            "tests/fixtures/tiny",
+            "--map",
+        ])
+        .arg(map)
+        .arg("--out")
+        .arg(out)
+        .args(extra)
+        .output()
+        .unwrap()
+}
+
+fn small() -> Vec<&'static str> {
+    vec![
+        "--starts",
+        "3",
+        "--rollouts",
+        "2",
+        "--steps",
+        "15",
+        "--consistency-starts",
+        "2",
+        "--consistency-rollouts",
+        "2",
+        "--consistency-steps",
+        "10",
+    ]
+}
+
+#[test]
+fn writes_table_json_pictures_and_consistency_deterministically() {
+    let dir = scratch("ok");
+    let map = room_map(&dir);
+    let (a, b) = (dir.join("a"), dir.join("b"));
+    let mut args = small();
+    args.extend(["--jobs", "1"]);
+    let first = eval(&map, &a, &args);
+    let stdout = String::from_utf8_lossy(&first.stdout);
+    assert!(
+        first.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&first.stderr)
+    );
+    for name in [
+        "random",
+        "forward-bias",
+        "always-forward",
+        "subroutines (uniform z)",
+        "subroutines (ours)",
+    ] {
+        assert!(stdout.contains(&format!("| {name} |")), "{stdout}");
+    }
+    assert!(stdout.contains(&a.display().to_string()), "{stdout}");
+    let mut args = small();
+    args.extend(["--jobs", "2", "--json"]);
+    let json_copy = dir.join("copy.json");
+    let json_copy_text = json_copy.display().to_string();
+    args.push(&json_copy_text);
+    let second = eval(&map, &b, &args);
+    assert!(second.status.success());
+    let ra = std::fs::read(a.join("results.json")).unwrap();
+    assert_eq!(
+        ra,
+        std::fs::read(b.join("results.json")).unwrap(),
+        "same bytes for any --jobs"
+    );
+    assert_eq!(ra, std::fs::read(&json_copy).unwrap());
+    assert_eq!(
+        std::fs::read(a.join("table.md")).unwrap(),
+        std::fs::read(b.join("table.md")).unwrap()
+    );
+    let results: serde_json::Value = serde_json::from_slice(&ra).unwrap();
+    assert_eq!(results["table"].as_array().unwrap().len(), 5);
+    assert_eq!(results["starts"], 3);
+    let adt = results["table"][4]["adt_m"]["mean"].as_f64().unwrap();
+    assert!(adt > 0.0 && adt < 5.0, "{adt}");
+    for png in [
+        "coverage-random.png",
+        "coverage-forward-bias.png",
+        "coverage-always-forward.png",
+        "coverage-subroutines-uniform-z.png",
+        "coverage-subroutines-ours.png",
+        "affordance-entropy.png",
+    ] {
+        let img = image::open(a.join(png)).unwrap();
+        assert!(img.width() >= 600, "{png}");
+    }
+    let c: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(a.join("consistency.json")).unwrap()).unwrap();
+    let same = c["consistency"]["same_subroutine_iou"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&same));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+fn refused(output: &Output, needle: &str) {
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!output.status.success(), "should fail: {stderr}");
+    assert!(stderr.contains(needle), "expected `{needle}` in: {stderr}");
+}
+
+#[test]
+fn bad_input_is_refused_with_a_clear_message() {
+    let dir = scratch("bad");
+    let map = room_map(&dir);
+    let out = dir.join("out");
+    refused(
+        &eval(&map, &out, &["--steps", "0"]),
+        "--steps must be at least 1",
+    );
+    refused(
+        &eval(&map, &out, &["--rollouts", "0"]),
+        "--rollouts must be at least 1",
+    );
+    refused(
+        &eval(&map, &out, &["--starts", "0"]),
+        "--starts must be at least 1",
+    );
+    refused(
+        &eval(&map, &out, &["--starts", "100000"]),
+        "fewer than the 100000",
+    );
+    let no_models = vmsr()
+        .args([
+            "eval",
+            "explore",
+            "--models",
+            "/nonexistent/models",
+            "--map",
+        ])
+        .arg(&map)
+        .output()
+        .unwrap();
+    refused(&no_models, "/nonexistent/models");
+    refused(&eval(&dir.join("missing.yaml"), &out, &[]), "missing.yaml");
+    let _ = std::fs::remove_dir_all(&dir);
+}
