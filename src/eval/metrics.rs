@@ -21,7 +21,8 @@ pub struct ExplorationMetrics {
 }
 
 impl ExplorationMetrics {
-    /// Metrics of an episode whose track is `poses` (start first).
+    /// Metrics of an episode whose track is `poses` (start first). Uses the fast
+    /// [`GeodesicSolver`]; the free functions below are the reference it is tested against.
     pub fn compute(
         grid: &OccupancyGrid,
         poses: &[Pose],
@@ -29,13 +30,14 @@ impl ExplorationMetrics {
         forwards: u32,
         collisions: u32,
     ) -> ExplorationMetrics {
+        let mut solver = GeodesicSolver::new(grid);
         ExplorationMetrics {
             steps,
             forwards,
             collisions,
             collision_rate: collision_rate(forwards, collisions),
-            max_geodesic_m: max_geodesic_from_start(grid, poses),
-            adt_m: average_distance_to_trajectory(grid, poses),
+            max_geodesic_m: solver.max_geodesic_from_start(poses),
+            adt_m: solver.average_distance_to_trajectory(poses),
         }
     }
 }
