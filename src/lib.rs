@@ -12,6 +12,7 @@ pub mod action;
 pub mod agent;
 pub mod config;
 pub mod control;
+pub mod create2;
 pub mod eval;
 pub mod hal;
 pub mod nets;

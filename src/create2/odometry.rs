@@ -1,0 +1,133 @@
+//! Wheel odometry from the Create 2's encoder counts.
+//!
+//! Counts are signed 16-bit and wrap about every 14.5 m of wheel travel; the step between two
+//! samples is the *wrapping* difference, which is right in both directions as long as a wheel
+//! moves less than half a wrap (~7 m) between frames: at 500 mm/s and 15 ms frames it moves
+//! 7.5 mm.
+
+use crate::pose::Pose;
+
+/// Create 2 geometry (OI spec): 72 mm wheels, 508.8 counts a revolution, 235 mm wheel base.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Geometry {
+    pub mm_per_count: f64,
+    pub wheel_base_mm: f64,
+}
+
+impl Default for Geometry {
+    fn default() -> Self {
+        Geometry {
+            mm_per_count: 72.0 * std::f64::consts::PI / 508.8,
+            wheel_base_mm: 235.0,
+        }
+    }
+}
+
+/// Dead-reckoned pose from successive encoder samples (double precision: small steps add up).
+#[derive(Clone, Debug)]
+pub struct Odometry {
+    geometry: Geometry,
+    last: Option<(i16, i16)>,
+    x_m: f64,
+    y_m: f64,
+    heading: f64,
+    /// Total wheel travel in mm (left, right), signed.
+    travel_mm: (f64, f64),
+}
+
+impl Odometry {
+    /// Odometry starting at `start`; the first sample only sets the reference counts.
+    pub fn new(geometry: Geometry, start: Pose) -> Odometry {
+        Odometry {
+            geometry,
+            last: None,
+            x_m: start.x as f64,
+            y_m: start.y as f64,
+            heading: start.heading as f64,
+            travel_mm: (0.0, 0.0),
+        }
+    }
+
+    /// Forgets the reference counts (after a reconnect the robot may have been power-cycled),
+    /// keeping the pose.
+    pub fn rebase(&mut self) {
+        self.last = None;
+    }
+
+    /// Integrates one encoder sample; returns the (left, right) wheel travel in mm since the
+    /// previous one.
+    pub fn update(&mut self, left: i16, right: i16) -> (f64, f64) {
+        let Some((l0, r0)) = self.last.replace((left, right)) else {
+            return (0.0, 0.0);
+        };
+        let dl = left.wrapping_sub(l0) as f64 * self.geometry.mm_per_count;
+        let dr = right.wrapping_sub(r0) as f64 * self.geometry.mm_per_count;
+        let d_m = (dl + dr) / 2000.0;
+        let dtheta = (dr - dl) / self.geometry.wheel_base_mm;
+        // Midpoint heading: exact for arcs to first order, and exact for the straight lines and
+        // spins discrete actions make.
+        let mid = self.heading + dtheta / 2.0;
+        self.x_m += d_m * mid.cos();
+        self.y_m += d_m * mid.sin();
+        self.heading += dtheta;
+        self.travel_mm.0 += dl;
+        self.travel_mm.1 += dr;
+        (dl, dr)
+    }
+
+    pub fn pose(&self) -> Pose {
+        Pose::new(self.x_m as f32, self.y_m as f32, self.heading as f32)
+    }
+
+    /// Heading in radians, not wrapped (closed-loop turns compare against it).
+    pub fn heading_unwrapped(&self) -> f64 {
+        self.heading
+    }
+
+    /// Signed total travel of (left, right) wheels in mm.
+    pub fn travel_mm(&self) -> (f64, f64) {
+        self.travel_mm
+    }
+
+    pub fn geometry(&self) -> Geometry {
+        self.geometry
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wrap_forward_and_backward_is_a_small_step() {
+        let mut o = Odometry::new(Geometry::default(), Pose::default());
+        o.update(32760, 32760);
+        let (dl, dr) = o.update(-32766, -32766); // +10 counts across the wrap
+        assert!((dl - 10.0 * o.geometry().mm_per_count).abs() < 1e-9);
+        assert_eq!(dl, dr);
+        let mut o = Odometry::new(Geometry::default(), Pose::default());
+        o.update(-32766, -32766);
+        let (dl, _) = o.update(32760, 32760); // backwards across the wrap
+        assert!((dl + 10.0 * o.geometry().mm_per_count).abs() < 1e-9);
+        assert!(o.pose().x < 0.0 && o.pose().x > -0.01);
+    }
+
+    #[test]
+    fn spin_in_place_turns_without_moving() {
+        let g = Geometry::default();
+        let mut o = Odometry::new(g, Pose::default());
+        o.update(0, 0);
+        // A quarter turn CCW: each wheel travels π/4 · wheel base.
+        let counts = (std::f64::consts::FRAC_PI_4 * g.wheel_base_mm / g.mm_per_count) as i16;
+        for k in 1..=100 {
+            let c = (counts as i32 * k / 100) as i16;
+            o.update(-c, c);
+        }
+        let p = o.pose();
+        assert!(
+            (p.heading - std::f32::consts::FRAC_PI_2).abs() < 0.01,
+            "{p:?}"
+        );
+        assert!(p.x.abs() < 1e-3 && p.y.abs() < 1e-3);
+    }
+}
