@@ -47,6 +47,116 @@ pub struct Config {
     pub sim: SimConfig,
     #[serde(default)]
     pub agent: AgentConfig,
+    /// Needed when `backend = "create2"`.
+    pub create2: Option<Create2Config>,
+}
+
+/// The Create 2 driver (`backend = "create2"`): the port and how moves are executed.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Create2Config {
+    /// Serial port of the robot (`/dev/ttyUSB0`), or `"emulator"` to start the built-in
+    /// emulator on a pseudo-terminal over the `[sim]` world (hardware in the loop).
+    pub port: String,
+    #[serde(default = "default_baud")]
+    pub baud: u32,
+    /// Cruise wheel speed of forward steps, mm/s (the OI's limit is 500).
+    #[serde(default = "default_speed")]
+    pub speed_mm_s: f64,
+    /// Cruise wheel speed of turns, mm/s.
+    #[serde(default = "default_turn_speed")]
+    pub turn_speed_mm_s: f64,
+    /// Wheel speed at the start and end of every move, mm/s.
+    #[serde(default = "default_min_speed")]
+    pub min_speed_mm_s: f64,
+    /// Ramp acceleration, mm/s².
+    #[serde(default = "default_accel")]
+    pub accel_mm_s2: f64,
+    /// Distance backed off after a bump or cliff, metres.
+    #[serde(default = "default_backoff")]
+    pub backoff_m: f64,
+    /// No valid sensor frame for this long stops the wheels and reconnects.
+    #[serde(default = "default_frame_timeout")]
+    pub frame_timeout_ms: u64,
+    /// How long the robot has to answer Start / Safe / Stream.
+    #[serde(default = "default_connect_timeout")]
+    pub connect_timeout_ms: u64,
+    /// Reconnect attempts after a hang-up or silence (backoff doubles from
+    /// `reconnect_backoff_ms`).
+    #[serde(default = "default_attempts")]
+    pub reconnect_attempts: u32,
+    #[serde(default = "default_reconnect_backoff")]
+    pub reconnect_backoff_ms: u64,
+    /// A move taking longer than this stops the run (wheels stuck).
+    #[serde(default = "default_action_timeout")]
+    pub action_timeout_s: f64,
+    /// Emulated time per real second when `port = "emulator"` (faster-than-real-time tests).
+    #[serde(default = "default_time_scale")]
+    pub time_scale: f64,
+}
+
+fn default_baud() -> u32 {
+    115_200
+}
+fn default_speed() -> f64 {
+    250.0
+}
+fn default_turn_speed() -> f64 {
+    150.0
+}
+fn default_min_speed() -> f64 {
+    40.0
+}
+fn default_accel() -> f64 {
+    500.0
+}
+fn default_backoff() -> f64 {
+    0.05
+}
+fn default_frame_timeout() -> u64 {
+    100
+}
+fn default_connect_timeout() -> u64 {
+    1000
+}
+fn default_attempts() -> u32 {
+    5
+}
+fn default_reconnect_backoff() -> u64 {
+    100
+}
+fn default_action_timeout() -> f64 {
+    10.0
+}
+fn default_time_scale() -> f64 {
+    1.0
+}
+
+impl Create2Config {
+    /// True when the port is the built-in emulator.
+    pub fn is_emulator(&self) -> bool {
+        self.port == "emulator"
+    }
+
+    /// Driver settings for a robot config's step and turn.
+    pub fn driver_settings(&self, robot: &RobotConfig) -> crate::create2::DriverSettings {
+        use std::time::Duration;
+        crate::create2::DriverSettings {
+            step_mm: robot.step_m as f64 * 1000.0,
+            turn_rad: (robot.turn_deg as f64).to_radians(),
+            speed_mm_s: self.speed_mm_s,
+            turn_speed_mm_s: self.turn_speed_mm_s,
+            min_speed_mm_s: self.min_speed_mm_s,
+            accel_mm_s2: self.accel_mm_s2,
+            backoff_mm: self.backoff_m * 1000.0,
+            frame_timeout: Duration::from_millis(self.frame_timeout_ms),
+            connect_timeout: Duration::from_millis(self.connect_timeout_ms),
+            reconnect_attempts: self.reconnect_attempts,
+            reconnect_backoff: Duration::from_millis(self.reconnect_backoff_ms),
+            action_timeout: Duration::from_secs_f64(self.action_timeout_s),
+            geometry: crate::create2::Geometry::default(),
+        }
+    }
 }
 
 /// The robot body and its discrete moves (paper: θ = 30°, x = 40 cm).
@@ -242,6 +352,88 @@ impl Config {
             self.agent.steps.into(),
             "expected at least 1 step",
         )?;
+        if let Some(k) = &self.create2 {
+            check(
+                [9600, 19200, 57600, 115200].contains(&k.baud),
+                "create2.baud",
+                k.baud.into(),
+                "expected 115200 (or 19200 after a forced reset)",
+            )?;
+            check(
+                k.speed_mm_s > 0.0 && k.speed_mm_s <= 500.0,
+                "create2.speed_mm_s",
+                k.speed_mm_s,
+                "expected 0 < speed <= 500 mm/s",
+            )?;
+            check(
+                k.turn_speed_mm_s > 0.0 && k.turn_speed_mm_s <= 500.0,
+                "create2.turn_speed_mm_s",
+                k.turn_speed_mm_s,
+                "expected 0 < speed <= 500 mm/s",
+            )?;
+            check(
+                k.min_speed_mm_s > 0.0
+                    && k.min_speed_mm_s <= k.speed_mm_s.min(k.turn_speed_mm_s),
+                "create2.min_speed_mm_s",
+                k.min_speed_mm_s,
+                "expected 0 < min speed <= both cruise speeds",
+            )?;
+            check(
+                k.accel_mm_s2 >= 50.0 && k.accel_mm_s2 <= 5000.0,
+                "create2.accel_mm_s2",
+                k.accel_mm_s2,
+                "expected 50..=5000 mm/s²",
+            )?;
+            check(
+                (0.0..=0.3).contains(&k.backoff_m),
+                "create2.backoff_m",
+                k.backoff_m,
+                "expected 0..=0.3 m",
+            )?;
+            check(
+                (20..=2000).contains(&k.frame_timeout_ms),
+                "create2.frame_timeout_ms",
+                k.frame_timeout_ms as f64,
+                "expected 20..=2000 ms (frames come every 15 ms)",
+            )?;
+            check(
+                (100..=10_000).contains(&k.connect_timeout_ms),
+                "create2.connect_timeout_ms",
+                k.connect_timeout_ms as f64,
+                "expected 100..=10000 ms",
+            )?;
+            check(
+                k.reconnect_attempts <= 100,
+                "create2.reconnect_attempts",
+                k.reconnect_attempts.into(),
+                "expected 0..=100",
+            )?;
+            check(
+                (1..=10_000).contains(&k.reconnect_backoff_ms),
+                "create2.reconnect_backoff_ms",
+                k.reconnect_backoff_ms as f64,
+                "expected 1..=10000 ms",
+            )?;
+            check(
+                k.action_timeout_s > 0.0 && k.action_timeout_s <= 120.0,
+                "create2.action_timeout_s",
+                k.action_timeout_s,
+                "expected 0 < timeout <= 120 s",
+            )?;
+            check(
+                k.time_scale >= 0.1 && k.time_scale <= 100.0,
+                "create2.time_scale",
+                k.time_scale,
+                "expected 0.1..=100",
+            )?;
+        } else if self.backend == Backend::Create2 {
+            return Err(ConfigError::Range {
+                path: path.to_owned(),
+                key: "create2",
+                value: "missing".into(),
+                expected: "backend = \"create2\" needs a [create2] section with at least `port`",
+            });
+        }
         Ok(())
     }
 }

@@ -1,0 +1,80 @@
+//! `vmsr create2 probe --port PORT`: connects in Passive mode (the wheels never move) and
+//! prints what the robot reports as JSON lines: OI mode, battery, bumpers, wheel drops,
+//! cliffs, encoders, and the parser's counters. It is the diagnosis people need when a driver
+//! only says "failed to receive data": no line at all means no valid frame arrived, and the
+//! error says how many bytes and bad frames came instead.
+
+use anyhow::Context;
+use std::io::Write;
+use std::time::{Duration, Instant};
+use vmsr::create2::{Create2, DriverSettings, SerialConnector};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Serial port of the robot (or the emulator's pty / link).
+    #[arg(long)]
+    pub port: String,
+    #[arg(long, default_value_t = 115_200)]
+    pub baud: u32,
+    /// Lines to print, then exit (0: until Ctrl-C).
+    #[arg(long, default_value_t = 0)]
+    pub count: u64,
+    /// Milliseconds between lines.
+    #[arg(long, default_value_t = 200)]
+    pub every_ms: u64,
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let settings = DriverSettings {
+        reconnect_attempts: 3,
+        ..DriverSettings::default()
+    };
+    let mut robot = Create2::connect_passive(SerialConnector::new(&args.port, args.baud), settings)
+        .with_context(|| format!("probing {}", args.port))?;
+    let stop = robot.interrupt_flag();
+    ctrlc::set_handler(move || stop.store(true, std::sync::atomic::Ordering::Relaxed))
+        .context("cannot install the Ctrl-C handler")?;
+    let flag = robot.interrupt_flag();
+    let started = Instant::now();
+    let mut stdout = std::io::stdout().lock();
+    let mut printed = 0;
+    while args.count == 0 || printed < args.count {
+        let until = Instant::now() + Duration::from_millis(args.every_ms.max(15));
+        while Instant::now() < until {
+            robot.poll(Duration::from_millis(15))?;
+            if flag.load(std::sync::atomic::Ordering::Relaxed) {
+                return robot.close().map_err(Into::into);
+            }
+        }
+        anyhow::ensure!(
+            robot.frame_age() < Duration::from_secs(1),
+            "{}: no valid sensor frame for {:.1} s ({:?})",
+            args.port,
+            robot.frame_age().as_secs_f64(),
+            robot.stats().parser
+        );
+        let s = robot.sensors();
+        let line = serde_json::json!({
+            "t_s": (started.elapsed().as_secs_f64() * 1000.0).round() / 1000.0,
+            "mode": robot.mode(),
+            "battery": {
+                "voltage_mv": s.voltage_mv(),
+                "current_ma": s.current_ma(),
+                "charge_mah": s.battery_charge_mah(),
+                "capacity_mah": s.battery_capacity_mah(),
+                "charging_state": s.get(21),
+            },
+            "bumps": { "left": s.bump_left(), "right": s.bump_right() },
+            "wheel_drops": { "left": s.wheel_drop_left(), "right": s.wheel_drop_right() },
+            "cliffs": s.cliffs(),
+            "encoders": { "left": s.left_encoder(), "right": s.right_encoder() },
+            "frame_age_ms": robot.frame_age().as_millis() as u64,
+            "parser": robot.stats().parser,
+        });
+        writeln!(stdout, "{line}")?;
+        stdout.flush()?;
+        printed += 1;
+    }
+    robot.close()?;
+    Ok(())
+}
