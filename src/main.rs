@@ -36,6 +36,9 @@ enum Command {
     /// Benchmarks.
     #[command(subcommand)]
     Bench(BenchCommand),
+    /// The iRobot Create 2 over its serial Open Interface.
+    #[command(subcommand)]
+    Create2(Create2Command),
 }
 
 #[derive(Subcommand)]
@@ -44,6 +47,14 @@ enum BenchCommand {
     Tick(cli::bench_tick::Args),
     /// Renderer throughput, one thread.
     Sim(cli::bench_sim::Args),
+}
+
+#[derive(Subcommand)]
+enum Create2Command {
+    /// Emulate a Create 2 on a pseudo-terminal (prints its path; runs until Ctrl-C or SIGTERM).
+    Emulate(cli::create2_emulate::Args),
+    /// Print what a Create 2 reports (mode, battery, bumpers, cliffs, encoders) as JSON lines.
+    Probe(cli::create2_probe::Args),
 }
 
 fn main() -> ExitCode {
@@ -57,6 +68,8 @@ fn main() -> ExitCode {
         Command::Sim(cmd) => cli::sim::run(cmd),
         Command::Bench(BenchCommand::Tick(args)) => cli::bench_tick::run(args),
         Command::Bench(BenchCommand::Sim(args)) => cli::bench_sim::run(args),
+        Command::Create2(Create2Command::Emulate(args)) => cli::create2_emulate::run(args),
+        Command::Create2(Create2Command::Probe(args)) => cli::create2_probe::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -3,6 +3,8 @@
 pub mod bench_sim;
 pub mod bench_tick;
 pub mod check_models;
+pub mod create2_emulate;
+pub mod create2_probe;
 pub mod dataset;
 pub mod eval;
 pub mod explore;

@@ -507,14 +507,15 @@ impl<C: Connector> Create2<C> {
                 Move::Turn(rad) => (self.odometry.heading_unwrapped() - h0) * rad.signum() * half_base,
             };
             let ev = self.events;
-            if ev.cliff || ev.wheel_drop || (ev.passive && self.mode() == Some(OiMode::Passive))
-            {
+            // Backing straight off a cliff is what recovers from one, so a back-off ignores it.
+            if ev.wheel_drop || (ev.cliff && !matches!(mv, Move::Back(_))) {
                 self.drive((0, 0))?;
-                if ev.cliff || ev.wheel_drop {
-                    self.stats.cliffs += 1;
-                    return Ok(Outcome::Cliff);
-                }
+                self.stats.cliffs += 1;
+                return Ok(Outcome::Cliff);
+            }
+            if ev.passive && self.mode() == Some(OiMode::Passive) {
                 // Dropped to Passive for another reason (charger, a command from elsewhere).
+                self.drive((0, 0))?;
                 self.reenter_safe()?;
                 continue;
             }

@@ -6,9 +6,11 @@
 //! - [`odometry`]: pose from wheel encoders, wrap-safe;
 //! - [`link`]: the byte link (serial port, pty) behind small traits;
 //! - [`motion`]: speed ramps for discrete moves;
-//! - [`driver`]: the driver, a [`crate::hal::Base`].
+//! - [`driver`]: the driver, a [`crate::hal::Base`];
+//! - [`emulator`]: an emulated robot on a pseudo-terminal, for tests without one.
 
 pub mod driver;
+pub mod emulator;
 pub mod error;
 pub mod link;
 pub mod motion;

@@ -1,0 +1,282 @@
+//! Hardware in the loop: the real Create 2 driver over the emulator's pseudo-terminal, and
+//! every failure case of create2-oi.md's last section against the emulator's fault switches.
+//! Emulated time runs faster than real time; checks on timing are loose (shared machine).
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+use vmsr::create2::emulator::{EmulatorHandle, EmulatorOptions};
+use vmsr::create2::{Create2, DriverSettings, OiMode, SerialConnector};
+use vmsr::hal::{Base, Error as _, ErrorKind, Outcome};
+use vmsr::pose::Pose;
+use vmsr::sim::building::Building;
+use vmsr::sim::grid::{OccupancyGrid, Region, RegionKind};
+use vmsr::sim::robot::read_pose;
+use vmsr::Action;
+
+const SCALE: f64 = 4.0;
+
+/// A 4 m x 3 m room: free for x in 0.1..4.1, y in 0.1..3.1.
+fn room() -> Arc<Building> {
+    let region = Region {
+        id: 0,
+        kind: RegionKind::Room,
+        name: "room".into(),
+    };
+    let mut g = OccupancyGrid::new(84, 64, 0.05, (0.0, 0.0), vec![region]);
+    for j in 2..62 {
+        for i in 2..82 {
+            g.set_free(i, j, true);
+        }
+    }
+    Arc::new(Building::new("room", g, 0))
+}
+
+struct Rig {
+    emulator: EmulatorHandle,
+    link: PathBuf,
+    start: Pose,
+}
+
+fn rig(name: &str, start: Pose) -> Rig {
+    let dir = std::env::temp_dir().join(format!("vmsr-hil-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let link = dir.join("create2");
+    let mut o = EmulatorOptions::new(start);
+    o.time_scale = SCALE;
+    o.seed = 3;
+    o.link = Some(link.clone());
+    let emulator = EmulatorHandle::spawn(room(), o).expect("the emulator starts");
+    Rig {
+        emulator,
+        link,
+        start,
+    }
+}
+
+fn settings() -> DriverSettings {
+    DriverSettings {
+        // Real-time limits, met easily at 4x emulated time.
+        reconnect_backoff: Duration::from_millis(50),
+        ..DriverSettings::default()
+    }
+}
+
+fn connect(r: &Rig) -> Create2<SerialConnector> {
+    let port = SerialConnector::new(r.link.to_string_lossy(), 115_200);
+    Create2::connect(port, settings(), r.start).expect("the driver connects")
+}
+
+fn true_pose(r: &Rig) -> Pose {
+    read_pose(&r.emulator.pose_handle())
+}
+
+/// The emulator reads the driver's last Drive Direct a moment after it is written.
+fn assert_stopped(r: &Rig) {
+    wait_until("the wheels to stop", Duration::from_millis(500), || {
+        r.emulator.stats().wheel_speeds_mm_s == (0.0, 0.0)
+    });
+}
+
+fn near(a: f32, b: f32, tol: f32) -> bool {
+    (a - b).abs() <= tol
+}
+
+fn wait_until(what: &str, limit: Duration, mut ok: impl FnMut() -> bool) {
+    let end = Instant::now() + limit;
+    while Instant::now() < end {
+        if ok() {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    panic!("timed out waiting for {what}");
+}
+
+#[test]
+fn connect_enters_safe_and_a_step_moves_forty_centimetres() {
+    let r = rig("step", Pose::new(1.0, 1.5, 0.0));
+    let mut robot = connect(&r);
+    assert_eq!(robot.mode(), Some(OiMode::Safe));
+    assert_eq!(robot.execute(Action::Forward).unwrap(), Outcome::Moved);
+    let p = true_pose(&r);
+    assert!(near(p.x, 1.4, 0.02) && near(p.y, 1.5, 0.01), "true {p:?}");
+    let o = robot.pose().unwrap();
+    assert!(near(o.x, p.x, 0.01) && near(o.y, p.y, 0.01), "odometry {o:?} vs {p:?}");
+    assert_eq!(robot.execute(Action::Left).unwrap(), Outcome::Turned);
+    assert!(near(true_pose(&r).heading, 30f32.to_radians(), 2f32.to_radians()));
+    assert_eq!(robot.execute(Action::Right).unwrap(), Outcome::Turned);
+    assert_eq!(robot.execute(Action::Right).unwrap(), Outcome::Turned);
+    let h = true_pose(&r).heading;
+    assert!(near(h, -30f32.to_radians(), 2f32.to_radians()), "{h}");
+    assert!(near(robot.pose().unwrap().heading, h, 1f32.to_radians()));
+    assert_eq!(robot.execute(Action::Stay).unwrap(), Outcome::Stayed);
+    assert_stopped(&r);
+}
+
+#[test]
+fn a_wall_is_a_bump_the_robot_backs_off_from() {
+    // 0.5 m from the east wall (x = 4.1), facing it: the second step hits it.
+    let r = rig("bump", Pose::new(3.4, 1.5, 0.0));
+    let mut robot = connect(&r);
+    assert_eq!(robot.execute(Action::Forward).unwrap(), Outcome::Moved);
+    let out = robot.execute(Action::Forward).unwrap();
+    assert_eq!(out, Outcome::Bumper);
+    assert!(out.is_collision());
+    let p = true_pose(&r);
+    assert!(p.x < 4.1 - 0.17 - 0.03, "backed off: {p:?}");
+    assert!(robot.stats().bumps >= 1);
+    assert_stopped(&r);
+    // Turning away works again.
+    assert_eq!(robot.execute(Action::Left).unwrap(), Outcome::Turned);
+}
+
+#[test]
+fn corrupt_duplicated_dropped_bytes_and_text_never_fake_values() {
+    let r = rig("noise", Pose::new(1.0, 1.5, 0.0));
+    let mut robot = connect(&r);
+    let f = r.emulator.faults();
+    f.set_corrupt_probability(0.003);
+    f.set_duplicate_probability(0.002);
+    f.set_drop_probability(0.002);
+    f.set_text_between_frames(Some("bl-start\r\n"));
+    for a in [Action::Forward, Action::Left, Action::Forward, Action::Right] {
+        assert!(!robot.execute(a).unwrap().is_collision(), "{a:?}");
+    }
+    let p = true_pose(&r);
+    let o = robot.pose().unwrap();
+    assert!(
+        near(o.x, p.x, 0.02) && near(o.y, p.y, 0.02) && near(o.heading, p.heading, 0.03),
+        "a corrupt frame moved the odometry: {o:?} vs true {p:?}"
+    );
+    let s = robot.stats().parser;
+    assert!(s.bad_frames() > 0 && s.skipped_bytes > 0, "{s:?}");
+    assert!(s.frames > 50);
+}
+
+#[test]
+fn silence_stops_the_wheels_within_the_frame_timeout_then_recovers() {
+    let r = rig("silence", Pose::new(0.6, 1.5, 0.0));
+    let mut robot = connect(&r);
+    let faults = r.emulator.faults().clone();
+    let speeds = {
+        let h = &r.emulator;
+        move || h.stats().wheel_speeds_mm_s
+    };
+    std::thread::scope(|s| {
+        let mover = s.spawn(|| robot.execute(Action::Forward).map(|o| (o, robot.stats())));
+        wait_until("the step to start", Duration::from_secs(2), || {
+            speeds().0 > 0.0
+        });
+        faults.set_silence(true);
+        let silenced = Instant::now();
+        wait_until("the wheels to stop", Duration::from_secs(2), || {
+            speeds() == (0.0, 0.0)
+        });
+        let stopped_after = silenced.elapsed();
+        assert!(stopped_after < Duration::from_millis(600), "{stopped_after:?}");
+        std::thread::sleep(Duration::from_millis(150));
+        faults.set_silence(false);
+        let (outcome, stats) = mover.join().unwrap().expect("the step completes after recovery");
+        assert_eq!(outcome, Outcome::Moved);
+        assert!(stats.watchdog_stops >= 1 && stats.reconnects >= 1, "{stats:?}");
+    });
+    let p = true_pose(&r);
+    assert!(near(p.x, 1.0, 0.05), "the step still went 40 cm: {p:?}");
+}
+
+#[test]
+fn endless_silence_ends_in_a_timeout_error_with_the_wheels_stopped() {
+    let r = rig("mute", Pose::new(1.0, 1.5, 0.0));
+    let mut robot = connect(&r);
+    r.emulator.faults().set_silence(true);
+    let e = robot.execute(Action::Forward).unwrap_err();
+    assert_eq!(e.kind(), ErrorKind::Timeout, "{e}");
+    assert!(e.to_string().contains("no valid sensor frame"), "{e}");
+    assert_stopped(&r);
+}
+
+#[test]
+fn a_hang_up_reconnects_and_resends_start_safe_and_stream() {
+    let r = rig("hangup", Pose::new(1.0, 1.5, 0.0));
+    let mut robot = connect(&r);
+    let before = r.emulator.stats().pty;
+    r.emulator.faults().hang_up();
+    wait_until("the hang-up", Duration::from_secs(2), || {
+        r.emulator.stats().hang_ups == 1
+    });
+    assert_ne!(r.emulator.stats().pty, before);
+    assert_eq!(robot.execute(Action::Forward).unwrap(), Outcome::Moved);
+    assert!(robot.stats().reconnects >= 1);
+    assert_eq!(robot.mode(), Some(OiMode::Safe));
+    assert!(near(true_pose(&r).x, 1.4, 0.03));
+}
+
+#[test]
+fn a_drop_to_passive_reenters_safe() {
+    let r = rig("passive", Pose::new(1.0, 1.5, 0.0));
+    let mut robot = connect(&r);
+    r.emulator.faults().force_passive();
+    wait_until("passive", Duration::from_secs(2), || {
+        r.emulator.stats().mode == Some(OiMode::Passive)
+    });
+    assert_eq!(robot.execute(Action::Forward).unwrap(), Outcome::Moved);
+    assert!(robot.stats().safe_reentries >= 1);
+    assert_eq!(r.emulator.stats().mode, Some(OiMode::Safe));
+}
+
+#[test]
+fn a_cliff_stops_and_reports_a_collision_and_a_wheel_drop_refuses_to_drive() {
+    let r = rig("cliff", Pose::new(1.0, 1.5, 0.0));
+    let mut robot = connect(&r);
+    r.emulator.faults().set_cliffs([false, true, false, false]);
+    let before = true_pose(&r);
+    let out = robot.execute(Action::Forward).unwrap();
+    assert_eq!(out, Outcome::Cliff);
+    assert!(out.is_collision());
+    assert_stopped(&r);
+    // It backed off: no further forward than where it started, give or take the stop.
+    assert!(true_pose(&r).x <= before.x + 0.02, "{:?}", true_pose(&r));
+    // The cliff is still there: the next step is refused by the robot again.
+    assert_eq!(robot.execute(Action::Forward).unwrap(), Outcome::Cliff);
+    r.emulator.faults().set_cliffs([false; 4]);
+    assert_eq!(robot.execute(Action::Left).unwrap(), Outcome::Turned);
+    r.emulator.faults().set_wheel_drops(true, false);
+    let e = robot.execute(Action::Forward).unwrap_err();
+    assert_eq!(e.kind(), ErrorKind::Safety, "{e}");
+    assert_stopped(&r);
+}
+
+#[test]
+fn firmware_that_reports_the_mode_one_too_high_still_works() {
+    let r = rig("offbyone", Pose::new(1.0, 1.5, 0.0));
+    r.emulator.faults().set_mode_off_by_one(true);
+    let mut robot = connect(&r);
+    assert_eq!(robot.mode(), Some(OiMode::Safe));
+    assert_eq!(robot.execute(Action::Forward).unwrap(), Outcome::Moved);
+    assert_eq!(robot.stats().safe_reentries, 0);
+}
+
+#[test]
+fn dropping_the_driver_leaves_the_robot_stopped_and_passive() {
+    let r = rig("park", Pose::new(1.0, 1.5, 0.0));
+    let robot = connect(&r);
+    drop(robot);
+    wait_until("passive", Duration::from_secs(2), || {
+        r.emulator.stats().mode == Some(OiMode::Passive)
+    });
+    assert_stopped(&r);
+}
+
+#[test]
+fn a_dead_port_is_a_clear_error() {
+    let e = Create2::connect(
+        SerialConnector::new("/nonexistent/ttyUSB9", 115_200),
+        settings(),
+        Pose::default(),
+    )
+    .err()
+    .expect("no such port");
+    assert_eq!(e.kind(), ErrorKind::Disconnected);
+    assert!(e.to_string().contains("/nonexistent/ttyUSB9"), "{e}");
+}
