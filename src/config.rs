@@ -189,6 +189,9 @@ pub struct CameraConfig {
     pub width: u32,
     /// Frame height in pixels.
     pub height: u32,
+    /// Where frames come from on the robot (`[camera.source]`); the simulator by default.
+    #[serde(default)]
+    pub source: crate::camera::CameraSource,
 }
 
 /// The simulated world.
@@ -352,6 +355,12 @@ impl Config {
             self.agent.steps.into(),
             "expected at least 1 step",
         )?;
+        if let Err(e) = c.source.validate() {
+            return Err(ConfigError::Parse {
+                path: path.to_owned(),
+                message: e.to_string(),
+            });
+        }
         if let Some(k) = &self.create2 {
             check(
                 [9600, 19200, 57600, 115200].contains(&k.baud),

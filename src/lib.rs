@@ -10,6 +10,7 @@
 
 pub mod action;
 pub mod agent;
+pub mod camera;
 pub mod config;
 pub mod control;
 pub mod create2;

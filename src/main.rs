@@ -20,6 +20,8 @@ struct Cli {
 enum Command {
     /// Explore a building with the shipped subroutines (the main job).
     Explore(cli::explore::Args),
+    /// Run the control loop on the config's backend: a Create 2, the emulator, the simulator.
+    Run(cli::run::Args),
     /// Pseudo-label a video or a walks dataset with the inverse model.
     Label(cli::label::Args),
     /// Load each model, check its contract, print it and its single-thread latency.
@@ -61,6 +63,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Explore(args) => cli::explore::run(args),
+        Command::Run(args) => cli::run::run(args),
         Command::Label(args) => cli::label::run(args),
         Command::CheckModels(args) => cli::check_models::run(args),
         Command::Dataset(cmd) => cli::dataset::run(cmd),

@@ -2,7 +2,7 @@
 //! every failure case of create2-oi.md's last section against the emulator's fault switches.
 //! Emulated time runs faster than real time; checks on timing are loose (shared machine).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 use vmsr::create2::emulator::{EmulatorHandle, EmulatorOptions};
@@ -279,4 +279,84 @@ fn a_dead_port_is_a_clear_error() {
     .expect("no such port");
     assert_eq!(e.kind(), ErrorKind::Disconnected);
     assert!(e.to_string().contains("/nonexistent/ttyUSB9"), "{e}");
+}
+
+fn vmsr() -> std::process::Command {
+    std::process::Command::new(env!("CARGO_BIN_EXE_vmsr"))
+}
+
+#[test]
+fn probe_prints_mode_battery_bumpers_cliffs_and_encoders_without_moving() {
+    let r = rig("probe", Pose::new(1.0, 1.5, 0.0));
+    let out = vmsr()
+        .args(["create2", "probe", "--count", "3", "--every-ms", "30", "--port"])
+        .arg(&r.link)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let lines: Vec<serde_json::Value> = stdout
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("a JSON line"))
+        .collect();
+    assert_eq!(lines.len(), 3, "{stdout}");
+    for l in &lines {
+        assert_eq!(l["mode"], "passive", "{l}");
+        assert!(l["battery"]["voltage_mv"].as_u64().unwrap() > 10_000, "{l}");
+        assert_eq!(l["bumps"]["left"], false);
+        assert_eq!(l["cliffs"].as_array().unwrap().len(), 4);
+        assert!(l["encoders"]["left"].is_i64());
+        assert!(l["parser"]["frames"].as_u64().unwrap() > 0);
+    }
+    assert_eq!(r.emulator.stats().wheel_speeds_mm_s, (0.0, 0.0));
+}
+
+#[test]
+fn probe_on_a_missing_port_fails_naming_it() {
+    let out = vmsr()
+        .args(["create2", "probe", "--count", "1", "--port", "/dev/nonexistent-create2"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("/dev/nonexistent-create2"), "{err}");
+}
+
+/// The whole loop as a user runs it: `vmsr run` with `port = "emulator"` starts the emulator,
+/// drives it with the real driver and renders the camera from the emulated pose.
+#[test]
+fn vmsr_run_hardware_in_the_loop() {
+    let dir = std::env::temp_dir().join(format!("vmsr-hil-run-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(root.join("firmware_config/hil.toml"))
+        .unwrap()
+        .replace("time_scale = 4.0", "time_scale = 10.0")
+        .replace(
+            "models = \"models\"",
+            &format!("models = {:?}", root.join("models")),
+        );
+    let config = dir.join("hil.toml");
+    std::fs::write(&config, text).unwrap();
+    let out_dir = dir.join("out");
+    let out = vmsr()
+        .args(["run", "--steps", "24", "--seed", "1", "--config"])
+        .arg(&config)
+        .arg("--out")
+        .arg(&out_dir)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(stdout.contains("hil: 24 steps"), "{stdout}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out_dir.join("summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(summary["steps"], 24);
+    assert!(summary["forwards"].as_u64().unwrap() > 0, "{summary}");
+    assert!(summary["odometry_drift_m"].as_f64().unwrap() < 0.05, "{summary}");
+    assert!(summary["metrics"]["max_geodesic_m"].as_f64().unwrap() > 0.5, "{summary}");
+    let log = std::fs::read_to_string(out_dir.join("run.jsonl")).unwrap();
+    assert_eq!(log.lines().count(), 24);
+    assert!(out_dir.join("trajectory.png").exists());
 }

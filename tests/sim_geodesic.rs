@@ -126,3 +126,102 @@ fn clearance_is_distance_to_the_nearest_wall() {
     assert!(close(at(1, 2), C));
     assert!(close(at(3, 2), 2.0 * C));
 }
+
+/// A seeded random map (walls with the given density) and a random cost of at least 1.
+fn random_map(seed: u64, w: usize, h: usize, density: f64) -> (OccupancyGrid, Vec<f32>) {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let region = Region {
+        id: 0,
+        kind: RegionKind::Room,
+        name: "r".into(),
+    };
+    let mut g = OccupancyGrid::new(w, h, C, (-1.0, 2.0), vec![region]);
+    for j in 0..h {
+        for i in 0..w {
+            g.set_free(i, j, rng.random::<f64>() >= density);
+        }
+    }
+    let cost = (0..w * h).map(|_| rng.random_range(1.0..5.0f32)).collect();
+    (g, cost)
+}
+
+#[test]
+fn bucket_search_agrees_with_the_reference_bit_for_bit() {
+    use rand::{Rng, SeedableRng};
+    use vmsr::sim::geodesic::WeightedSearch;
+    for seed in 0..16u64 {
+        let (g, cost) = random_map(seed, 21 + 3 * seed as usize, 19, 0.05 + 0.03 * seed as f64);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(50 + seed);
+        // One search reused for several limits and source sets, as a planner uses it.
+        let mut search = WeightedSearch::new(&g, &cost);
+        for round in 0..4 {
+            let sources: Vec<(i64, i64)> = (0..1 + (seed + round) % 3)
+                .map(|_| {
+                    (
+                        rng.random_range(-1..g.width() as i64 + 1),
+                        rng.random_range(-1..20),
+                    )
+                })
+                .collect();
+            let limit = [f32::INFINITY, 0.4, 1.3, 0.0][round as usize];
+            let reference = GeodesicField::from_sources_weighted_within(&g, &sources, &cost, limit);
+            let fast = search.run(&sources, limit, None);
+            for (k, (a, b)) in fast.values().iter().zip(reference.values()).enumerate() {
+                assert!(
+                    a.to_bits() == b.to_bits(),
+                    "seed {seed} round {round} cell {k}: {a} vs {b}"
+                );
+            }
+            let settled = search.settled();
+            let finite = reference.values().iter().filter(|v| v.is_finite()).count();
+            assert_eq!(settled.len(), finite, "seed {seed} round {round}");
+            assert!(settled
+                .iter()
+                .all(|&k| reference.values()[k as usize].is_finite()));
+        }
+    }
+}
+
+#[test]
+fn bucket_search_with_a_target_stops_early_and_its_path_is_shortest() {
+    use vmsr::sim::geodesic::WeightedSearch;
+    let (mut g, cost) = random_map(7, 60, 40, 0.08);
+    g.set_free(1, 1, true);
+    let full = GeodesicField::from_sources_weighted(&g, &[(1, 1)], &cost);
+    let mut search = WeightedSearch::new(&g, &cost);
+    let all = search.run(&[(1, 1)], f32::INFINITY, None).clone();
+    assert_eq!(&all, &full);
+    let everything = search.settled().len();
+    // A reachable cell about half way out.
+    let (target, _) = full
+        .values()
+        .iter()
+        .enumerate()
+        .filter(|(_, v)| v.is_finite())
+        .map(|(k, v)| ((k % 60) as i64, (k / 60) as i64, *v))
+        .min_by(|a, b| (a.2 - 1.5).abs().total_cmp(&(b.2 - 1.5).abs()))
+        .map(|(i, j, v)| ((i, j), v))
+        .unwrap();
+    let early = search.run(&[(1, 1)], f32::INFINITY, Some(target));
+    assert_eq!(
+        early.distance(target.0, target.1).to_bits(),
+        full.distance(target.0, target.1).to_bits()
+    );
+    // Downhill from the target walks the same exact costs to the source.
+    let mut cell = target;
+    while let Some(next) = early.downhill(cell.0, cell.1) {
+        assert_eq!(
+            early.distance(next.0, next.1).to_bits(),
+            full.distance(next.0, next.1).to_bits()
+        );
+        cell = next;
+    }
+    assert_eq!(cell, (1, 1));
+    assert!(search.settled().len() < everything);
+    // Every finite value left is exact.
+    let early = search.field();
+    for (a, b) in early.values().iter().zip(full.values()) {
+        assert!(a.is_infinite() || a.to_bits() == b.to_bits());
+    }
+}

@@ -126,11 +126,11 @@ fn load_building(args: &Args, config: &Config) -> anyhow::Result<Building> {
     splits::building(name).with_context(|| format!("cannot make building `{name}`"))
 }
 
-fn load_map(path: &Path) -> anyhow::Result<Building> {
+pub(crate) fn load_map(path: &Path) -> anyhow::Result<Building> {
     vmsr::sim::rosmap::load(path).with_context(|| format!("cannot load map {}", path.display()))
 }
 
-fn load_agent(models: &Path, config: &Config, seed: u64) -> anyhow::Result<Agent> {
+pub(crate) fn load_agent(models: &Path, config: &Config, seed: u64) -> anyhow::Result<Agent> {
     anyhow::ensure!(
         models.is_dir(),
         "model folder {} does not exist (set [agent] models in the config or pass --models)",

@@ -9,4 +9,5 @@ pub mod dataset;
 pub mod eval;
 pub mod explore;
 pub mod label;
+pub mod run;
 pub mod sim;

@@ -1,4 +1,5 @@
-//! `vmsr sim view` (what the robot sees, and the floor plan, as PNGs) and `vmsr sim list`.
+//! `vmsr sim view` (what the robot sees, and the floor plan, as PNGs, in a named building or a
+//! ROS map) and `vmsr sim list`.
 
 use anyhow::{bail, Context};
 use rand::SeedableRng;
@@ -22,8 +23,11 @@ pub enum Command {
 #[derive(clap::Args)]
 pub struct ViewArgs {
     /// A named building (see `vmsr sim list`).
-    #[arg(long, default_value = "test")]
+    #[arg(long, default_value = "test", conflicts_with = "map")]
     pub building: String,
+    /// A ROS map_server YAML to view instead of a named building.
+    #[arg(long)]
+    pub map: Option<PathBuf>,
     /// Output folder (created if missing).
     #[arg(long)]
     pub out: PathBuf,
@@ -58,7 +62,12 @@ pub fn run(cmd: Command) -> anyhow::Result<()> {
 
 fn view(args: ViewArgs) -> anyhow::Result<()> {
     let config = Config::load(&args.config)?;
-    let building = Arc::new(splits::building(&args.building)?);
+    let building = Arc::new(match &args.map {
+        Some(map) => vmsr::sim::rosmap::load(map)
+            .with_context(|| format!("cannot load map {}", map.display()))?,
+        None => splits::building(&args.building)
+            .with_context(|| format!("cannot make building `{}`", args.building))?,
+    });
     let mut rng = ChaCha8Rng::seed_from_u64(args.seed);
     let random = random_free_pose(&building, config.robot.radius_m, &mut rng);
     let pose = match (args.x, args.y) {

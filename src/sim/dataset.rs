@@ -733,6 +733,8 @@ struct NpyOut<T: npyz::AutoSerialize> {
     temp: PathBuf,
     shape: Vec<u64>,
     writer: Option<npyz::NpyWriter<T, BufWriter<File>>>,
+    /// A byte array written in whole slices after npyz's header, and the bytes still due.
+    raw: Option<(BufWriter<File>, u64)>,
 }
 
 impl<T: npyz::AutoSerialize> NpyOut<T> {
@@ -754,6 +756,7 @@ impl<T: npyz::AutoSerialize> NpyOut<T> {
             temp,
             shape,
             writer: Some(writer),
+            raw: None,
         })
     }
 
@@ -776,6 +779,15 @@ impl<T: npyz::AutoSerialize> NpyOut<T> {
         if let Some(w) = self.writer.take() {
             w.finish().map_err(wrap)?;
         }
+        if let Some((file, due)) = self.raw.take() {
+            if due != 0 {
+                return Err(wrap(std::io::Error::new(
+                    std::io::ErrorKind::InvalidData,
+                    format!("{due} byte(s) short of the shape {:?}", self.shape),
+                )));
+            }
+            file.into_inner().map_err(|e| wrap(e.into_error()))?;
+        }
         File::open(&self.temp)
             .and_then(|f| f.sync_all())
             .map_err(wrap)
@@ -790,10 +802,61 @@ impl<T: npyz::AutoSerialize> NpyOut<T> {
     }
 }
 
+impl NpyOut<u8> {
+    /// A byte array (frames) written slice by slice: npyz writes one element per call, which
+    /// cost a quarter of a walk's time. The header is npyz's own, so the file is the same.
+    fn create_bytes(dir: &Path, name: String, shape: Vec<u64>) -> Result<NpyOut<u8>, DatasetError> {
+        let temp = dir.join(format!(".{name}.{}.partial", std::process::id()));
+        let wrap = |source| DatasetError::Write {
+            path: temp.clone(),
+            source,
+        };
+        let mut header = Vec::new();
+        // npyz writes the header as it begins; dropped before any element it writes nothing
+        // more (its check that the shape was filled fails, and drop ignores that).
+        drop(
+            npyz::WriteOptions::<u8>::new()
+                .default_dtype()
+                .shape(&shape)
+                .writer(&mut header)
+                .begin_nd()
+                .map_err(wrap)?,
+        );
+        let mut file = BufWriter::with_capacity(1 << 20, File::create(&temp).map_err(wrap)?);
+        file.write_all(&header).map_err(wrap)?;
+        let due = shape.iter().product();
+        Ok(NpyOut {
+            name,
+            temp,
+            shape,
+            writer: None,
+            raw: Some((file, due)),
+        })
+    }
+
+    fn extend_bytes(&mut self, bytes: &[u8]) -> Result<(), DatasetError> {
+        let wrap = |source| DatasetError::Write {
+            path: self.temp.clone(),
+            source,
+        };
+        if let Some((file, due)) = self.raw.as_mut() {
+            *due = due.checked_sub(bytes.len() as u64).ok_or_else(|| {
+                wrap(std::io::Error::new(
+                    std::io::ErrorKind::InvalidData,
+                    format!("more bytes than the shape {:?} holds", self.shape),
+                ))
+            })?;
+            file.write_all(bytes).map_err(wrap)?;
+        }
+        Ok(())
+    }
+}
+
 impl<T: npyz::AutoSerialize> Drop for NpyOut<T> {
     /// A file never committed is removed, so a failed shard leaves nothing behind.
     fn drop(&mut self) {
         self.writer.take();
+        self.raw.take();
         let _ = std::fs::remove_file(&self.temp);
     }
 }
@@ -816,7 +879,11 @@ impl ShardFiles {
         let interact = spec.kind == DatasetKind::Interact;
         let action_name = if interact { "actions" } else { "expert" };
         Ok(ShardFiles {
-            frames: NpyOut::create(dir, format!("{name}-frames.npy"), vec![n, l + 1, h, w, 3])?,
+            frames: NpyOut::create_bytes(
+                dir,
+                format!("{name}-frames.npy"),
+                vec![n, l + 1, h, w, 3],
+            )?,
             poses: NpyOut::create(dir, format!("{name}-poses.npy"), vec![n, l + 1, 3])?,
             camera: NpyOut::create(dir, format!("{name}-camera.npy"), vec![n, 2])?,
             actions: NpyOut::create(dir, format!("{name}-{action_name}.npy"), vec![n, l])?,
@@ -842,7 +909,7 @@ impl ShardFiles {
     }
 
     fn append(&mut self, e: &Episode) -> Result<(), DatasetError> {
-        self.frames.extend(e.frames.iter().copied())?;
+        self.frames.extend_bytes(&e.frames)?;
         self.poses.extend(e.poses.iter().copied())?;
         self.camera.extend(e.camera)?;
         self.actions.extend(e.actions.iter().copied())?;

@@ -3,18 +3,20 @@
 //!
 //! It plans on the building with obstacles inflated by its radius plus a margin, and a cost that
 //! grows near walls, so paths run down the middle of corridors and through doors instead of
-//! scraping walls. Each move is a pure turn by ±θ or a pure forward step of x. A forward step is
-//! taken only if the swept disc (radius plus a small safety) stays free, so the expert never
-//! collides. Only frames go into the dataset; the true moves are kept apart for judging labels.
+//! scraping walls. It plans on cells of [`PLAN_CELLS`]² building cells (10 cm), each free only
+//! if all its building cells are, with a bucket-queue search that keeps its buffers. Each move
+//! is a pure turn by ±θ or a pure forward step of x. A forward step is taken only if the swept
+//! disc (radius plus a small safety) stays free, so the expert never collides. Only frames go into the dataset; the true moves are kept apart for judging labels.
 
 use crate::action::Action;
 use crate::pose::{wrap_angle, Pose};
 use crate::sim::building::{keep_largest_component, Building};
 use crate::sim::error::SimError;
-use crate::sim::geodesic::{clearance, GeodesicField};
+use crate::sim::geodesic::{clearance, GeodesicField, WeightedSearch};
 use crate::sim::grid::OccupancyGrid;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
+use std::sync::{Mutex, MutexGuard};
 
 /// Expert step sizes for the video split, metres (paper Table A1: 30, 60, 90 cm).
 pub const VIDEO_STEPS_M: [f32; 3] = [0.3, 0.6, 0.9];
@@ -186,18 +188,33 @@ const LOOKAHEAD_M: f32 = 3.0;
 const GOAL_COST_FACTOR: f32 = 3.0;
 /// Goal candidates tried before taking the best seen.
 const GOAL_TRIES: usize = 24;
+/// Building cells per side of one planning cell. A planning cell is free only if all its
+/// building cells are free on the inflated grid, so a passage survives if its inflated free
+/// band is at least 2·PLAN_CELLS - 1 cells wide: 3 cells (15 cm) here, where the narrowest
+/// generated door (0.9 m) leaves 4 to 6. Planning works on a quarter of the cells.
+pub const PLAN_CELLS: usize = 2;
 
 /// The expert's view of one building, reusable across many walks (the inflated grid and the
 /// wall cost are computed once).
 pub struct ExpertPlanner<'a> {
     building: &'a Building,
     settings: ExpertSettings,
-    /// The building with obstacles inflated by radius + clearance, largest component only.
-    inflated: OccupancyGrid,
-    /// Metres from each cell centre to the nearest occupied cell centre.
+    /// The planning grid: cells of PLAN_CELLS² building cells, free where all of them are free
+    /// with obstacles inflated by radius + clearance, largest component only.
+    plan: OccupancyGrid,
+    /// Metres from each building cell centre to the nearest occupied cell centre.
     room: Vec<f32>,
-    cost: Vec<f32>,
-    free: Vec<(i64, i64)>,
+    /// Free planning cells (row-major indices): starts are drawn from their building cells.
+    free: Vec<u32>,
+    /// The search over the planning grid with its wall cost, buffers reused goal after goal.
+    scratch: Mutex<Scratch>,
+}
+
+/// Buffers kept between searches.
+struct Scratch {
+    search: WeightedSearch,
+    /// Goal candidates of the last goal search (planning-cell indices).
+    far: Vec<u32>,
 }
 
 impl<'a> ExpertPlanner<'a> {
@@ -210,51 +227,48 @@ impl<'a> ExpertPlanner<'a> {
         let room = clearance(grid);
         // A cell centre this far from any occupied centre keeps the disc clear of that cell.
         let needed = settings.radius_m + settings.clearance_m + grid.cell_m();
-        let mut inflated = grid.clone();
-        let cost: Vec<f32> = room
-            .iter()
-            .map(|&r| {
-                1.0 + WALL_COST * ((PREFERRED_CLEARANCE_M - r) / PREFERRED_CLEARANCE_M).max(0.0)
-            })
-            .collect();
-        for (k, &r) in room.iter().enumerate() {
-            if r < needed {
-                inflated.set_free(k % grid.width(), k / grid.width(), false);
-            }
-        }
-        keep_largest_component(&mut inflated);
-        let free: Vec<(i64, i64)> = inflated
+        let (plan, cost) = planning_grid(grid, &room, needed);
+        let free: Vec<u32> = plan
             .occupied()
             .iter()
             .enumerate()
             .filter(|(_, o)| !**o)
-            .map(|(k, _)| ((k % grid.width()) as i64, (k / grid.width()) as i64))
+            .map(|(k, _)| k as u32)
             .collect();
-        let min_cells = (4.0 / (grid.cell_m() * grid.cell_m())) as usize;
-        if free.len() < min_cells {
+        let area = plan.cell_m() * plan.cell_m();
+        if (free.len() as f32) * area < 4.0 {
             return Err(SimError::NotEnoughSpace {
                 building: building.name.clone(),
                 message: format!(
                     "an expert of radius {} m keeping {} m from walls has {:.1} m² to walk in; it needs at least 4 m²",
                     settings.radius_m,
                     settings.clearance_m,
-                    free.len() as f32 * grid.cell_m() * grid.cell_m()
+                    free.len() as f32 * area
                 ),
             });
         }
+        let scratch = Mutex::new(Scratch {
+            search: WeightedSearch::new(&plan, &cost),
+            far: Vec::new(),
+        });
         Ok(ExpertPlanner {
             building,
             settings: settings.clone(),
-            inflated,
+            plan,
             room,
-            cost,
             free,
+            scratch,
         })
     }
 
-    /// A random start pose with room to plan (on the inflated grid), uniform heading.
+    /// A random start pose with room to plan, uniform over the building cells of the free
+    /// planning cells, uniform heading.
     pub fn random_start(&self, rng: &mut ChaCha8Rng) -> Pose {
-        let (i, j) = self.free[rng.random_range(0..self.free.len())];
+        let k = self.free[rng.random_range(0..self.free.len())] as usize;
+        let sub = rng.random_range(0..PLAN_CELLS * PLAN_CELLS);
+        let w = self.plan.width();
+        let i = ((k % w) * PLAN_CELLS + sub % PLAN_CELLS) as i64;
+        let j = ((k / w) * PLAN_CELLS + sub / PLAN_CELLS) as i64;
         let (x, y) = self.building.grid.centre_of(i, j);
         Pose::new(
             x,
@@ -395,9 +409,10 @@ impl<'a> ExpertPlanner<'a> {
     fn heading_along(&self, route: &Route, pose: Pose) -> f32 {
         let mut aim = route.path[route.progress];
         let mut k = route.progress;
+        // Check sight every few points: the path is smooth and the check is the cost here.
+        let stride = ((SIGHT_STRIDE_M / route.spacing).round() as usize).max(1);
         while k + 1 < route.path.len() {
-            // Check sight every few cells: the path is smooth and the check is the cost here.
-            k = (k + SIGHT_STRIDE).min(route.path.len() - 1);
+            k = (k + stride).min(route.path.len() - 1);
             let p = route.path[k];
             if (p.0 - pose.x).hypot(p.1 - pose.y) > LOOKAHEAD_M || !self.in_sight(pose, p) {
                 break;
@@ -415,7 +430,7 @@ impl<'a> ExpertPlanner<'a> {
     fn best_free_heading(&self, route: &Route, pose: Pose, turn: f32) -> Option<f32> {
         let n = (std::f32::consts::PI / turn).ceil() as i32;
         let step = self.settings.step_m;
-        let cell = self.building.grid.cell_m();
+        let cell = route.spacing;
         (-n..=n)
             .filter(|k| *k != 0)
             .filter_map(|k| {
@@ -432,24 +447,33 @@ impl<'a> ExpertPlanner<'a> {
             .map(|(_, h)| h)
     }
 
-    /// The inflated-grid cell nearest the pose (the pose's own cell when it is on it).
+    /// The free planning cell nearest the pose (the pose's own cell when it is free).
     fn cell_near(&self, pose: Pose) -> (i64, i64) {
-        let g = &self.building.grid;
+        let g = &self.plan;
         let (i, j) = g.cell_of(pose.x, pose.y);
-        if self.inflated.is_free(i, j) {
+        if g.is_free(i, j) {
             return (i, j);
         }
         let reach = ((self.settings.clearance_m + 0.3) / g.cell_m()).ceil() as i64 + 2;
-        let mut best = ((i, j), i64::MAX);
+        let mut best = ((i, j), f32::INFINITY);
         for dj in -reach..=reach {
             for di in -reach..=reach {
-                let d2 = di * di + dj * dj;
-                if self.inflated.is_free(i + di, j + dj) && d2 < best.1 {
-                    best = ((i + di, j + dj), d2);
+                if g.is_free(i + di, j + dj) {
+                    let (x, y) = g.centre_of(i + di, j + dj);
+                    let d = (x - pose.x).hypot(y - pose.y);
+                    if d < best.1 {
+                        best = ((i + di, j + dj), d);
+                    }
                 }
             }
         }
         best.0
+    }
+
+    /// The planner's search buffers (a panic elsewhere leaves them reusable: every search
+    /// resets what the last one touched).
+    fn scratch(&self) -> MutexGuard<'_, Scratch> {
+        self.scratch.lock().unwrap_or_else(|e| e.into_inner())
     }
 
     /// A route from `pose` to a new goal whose path is at least `min_goal_m` long and not a
@@ -457,33 +481,34 @@ impl<'a> ExpertPlanner<'a> {
     /// Goals are drawn from the free space within a few times `min_goal_m` of the pose, which
     /// keeps the search local on a big floor.
     fn new_route(&self, pose: Pose, rng: &mut ChaCha8Rng) -> Route {
-        let g = &self.building.grid;
+        let g = &self.plan;
         let min_goal = self.settings.min_goal_m;
         let limit = GOAL_COST_FACTOR * min_goal.max(1.0);
-        let field = GeodesicField::from_sources_weighted_within(
-            &self.inflated,
-            &[self.cell_near(pose)],
-            &self.cost,
-            limit,
+        let start = self.cell_near(pose);
+        let mut scratch = self.scratch();
+        let Scratch { search, far } = &mut *scratch;
+        search.run(&[start], limit, None);
+        let field = search.field();
+        let values = field.values();
+        // Costs are at least path lengths, so a cheaper cell is surely nearer than min_goal.
+        far.clear();
+        far.extend(
+            search
+                .settled()
+                .iter()
+                .filter(|&&k| values[k as usize] >= min_goal),
         );
         let w = g.width();
-        // Costs are at least path lengths, so a cheaper cell is surely nearer than min_goal.
-        let far: Vec<(i64, i64)> = field
-            .values()
-            .iter()
-            .enumerate()
-            .filter(|(_, v)| v.is_finite() && **v >= min_goal)
-            .map(|(k, _)| ((k % w) as i64, (k / w) as i64))
-            .collect();
+        let cell_at = |k: u32| ((k as usize % w) as i64, (k as usize / w) as i64);
         let mut best: Option<(f32, (i64, i64))> = None;
         for _ in 0..if far.is_empty() { 0 } else { GOAL_TRIES } {
-            let cell = far[rng.random_range(0..far.len())];
+            let cell = cell_at(far[rng.random_range(0..far.len())]);
             let goal = g.centre_of(cell.0, cell.1);
-            let length = path_length(&field, g, cell);
+            let length = path_length(field, g, cell);
             let crow = (goal.0 - pose.x).hypot(goal.1 - pose.y);
             let winding = length >= 1.15 * crow || crow >= 2.0 * min_goal;
             if length >= min_goal && winding {
-                return Route::from_field(&field, g, cell);
+                return Route::from_field(field, g, cell);
             }
             let score = length.min(min_goal) + if winding { 1.0 } else { 0.0 };
             if best.is_none_or(|(s, _)| score > s) {
@@ -493,31 +518,38 @@ impl<'a> ExpertPlanner<'a> {
         // A small floor: the farthest place there is.
         let cell = best
             .map(|(_, c)| c)
-            .or_else(|| field.farthest().map(|(c, _)| c))
-            .unwrap_or_else(|| self.cell_near(pose));
-        Route::from_field(&field, g, cell)
+            .or_else(|| {
+                search
+                    .settled()
+                    .iter()
+                    .map(|&k| (k, values[k as usize]))
+                    .max_by(|a, b| a.1.total_cmp(&b.1))
+                    .map(|(k, _)| cell_at(k))
+            })
+            .unwrap_or(start);
+        Route::from_field(field, g, cell)
     }
 
     /// A fresh route from `pose` to the same goal (after straying from the path).
     fn replan(&self, pose: Pose, goal: (i64, i64), rng: &mut ChaCha8Rng) -> Route {
         // The goal was within the limit from a place this close by; twice the limit is plenty.
+        // The search stops as soon as it reaches the goal.
         let limit = 2.0 * GOAL_COST_FACTOR * self.settings.min_goal_m.max(1.0);
-        let field = GeodesicField::from_sources_weighted_within(
-            &self.inflated,
-            &[self.cell_near(pose)],
-            &self.cost,
-            limit,
-        );
-        if field.distance(goal.0, goal.1).is_finite() {
-            Route::from_field(&field, &self.building.grid, goal)
-        } else {
-            self.new_route(pose, rng)
-        }
+        let start = self.cell_near(pose);
+        let route = {
+            let mut scratch = self.scratch();
+            let field = scratch.search.run(&[start], limit, Some(goal));
+            field
+                .distance(goal.0, goal.1)
+                .is_finite()
+                .then(|| Route::from_field(field, &self.plan, goal))
+        };
+        route.unwrap_or_else(|| self.new_route(pose, rng))
     }
 }
 
-/// Cells skipped between line-of-sight checks along the path.
-const SIGHT_STRIDE: usize = 4;
+/// Path length skipped between line-of-sight checks along the path, metres.
+const SIGHT_STRIDE_M: f32 = 0.2;
 /// Farther than this from its path, the expert plans again.
 const MAX_OFF_PATH_M: f32 = 1.0;
 
@@ -526,6 +558,8 @@ struct Route {
     path: Vec<(f32, f32)>,
     goal_cell: (i64, i64),
     progress: usize,
+    /// Side of the planning cells, metres (consecutive points are this far apart or √2 that).
+    spacing: f32,
 }
 
 impl Route {
@@ -542,6 +576,7 @@ impl Route {
             path: cells.iter().map(|&(i, j)| grid.centre_of(i, j)).collect(),
             goal_cell: goal,
             progress: 0,
+            spacing: grid.cell_m(),
         }
     }
 
@@ -551,7 +586,8 @@ impl Route {
 
     /// The path point nearest `p` in a window ahead of the progress, and its distance.
     fn nearest_ahead(&self, p: (f32, f32), step: f32) -> (usize, f32) {
-        let window = ((2.0 * step + 1.0) / crate::sim::grid::CELL_M) as usize + 10;
+        // About 2·step + 1.5 m of path.
+        let window = ((2.0 * step + 1.5) / self.spacing) as usize + 1;
         let end = (self.progress + window).min(self.path.len());
         (self.progress..end)
             .map(|k| (k, (self.path[k].0 - p.0).hypot(self.path[k].1 - p.1)))
@@ -585,4 +621,93 @@ fn path_length(field: &GeodesicField, grid: &OccupancyGrid, mut cell: (i64, i64)
         cell = next;
     }
     length
+}
+
+/// The planning grid over `grid` (same origin, cells PLAN_CELLS times larger, one more where
+/// the size does not divide) and its wall cost. A planning cell is free if every building cell
+/// in it has `needed` metres of room, and it costs what its costliest building cell costs; only
+/// the largest 4-connected component stays free.
+fn planning_grid(grid: &OccupancyGrid, room: &[f32], needed: f32) -> (OccupancyGrid, Vec<f32>) {
+    let n = PLAN_CELLS;
+    let (w, h) = (grid.width(), grid.height());
+    let (pw, ph) = (w.div_ceil(n), h.div_ceil(n));
+    let mut plan = OccupancyGrid::new(
+        pw,
+        ph,
+        grid.cell_m() * n as f32,
+        grid.origin(),
+        grid.regions().to_vec(),
+    );
+    let mut cost = vec![1.0f32; pw * ph];
+    for pj in 0..ph {
+        for pi in 0..pw {
+            let mut free = (pi + 1) * n <= w && (pj + 1) * n <= h;
+            let mut least = f32::INFINITY;
+            for j in pj * n..((pj + 1) * n).min(h) {
+                for i in pi * n..((pi + 1) * n).min(w) {
+                    let r = room[grid.index(i, j)];
+                    free &= r >= needed;
+                    least = least.min(r);
+                }
+            }
+            plan.set_free(pi, pj, free);
+            if least.is_finite() {
+                cost[pj * pw + pi] = 1.0
+                    + WALL_COST
+                        * ((PREFERRED_CLEARANCE_M - least) / PREFERRED_CLEARANCE_M).max(0.0);
+            }
+        }
+    }
+    keep_largest_component(&mut plan);
+    (plan, cost)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::collections::BTreeSet;
+
+    /// Regions (rooms, corridors, doors) with a free cell on the inflated building grid's
+    /// largest component, and those with a building cell in a free planning cell.
+    fn regions_reached(building: &Building, settings: &ExpertSettings) -> [BTreeSet<u16>; 2] {
+        let grid = &building.grid;
+        let room = clearance(grid);
+        let needed = settings.radius_m + settings.clearance_m + grid.cell_m();
+        let mut inflated = grid.clone();
+        for (k, &r) in room.iter().enumerate() {
+            if r < needed {
+                inflated.set_free(k % grid.width(), k / grid.width(), false);
+            }
+        }
+        keep_largest_component(&mut inflated);
+        let (plan, _) = planning_grid(grid, &room, needed);
+        let mut fine = BTreeSet::new();
+        let mut coarse = BTreeSet::new();
+        for j in 0..grid.height() as i64 {
+            for i in 0..grid.width() as i64 {
+                if inflated.is_free(i, j) {
+                    fine.insert(grid.region_at(i, j));
+                }
+                if plan.is_free(i / PLAN_CELLS as i64, j / PLAN_CELLS as i64) {
+                    coarse.insert(grid.region_at(i, j));
+                }
+            }
+        }
+        [fine, coarse]
+    }
+
+    #[test]
+    fn planning_grid_reaches_every_place_the_building_grid_does() {
+        // Every named building with the dataset's robot: no room or door is lost.
+        let settings = ExpertSettings::new(0.6, 30.0, 0.18);
+        for split in crate::sim::splits::SPLITS {
+            for name in crate::sim::splits::buildings_in(split).unwrap() {
+                let b = crate::sim::splits::building(&name).unwrap();
+                let [fine, coarse] = regions_reached(&b, &settings);
+                let lost: Vec<_> = fine.difference(&coarse).collect();
+                assert!(lost.is_empty(), "{name}: regions {lost:?} lost");
+                assert!(fine.len() > 40, "{name}: {} regions", fine.len());
+            }
+        }
+    }
 }
