@@ -381,8 +381,7 @@ impl Config {
                 "expected 0 < speed <= 500 mm/s",
             )?;
             check(
-                k.min_speed_mm_s > 0.0
-                    && k.min_speed_mm_s <= k.speed_mm_s.min(k.turn_speed_mm_s),
+                k.min_speed_mm_s > 0.0 && k.min_speed_mm_s <= k.speed_mm_s.min(k.turn_speed_mm_s),
                 "create2.min_speed_mm_s",
                 k.min_speed_mm_s,
                 "expected 0 < min speed <= both cruise speeds",
@@ -469,6 +468,40 @@ height = 60
     fn shipped_sim_config_parses() {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("firmware_config/sim.toml");
         Config::load(&path).unwrap();
+    }
+
+    #[test]
+    fn shipped_create2_and_hil_configs_parse() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("firmware_config");
+        let robot = Config::load(&dir.join("create2.toml")).unwrap();
+        assert_eq!(robot.backend, Backend::Create2);
+        let k = robot.create2.as_ref().unwrap();
+        assert!(!k.is_emulator());
+        assert_eq!(robot.camera.source.kind(), "command");
+        let hil = Config::load(&dir.join("hil.toml")).unwrap();
+        assert!(hil.create2.as_ref().unwrap().is_emulator());
+    }
+
+    #[test]
+    fn create2_keys_are_checked_by_name() {
+        let base = format!("{GOOD}\n[create2]\nport = \"/dev/ttyUSB0\"\n");
+        Config::parse(&base, Path::new("x.toml")).unwrap();
+        for (bad, key) in [
+            ("speed_mm_s = 900", "create2.speed_mm_s"),
+            ("frame_timeout_ms = 5", "create2.frame_timeout_ms"),
+            ("baud = 9999", "create2.baud"),
+            ("wheel_base = 3", "wheel_base"),
+        ] {
+            let e = Config::parse(&format!("{base}{bad}\n"), Path::new("x.toml"))
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(key), "{bad}: {e}");
+        }
+        let missing = GOOD.replace("backend = \"sim\"", "backend = \"create2\"");
+        let e = Config::parse(&missing, Path::new("x.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("[create2]"), "{e}");
     }
 
     #[test]

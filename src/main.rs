@@ -49,6 +49,8 @@ enum BenchCommand {
     Tick(cli::bench_tick::Args),
     /// Renderer throughput, one thread.
     Sim(cli::bench_sim::Args),
+    /// Create 2 stream parser throughput; `--soak-s` audits every frame against the emulator.
+    Create2(cli::bench_create2::Args),
 }
 
 #[derive(Subcommand)]
@@ -71,6 +73,7 @@ fn main() -> ExitCode {
         Command::Sim(cmd) => cli::sim::run(cmd),
         Command::Bench(BenchCommand::Tick(args)) => cli::bench_tick::run(args),
         Command::Bench(BenchCommand::Sim(args)) => cli::bench_sim::run(args),
+        Command::Bench(BenchCommand::Create2(args)) => cli::bench_create2::run(args),
         Command::Create2(Create2Command::Emulate(args)) => cli::create2_emulate::run(args),
         Command::Create2(Create2Command::Probe(args)) => cli::create2_probe::run(args),
     };

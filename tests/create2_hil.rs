@@ -102,9 +102,16 @@ fn connect_enters_safe_and_a_step_moves_forty_centimetres() {
     let p = true_pose(&r);
     assert!(near(p.x, 1.4, 0.02) && near(p.y, 1.5, 0.01), "true {p:?}");
     let o = robot.pose().unwrap();
-    assert!(near(o.x, p.x, 0.01) && near(o.y, p.y, 0.01), "odometry {o:?} vs {p:?}");
+    assert!(
+        near(o.x, p.x, 0.01) && near(o.y, p.y, 0.01),
+        "odometry {o:?} vs {p:?}"
+    );
     assert_eq!(robot.execute(Action::Left).unwrap(), Outcome::Turned);
-    assert!(near(true_pose(&r).heading, 30f32.to_radians(), 2f32.to_radians()));
+    assert!(near(
+        true_pose(&r).heading,
+        30f32.to_radians(),
+        2f32.to_radians()
+    ));
     assert_eq!(robot.execute(Action::Right).unwrap(), Outcome::Turned);
     assert_eq!(robot.execute(Action::Right).unwrap(), Outcome::Turned);
     let h = true_pose(&r).heading;
@@ -140,7 +147,12 @@ fn corrupt_duplicated_dropped_bytes_and_text_never_fake_values() {
     f.set_duplicate_probability(0.002);
     f.set_drop_probability(0.002);
     f.set_text_between_frames(Some("bl-start\r\n"));
-    for a in [Action::Forward, Action::Left, Action::Forward, Action::Right] {
+    for a in [
+        Action::Forward,
+        Action::Left,
+        Action::Forward,
+        Action::Right,
+    ] {
         assert!(!robot.execute(a).unwrap().is_collision(), "{a:?}");
     }
     let p = true_pose(&r);
@@ -174,12 +186,21 @@ fn silence_stops_the_wheels_within_the_frame_timeout_then_recovers() {
             speeds() == (0.0, 0.0)
         });
         let stopped_after = silenced.elapsed();
-        assert!(stopped_after < Duration::from_millis(600), "{stopped_after:?}");
+        assert!(
+            stopped_after < Duration::from_millis(600),
+            "{stopped_after:?}"
+        );
         std::thread::sleep(Duration::from_millis(150));
         faults.set_silence(false);
-        let (outcome, stats) = mover.join().unwrap().expect("the step completes after recovery");
+        let (outcome, stats) = mover
+            .join()
+            .unwrap()
+            .expect("the step completes after recovery");
         assert_eq!(outcome, Outcome::Moved);
-        assert!(stats.watchdog_stops >= 1 && stats.reconnects >= 1, "{stats:?}");
+        assert!(
+            stats.watchdog_stops >= 1 && stats.reconnects >= 1,
+            "{stats:?}"
+        );
     });
     let p = true_pose(&r);
     assert!(near(p.x, 1.0, 0.05), "the step still went 40 cm: {p:?}");
@@ -289,12 +310,24 @@ fn vmsr() -> std::process::Command {
 fn probe_prints_mode_battery_bumpers_cliffs_and_encoders_without_moving() {
     let r = rig("probe", Pose::new(1.0, 1.5, 0.0));
     let out = vmsr()
-        .args(["create2", "probe", "--count", "3", "--every-ms", "30", "--port"])
+        .args([
+            "create2",
+            "probe",
+            "--count",
+            "3",
+            "--every-ms",
+            "30",
+            "--port",
+        ])
         .arg(&r.link)
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let lines: Vec<serde_json::Value> = stdout
         .lines()
         .map(|l| serde_json::from_str(l).expect("a JSON line"))
@@ -314,7 +347,14 @@ fn probe_prints_mode_battery_bumpers_cliffs_and_encoders_without_moving() {
 #[test]
 fn probe_on_a_missing_port_fails_naming_it() {
     let out = vmsr()
-        .args(["create2", "probe", "--count", "1", "--port", "/dev/nonexistent-create2"])
+        .args([
+            "create2",
+            "probe",
+            "--count",
+            "1",
+            "--port",
+            "/dev/nonexistent-create2",
+        ])
         .output()
         .unwrap();
     assert!(!out.status.success());
@@ -347,15 +387,25 @@ fn vmsr_run_hardware_in_the_loop() {
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     assert!(stdout.contains("hil: 24 steps"), "{stdout}");
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out_dir.join("summary.json")).unwrap())
             .unwrap();
     assert_eq!(summary["steps"], 24);
     assert!(summary["forwards"].as_u64().unwrap() > 0, "{summary}");
-    assert!(summary["odometry_drift_m"].as_f64().unwrap() < 0.05, "{summary}");
-    assert!(summary["metrics"]["max_geodesic_m"].as_f64().unwrap() > 0.5, "{summary}");
+    assert!(
+        summary["odometry_drift_m"].as_f64().unwrap() < 0.05,
+        "{summary}"
+    );
+    assert!(
+        summary["metrics"]["max_geodesic_m"].as_f64().unwrap() > 0.5,
+        "{summary}"
+    );
     let log = std::fs::read_to_string(out_dir.join("run.jsonl")).unwrap();
     assert_eq!(log.lines().count(), 24);
     assert!(out_dir.join("trajectory.png").exists());

@@ -21,9 +21,9 @@ use vmsr::create2::{Create2, SerialConnector};
 use vmsr::eval::{start_pose, Rollout};
 use vmsr::hal::{Base, Camera};
 use vmsr::pose::Pose;
+use vmsr::sim::camera::SimCamera;
 use vmsr::sim::render::{CameraModel, Renderer};
 use vmsr::sim::robot::read_pose;
-use vmsr::sim::camera::SimCamera;
 use vmsr::sim::{splits, topdown, Building, SimRobot};
 
 #[derive(clap::Args)]
@@ -149,7 +149,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "max geodesic distance from start {:.2} m, ADT {:.2} m",
             m.max_geodesic_m, m.adt_m
         );
-        summary["metrics"] = serde_json::to_value(&m)?;
+        summary["metrics"] = serde_json::to_value(m)?;
         if let (Some(truth), Some(odo)) = (truth, rollout.report.poses.last()) {
             let drift = truth.distance(odo);
             println!("odometry drift from the emulated pose at the end {drift:.3} m");
@@ -186,9 +186,12 @@ fn drive<C: Camera, B: Base>(
         .with_context(|| format!("cannot create {}", path.display()))?;
     let mut log = RunLog::new(BufWriter::new(file));
     let mut control = ControlLoop::new(camera, base, agent, frame, SIM_TICK_S);
-    let report = control
-        .run_episode(agent, steps, &mut log)
-        .map_err(|e| anyhow::anyhow!("{e} (wheels stopped; the log so far is in {})", path.display()))?;
+    let report = control.run_episode(agent, steps, &mut log).map_err(|e| {
+        anyhow::anyhow!(
+            "{e} (wheels stopped; the log so far is in {})",
+            path.display()
+        )
+    })?;
     Ok(report)
 }
 

@@ -87,6 +87,8 @@ pub struct DriverStats {
     pub safe_reentries: u64,
     pub bumps: u64,
     pub cliffs: u64,
+    /// Encoder samples dropped as glitches (a damaged frame that passed its checksum).
+    pub odometry_glitches: u64,
 }
 
 /// Safety events seen in the frames since the current move began.
@@ -207,6 +209,7 @@ impl<C: Connector> Create2<C> {
     pub fn stats(&self) -> DriverStats {
         DriverStats {
             parser: self.parser.stats(),
+            odometry_glitches: self.odometry.glitches(),
             ..self.stats
         }
     }
@@ -252,7 +255,10 @@ impl<C: Connector> Create2<C> {
         }
         self.parser.reset();
         self.latest = SensorValues::default();
-        self.wait_for(|d| d.latest.get(35).is_some(), "waiting for the first frame")?;
+        self.wait_for(
+            |d| d.latest.get(35).is_some(),
+            "waiting for the first frame",
+        )?;
         // After Start the robot is in Passive (1); a 2 means the firmware counts one too high.
         self.mode_offset = (self.latest.get(35).unwrap_or(1) - 1).clamp(0, 1);
         if safe {
@@ -492,7 +498,10 @@ impl<C: Connector> Create2<C> {
         let s = &self.settings;
         let (target, cruise) = match mv {
             Move::Forward(mm) | Move::Back(mm) => (mm, s.speed_mm_s),
-            Move::Turn(rad) => (rad.abs() * s.geometry.wheel_base_mm / 2.0, s.turn_speed_mm_s),
+            Move::Turn(rad) => (
+                rad.abs() * s.geometry.wheel_base_mm / 2.0,
+                s.turn_speed_mm_s,
+            ),
         };
         let (min, accel, limit) = (s.min_speed_mm_s, s.accel_mm_s2, s.action_timeout);
         let half_base = s.geometry.wheel_base_mm / 2.0;
@@ -504,7 +513,9 @@ impl<C: Connector> Create2<C> {
             let done = match mv {
                 Move::Forward(_) => (dl + dr) / 2.0,
                 Move::Back(_) => -(dl + dr) / 2.0,
-                Move::Turn(rad) => (self.odometry.heading_unwrapped() - h0) * rad.signum() * half_base,
+                Move::Turn(rad) => {
+                    (self.odometry.heading_unwrapped() - h0) * rad.signum() * half_base
+                }
             };
             let ev = self.events;
             // Backing straight off a cliff is what recovers from one, so a back-off ignores it.
@@ -567,6 +578,28 @@ impl<C: Connector> Create2<C> {
             Outcome::Cliff => self.drive((0, 0)),
             _ => Ok(()),
         }
+    }
+
+    /// Stops the wheels, pauses the stream and reads until it has been quiet for 50 ms, so
+    /// that every frame the robot sent has been counted (the soak benchmark's frame audit).
+    /// [`Create2::resume_stream`] undoes it.
+    pub fn quiesce(&mut self) -> Result<(), DriverError> {
+        self.drive((0, 0))?;
+        self.send(&Command::PauseStream(false), "pausing the stream")?;
+        let mut quiet_since = Instant::now();
+        while quiet_since.elapsed() < Duration::from_millis(50) {
+            if self.pump(Duration::from_millis(10), "draining the stream")? > 0 {
+                quiet_since = Instant::now();
+            }
+        }
+        Ok(())
+    }
+
+    /// Resumes the stream after [`Create2::quiesce`].
+    pub fn resume_stream(&mut self) -> Result<(), DriverError> {
+        self.send(&Command::PauseStream(true), "resuming the stream")?;
+        self.last_frame = Instant::now();
+        Ok(())
     }
 
     /// Stops, then leaves the robot in Passive (Start). Also done on drop, best effort.

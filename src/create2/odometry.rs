@@ -4,8 +4,18 @@
 //! samples is the *wrapping* difference, which is right in both directions as long as a wheel
 //! moves less than half a wrap (~7 m) between frames: at 500 mm/s and 15 ms frames it moves
 //! 7.5 mm.
+//!
+//! An 8-bit checksum passes one damaged frame in 256 (a frame cut short whose last bytes are
+//! the next frame's header can sum right). So a sample that jumps further than a wheel can
+//! move is held back: if the next sample continues from it, the jump was real (a gap in the
+//! stream) and is integrated; if the next continues from before it, it was a glitch and is
+//! dropped. A lone bad value costs no odometry, a real gap costs one frame of delay.
 
 use crate::pose::Pose;
+
+/// Counts a wheel can plausibly move between two consecutive samples: 500 mm/s for a few
+/// frames (one lost frame included) is under 40; past this a sample is suspect.
+pub const MAX_PLAUSIBLE_COUNTS: i32 = 64;
 
 /// Create 2 geometry (OI spec): 72 mm wheels, 508.8 counts a revolution, 235 mm wheel base.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -28,6 +38,10 @@ impl Default for Geometry {
 pub struct Odometry {
     geometry: Geometry,
     last: Option<(i16, i16)>,
+    /// A sample with an implausible jump, waiting for the next one to confirm it.
+    suspect: Option<(i16, i16)>,
+    /// Samples dropped as glitches.
+    glitches: u64,
     x_m: f64,
     y_m: f64,
     heading: f64,
@@ -41,6 +55,8 @@ impl Odometry {
         Odometry {
             geometry,
             last: None,
+            suspect: None,
+            glitches: 0,
             x_m: start.x as f64,
             y_m: start.y as f64,
             heading: start.heading as f64,
@@ -52,14 +68,48 @@ impl Odometry {
     /// keeping the pose.
     pub fn rebase(&mut self) {
         self.last = None;
+        self.suspect = None;
     }
 
-    /// Integrates one encoder sample; returns the (left, right) wheel travel in mm since the
-    /// previous one.
+    /// Samples dropped as glitches so far.
+    pub fn glitches(&self) -> u64 {
+        self.glitches
+    }
+
+    /// Takes one encoder sample; returns the (left, right) wheel travel in mm it integrated.
     pub fn update(&mut self, left: i16, right: i16) -> (f64, f64) {
-        let Some((l0, r0)) = self.last.replace((left, right)) else {
+        let Some(last) = self.last else {
+            self.last = Some((left, right));
             return (0.0, 0.0);
         };
+        let near = |a: (i16, i16), b: (i16, i16)| {
+            (a.0.wrapping_sub(b.0) as i32).abs() <= MAX_PLAUSIBLE_COUNTS
+                && (a.1.wrapping_sub(b.1) as i32).abs() <= MAX_PLAUSIBLE_COUNTS
+        };
+        let now = (left, right);
+        if let Some(suspect) = self.suspect.take() {
+            if near(now, suspect) && !near(now, last) {
+                // The jump was real: integrate it, then this sample.
+                let a = self.integrate(last, suspect);
+                let b = self.integrate(suspect, now);
+                return (a.0 + b.0, a.1 + b.1);
+            }
+            if !near(now, last) {
+                // Two unrelated jumps in a row: trust the newest as a new reference.
+                self.glitches += 1;
+                self.last = Some(now);
+                return (0.0, 0.0);
+            }
+            self.glitches += 1;
+        } else if !near(now, last) {
+            self.suspect = Some(now);
+            return (0.0, 0.0);
+        }
+        self.integrate(last, now)
+    }
+
+    fn integrate(&mut self, (l0, r0): (i16, i16), (left, right): (i16, i16)) -> (f64, f64) {
+        self.last = Some((left, right));
         let dl = left.wrapping_sub(l0) as f64 * self.geometry.mm_per_count;
         let dr = right.wrapping_sub(r0) as f64 * self.geometry.mm_per_count;
         let d_m = (dl + dr) / 2000.0;
@@ -110,6 +160,25 @@ mod tests {
         let (dl, _) = o.update(32760, 32760); // backwards across the wrap
         assert!((dl + 10.0 * o.geometry().mm_per_count).abs() < 1e-9);
         assert!(o.pose().x < 0.0 && o.pose().x > -0.01);
+    }
+
+    #[test]
+    fn a_lone_glitch_is_dropped_and_a_real_jump_is_kept() {
+        let g = Geometry::default();
+        let mut o = Odometry::new(g, Pose::default());
+        o.update(0, 0);
+        o.update(10, 10);
+        // A checksum-passing frame whose right low byte is wrong by 200 counts.
+        assert_eq!(o.update(20, 220), (0.0, 0.0));
+        o.update(30, 30);
+        assert_eq!(o.glitches(), 1);
+        assert!((o.travel_mm().1 - 30.0 * g.mm_per_count).abs() < 1e-9);
+        assert!(o.pose().heading.abs() < 1e-6);
+        // A gap in the stream (say 300 counts) is confirmed by the next sample and kept.
+        o.update(330, 330);
+        o.update(340, 340);
+        assert!((o.travel_mm().0 - 340.0 * g.mm_per_count).abs() < 1e-9);
+        assert_eq!(o.glitches(), 1);
     }
 
     #[test]
