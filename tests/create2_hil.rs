@@ -39,6 +39,10 @@ struct Rig {
 }
 
 fn rig(name: &str, start: Pose) -> Rig {
+    rig_with(name, start, (0, 0))
+}
+
+fn rig_with(name: &str, start: Pose, encoders: (i16, i16)) -> Rig {
     let dir = std::env::temp_dir().join(format!("vmsr-hil-{}-{name}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let link = dir.join("create2");
@@ -46,6 +50,7 @@ fn rig(name: &str, start: Pose) -> Rig {
     o.time_scale = SCALE;
     o.seed = 3;
     o.link = Some(link.clone());
+    o.encoders = encoders;
     let emulator = EmulatorHandle::spawn(room(), o).expect("the emulator starts");
     Rig {
         emulator,
@@ -164,6 +169,51 @@ fn corrupt_duplicated_dropped_bytes_and_text_never_fake_values() {
     let s = robot.stats().parser;
     assert!(s.bad_frames() > 0 && s.skipped_bytes > 0, "{s:?}");
     assert!(s.frames > 50);
+}
+
+#[test]
+fn a_stray_19_before_every_frame_loses_no_frame() {
+    // create2-oi.md: a frame that starts `19 19 N ...` was lost because the second 19 was not
+    // re-tried as a header after a bad length byte.
+    let r = rig("nineteen", Pose::new(1.0, 1.5, 0.0));
+    let mut robot = connect(&r);
+    r.emulator.faults().set_text_between_frames(Some("\u{13}"));
+    let before = robot.stats().parser;
+    assert_eq!(robot.execute(Action::Forward).unwrap(), Outcome::Moved);
+    assert_eq!(robot.execute(Action::Left).unwrap(), Outcome::Turned);
+    let after = robot.stats().parser;
+    let frames = after.frames - before.frames;
+    assert!(
+        after.bad_length - before.bad_length >= frames - 2,
+        "{after:?}"
+    );
+    assert!(
+        frames > 20 && after.bad_checksum == before.bad_checksum,
+        "{after:?}"
+    );
+    assert!(near(true_pose(&r).x, 1.4, 0.02));
+}
+
+#[test]
+fn encoder_wrap_in_both_directions_is_a_small_step() {
+    // create2-oi.md: encoder wrap while driving backwards computed as a huge forward jump.
+    // A right turn runs the right wheel backwards across -32768 and the left one forwards
+    // across +32767.
+    let r = rig_with("wrap", Pose::new(2.0, 1.5, 0.0), (32_700, -32_700));
+    let mut robot = connect(&r);
+    assert_eq!(robot.execute(Action::Right).unwrap(), Outcome::Turned);
+    let (l, rr) = r.emulator.stats().encoders;
+    assert!(l < 0 && rr > 0, "both wrapped: {l} {rr}");
+    let p = robot.pose().unwrap();
+    assert!(
+        near(p.heading, -30f32.to_radians(), 2f32.to_radians()),
+        "{p:?}"
+    );
+    assert!(near(p.x, 2.0, 0.01) && near(p.y, 1.5, 0.01), "{p:?}");
+    // And a forward step back across the wraps.
+    assert_eq!(robot.execute(Action::Forward).unwrap(), Outcome::Moved);
+    assert!(robot.pose().unwrap().distance(&p) > 0.38);
+    assert_eq!(robot.stats().odometry_glitches, 0);
 }
 
 #[test]
@@ -409,4 +459,52 @@ fn vmsr_run_hardware_in_the_loop() {
     let log = std::fs::read_to_string(out_dir.join("run.jsonl")).unwrap();
     assert_eq!(log.lines().count(), 24);
     assert!(out_dir.join("trajectory.png").exists());
+}
+
+/// The shipped models' agent (the closed loop needs real nets).
+fn agent() -> vmsr::agent::Agent {
+    use vmsr::agent::{Agent, AgentSettings, MAX_HIDDEN};
+    use vmsr::config::{ActionMode, ZMode};
+    use vmsr::nets::{model_paths, Affordance, Subroutine};
+    let models = Path::new(env!("CARGO_MANIFEST_DIR")).join("models");
+    let [_, aff, sub] = model_paths(&models);
+    let settings = AgentSettings {
+        z: ZMode::Affordance,
+        action: ActionMode::Sample,
+        seed: 0,
+    };
+    Agent::new(
+        Affordance::load(&aff, 1).unwrap(),
+        Subroutine::load(&sub, 1, MAX_HIDDEN).unwrap(),
+        settings,
+    )
+    .unwrap()
+}
+
+#[test]
+fn a_camera_that_stops_delivering_stops_the_run_with_the_wheels_stopped() {
+    use vmsr::camera::CommandSource;
+    use vmsr::control::{ControlLoop, LoopError, RunLog};
+    let r = rig("camera", Pose::new(1.0, 1.5, 0.0));
+    let robot = connect(&r);
+    // Three 80x60 frames, then nothing.
+    let camera = CommandSource::spawn(
+        "sh",
+        &["-c".into(), "head -c 43200 /dev/zero; sleep 30".into()],
+        80,
+        60,
+        Duration::from_millis(150),
+    )
+    .unwrap();
+    let mut agent = agent();
+    let mut control = ControlLoop::new(camera, robot, &agent, (80, 60), 0.1);
+    let mut log = RunLog::new(Vec::new());
+    let e = control.run_episode(&mut agent, 10, &mut log).unwrap_err();
+    match &e {
+        LoopError::Camera(c) => assert_eq!(c.kind(), ErrorKind::Timeout, "{e}"),
+        other => panic!("expected a camera timeout, got {other}"),
+    }
+    assert_stopped(&r);
+    let (_, robot) = control.into_parts();
+    assert_eq!(robot.mode(), Some(OiMode::Safe));
 }

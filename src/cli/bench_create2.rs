@@ -174,6 +174,7 @@ fn soak(building: &str, seconds: f64) -> anyhow::Result<serde_json::Value> {
         "bad_frames": d.parser.bad_frames(),
         "pty_bytes_unwritten": e.bytes_unwritten,
         "watchdog_stops": d.watchdog_stops,
+        "stalls_recovered": d.stalls_recovered,
         "reconnects": d.reconnects,
         "rss_kib_first": rss.first(),
         "rss_kib_last": rss.last(),

@@ -60,6 +60,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         time_scale: args.time_scale,
         link: args.link.clone(),
         seed: args.seed,
+        encoders: (0, 0),
     };
     let emulator = EmulatorHandle::spawn(Arc::clone(&building), options)
         .context("cannot start the Create 2 emulator")?;

@@ -82,6 +82,8 @@ pub struct DriverStats {
     pub parser: ParserStats,
     /// Times the wheels were stopped because frames stopped coming.
     pub watchdog_stops: u64,
+    /// Watchdog stops after which frames came back on the same link (no reconnect needed).
+    pub stalls_recovered: u64,
     pub reconnects: u64,
     /// Times a drop to Passive was answered with Safe.
     pub safe_reentries: u64,
@@ -407,6 +409,13 @@ impl<C: Connector> Create2<C> {
                 Ok(_) => {
                     self.stats.watchdog_stops += 1;
                     let _ = self.drive((0, 0));
+                    // A short stall (the robot or the host busy) ends by itself: wait one
+                    // more timeout on the same link, wheels stopped, before reconnecting
+                    // (which throws away what is queued).
+                    if matches!(self.pump(self.settings.frame_timeout, during), Ok(n) if n > 0) {
+                        self.stats.stalls_recovered += 1;
+                        continue;
+                    }
                     self.recover()?;
                 }
                 Err(_) => {
@@ -653,5 +662,20 @@ impl<C: Connector> Base for Create2<C> {
 
     fn stop(&mut self) -> Result<(), DriverError> {
         self.drive((0, 0))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::create2::packet::data_len;
+
+    #[test]
+    fn the_stream_fits_a_15_ms_frame_at_115200_baud() {
+        // create2-oi.md: too many packets for the baud rate corrupts the stream; keep a frame
+        // under 172 bytes.
+        let body: usize = STREAM_IDS.iter().map(|&id| 1 + data_len(id).unwrap()).sum();
+        assert!(body + 3 < 172, "{} bytes", body + 3);
+        assert_eq!(body + 3, 35);
     }
 }

@@ -71,6 +71,8 @@ pub struct EmulatorOptions {
     pub link: Option<PathBuf>,
     /// Seeds the byte faults.
     pub seed: u64,
+    /// Encoder counts at power-on (left, right); a real robot's are wherever they wrapped to.
+    pub encoders: (i16, i16),
 }
 
 impl EmulatorOptions {
@@ -82,6 +84,7 @@ impl EmulatorOptions {
             time_scale: 1.0,
             link: None,
             seed: 0,
+            encoders: (0, 0),
         }
     }
 }
@@ -202,13 +205,14 @@ impl EmulatorHandle {
             replace_link(link, &pty.path)?;
         }
         let pose: PoseHandle = Arc::new(Mutex::new(s));
-        let robot = EmulatedRobot::new(
+        let mut robot = EmulatedRobot::new(
             building,
             Arc::clone(&pose),
             s,
             options.radius_m,
             Geometry::default(),
         );
+        robot.set_encoders(options.encoders);
         let shared = Arc::new(Mutex::new(EmulatorStats {
             pty: pty.path.clone(),
             mode: Some(OiMode::Off),

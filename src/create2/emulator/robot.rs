@@ -177,6 +177,11 @@ impl EmulatedRobot {
         self.encoders
     }
 
+    /// Sets the encoder counts (a robot that has driven a while: wrap tests start near ±32768).
+    pub fn set_encoders(&mut self, counts: (i16, i16)) {
+        self.encoders = counts;
+    }
+
     pub fn pose(&self) -> Pose {
         Pose::new(self.x as f32, self.y as f32, self.heading as f32)
     }
