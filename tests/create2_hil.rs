@@ -508,3 +508,118 @@ fn a_camera_that_stops_delivering_stops_the_run_with_the_wheels_stopped() {
     let (_, robot) = control.into_parts();
     assert_eq!(robot.mode(), Some(OiMode::Safe));
 }
+
+/// As a user runs it on the robot: `vmsr create2 emulate` in one process, `vmsr run` on its
+/// port with a replayed camera in another; Ctrl-C leaves the robot stopped and in Passive.
+#[test]
+fn ctrl_c_leaves_the_robot_stopped_and_passive() {
+    use std::io::{BufRead, BufReader};
+    use std::process::Stdio;
+    use std::sync::Mutex;
+    let dir = std::env::temp_dir().join(format!("vmsr-hil-ctrlc-{}", std::process::id()));
+    let frames = dir.join("frames");
+    std::fs::create_dir_all(&frames).unwrap();
+    for k in 0..3u8 {
+        image::RgbImage::from_pixel(80, 60, image::Rgb([40 * k, 90, 160]))
+            .save(frames.join(format!("{k:03}.png")))
+            .unwrap();
+    }
+    let link = dir.join("create2");
+    let mut emulator = vmsr()
+        .args(["create2", "emulate", "--building", "test", "--seed", "2"])
+        .args(["--time-scale", "4", "--status-every", "0.1", "--link"])
+        .arg(&link)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let status = Arc::new(Mutex::new(Vec::<String>::new()));
+    let reader = {
+        let status = Arc::clone(&status);
+        let stderr = emulator.stderr.take().unwrap();
+        std::thread::spawn(move || {
+            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+                status.lock().unwrap().push(line);
+            }
+        })
+    };
+    wait_until("the emulator's link", Duration::from_secs(10), || {
+        link.exists()
+    });
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let config = format!(
+        r#"backend = "create2"
+[robot]
+radius_m = 0.17
+step_m = 0.40
+turn_deg = 30.0
+[camera]
+height_m = 1.2
+pitch_deg = -15.0
+hfov_deg = 60.0
+width = 80
+height = 60
+[camera.source]
+kind = "folder"
+path = {frames:?}
+loop = true
+[create2]
+port = {link:?}
+[agent]
+models = {models:?}
+z = "affordance"
+action = "sample"
+steps = 400
+seed = 0
+"#,
+        models = root.join("models")
+    );
+    let config_path = dir.join("robot.toml");
+    std::fs::write(&config_path, config).unwrap();
+    let mut run = vmsr()
+        .arg("run")
+        .arg("--config")
+        .arg(&config_path)
+        .arg("--out")
+        .arg(dir.join("out"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Let it drive a few steps, then press Ctrl-C.
+    wait_until("the robot to drive", Duration::from_secs(20), || {
+        status
+            .lock()
+            .unwrap()
+            .iter()
+            .any(|l| l.contains("mode Safe") && !l.contains("wheels 0/0"))
+    });
+    let killed = std::process::Command::new("kill")
+        .args(["-INT", &run.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let exit = run.wait().unwrap();
+    let out = run.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!exit.success(), "an interrupted run is not a success");
+    assert!(stderr.contains("interrupted"), "{stderr}");
+    // The emulator's status lines after the run ended: stopped and Passive.
+    let n = status.lock().unwrap().len();
+    wait_until(
+        "a status line after the exit",
+        Duration::from_secs(5),
+        || status.lock().unwrap().len() > n + 1,
+    );
+    let last = status.lock().unwrap().last().cloned().unwrap();
+    assert!(
+        last.contains("mode Passive") && last.contains("wheels 0/0"),
+        "{last}"
+    );
+    let _ = std::process::Command::new("kill")
+        .args(["-TERM", &emulator.id().to_string()])
+        .status();
+    assert!(emulator.wait().unwrap().success());
+    reader.join().unwrap();
+    assert!(!link.exists(), "the emulator removes its link on SIGTERM");
+}

@@ -77,7 +77,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         start.heading.to_degrees(),
         args.time_scale
     );
-    stop_on_signals();
+    stop_on_signals()?;
     let every = Duration::try_from_secs_f64(args.status_every).unwrap_or(Duration::ZERO);
     let mut last = Instant::now();
     while !STOP.load(Ordering::Relaxed) {
@@ -114,19 +114,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 /// Set by SIGINT / SIGTERM: the main loop then shuts the emulator down cleanly.
 static STOP: AtomicBool = AtomicBool::new(false);
 
-extern "C" fn on_signal(_: libc::c_int) {
-    // Only an atomic store: async-signal-safe.
-    STOP.store(true, Ordering::Relaxed);
-}
-
-fn stop_on_signals() {
-    let handler: extern "C" fn(libc::c_int) = on_signal;
-    for signal in [libc::SIGINT, libc::SIGTERM] {
-        // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
-        unsafe {
-            libc::signal(signal, handler as libc::sighandler_t);
-        }
-    }
+fn stop_on_signals() -> anyhow::Result<()> {
+    ctrlc::set_handler(|| STOP.store(true, Ordering::Relaxed))
+        .context("cannot install the SIGINT / SIGTERM handler")
 }
 
 fn load_building(args: &Args) -> anyhow::Result<Building> {
