@@ -12,25 +12,13 @@ use vmsr::create2::packet::data_len;
 use vmsr::create2::{Command, Geometry, SensorValues, StreamParser};
 use vmsr::pose::Pose;
 use vmsr::sim::building::Building;
-use vmsr::sim::grid::{OccupancyGrid, Region, RegionKind};
 use vmsr::sim::robot::read_pose;
 
 const SCALE: f64 = 4.0;
 
 /// A 4 m x 3 m room: free for x in 0.1..4.1, y in 0.1..3.1.
 fn room() -> Arc<Building> {
-    let region = Region {
-        id: 0,
-        kind: RegionKind::Room,
-        name: "room".into(),
-    };
-    let mut g = OccupancyGrid::new(84, 64, 0.05, (0.0, 0.0), vec![region]);
-    for j in 2..62 {
-        for i in 2..82 {
-            g.set_free(i, j, true);
-        }
-    }
-    Arc::new(Building::new("room", g, 0))
+    Arc::new(Building::walled_room("room", 4.0, 3.0))
 }
 
 fn emulator(start: Pose, link: Option<&Path>) -> EmulatorHandle {

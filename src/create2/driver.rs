@@ -141,6 +141,27 @@ impl<C: Connector> Create2<C> {
     /// Opens the link, sends Start, streams the driver's packets and enters Safe mode.
     /// Odometry starts at `start` (the world pose, where known; else the origin).
     pub fn connect(
+        connector: C,
+        settings: DriverSettings,
+        start: Pose,
+    ) -> Result<Create2<C>, DriverError> {
+        let mut driver = Create2::open(connector, settings, start)?;
+        driver.handshake(true)?;
+        Ok(driver)
+    }
+
+    /// Like [`Create2::connect`] but stays in Passive: sensors only, the wheels never move
+    /// (`vmsr create2 probe`).
+    pub fn connect_passive(
+        connector: C,
+        settings: DriverSettings,
+    ) -> Result<Create2<C>, DriverError> {
+        let mut driver = Create2::open(connector, settings, Pose::default())?;
+        driver.handshake(false)?;
+        Ok(driver)
+    }
+
+    fn open(
         mut connector: C,
         settings: DriverSettings,
         start: Pose,
@@ -150,7 +171,7 @@ impl<C: Connector> Create2<C> {
             port: port.clone(),
             source,
         })?;
-        let mut driver = Create2 {
+        Ok(Create2 {
             connector,
             port,
             link: Some(link),
@@ -164,42 +185,7 @@ impl<C: Connector> Create2<C> {
             events: Events::default(),
             interrupt: Arc::new(AtomicBool::new(false)),
             buf: [0; 1024],
-        };
-        driver.handshake(true)?;
-        Ok(driver)
-    }
-
-    /// Like [`Create2::connect`] but stays in Passive: sensors only, the wheels never move
-    /// (`vmsr create2 probe`).
-    pub fn connect_passive(
-        connector: C,
-        settings: DriverSettings,
-    ) -> Result<Create2<C>, DriverError> {
-        let mut settings = settings;
-        settings.reconnect_attempts = settings.reconnect_attempts.max(1);
-        let mut connector = connector;
-        let port = connector.name();
-        let link = connector.connect().map_err(|source| DriverError::Open {
-            port: port.clone(),
-            source,
-        })?;
-        let mut driver = Create2 {
-            connector,
-            port,
-            link: Some(link),
-            parser: StreamParser::expecting(&STREAM_IDS),
-            odometry: Odometry::new(settings.geometry, Pose::default()),
-            latest: SensorValues::default(),
-            last_frame: Instant::now(),
-            mode_offset: 0,
-            settings,
-            stats: DriverStats::default(),
-            events: Events::default(),
-            interrupt: Arc::new(AtomicBool::new(false)),
-            buf: [0; 1024],
-        };
-        driver.handshake(false)?;
-        Ok(driver)
+        })
     }
 
     /// Set it (from a Ctrl-C handler) to make the current move stop and return

@@ -43,6 +43,28 @@ impl Building {
         }
     }
 
+    /// One walled rectangular room with `width_m` x `height_m` of free floor starting at
+    /// (0.1, 0.1) (two 5 cm wall cells around it): the small known world of driver and
+    /// emulator tests, where positions can be checked by hand.
+    pub fn walled_room(name: impl Into<String>, width_m: f32, height_m: f32) -> Building {
+        let (w, h) = (
+            (width_m / CELL_M).round().max(1.0) as usize,
+            (height_m / CELL_M).round().max(1.0) as usize,
+        );
+        let region = Region {
+            id: 0,
+            kind: RegionKind::Room,
+            name: "room".into(),
+        };
+        let mut g = OccupancyGrid::new(w + 4, h + 4, CELL_M, (0.0, 0.0), vec![region]);
+        for j in 2..h + 2 {
+            for i in 2..w + 2 {
+                g.set_free(i, j, true);
+            }
+        }
+        Building::new(name, g, 0)
+    }
+
     /// Every free cell, row by row from the southern edge.
     pub fn free_cells(&self) -> Vec<(i64, i64)> {
         let w = self.grid.width();

@@ -672,23 +672,11 @@ mod tests {
     use super::*;
     use crate::create2::opcode::Command;
     use crate::create2::parser::StreamParser;
-    use crate::sim::grid::{OccupancyGrid, Region, RegionKind};
     use std::sync::Mutex;
 
     /// A 4 m x 3 m room: free for x in 0.1..4.1, y in 0.1..3.1.
     fn room() -> Arc<Building> {
-        let region = Region {
-            id: 0,
-            kind: RegionKind::Room,
-            name: "room".into(),
-        };
-        let mut g = OccupancyGrid::new(84, 64, 0.05, (0.0, 0.0), vec![region]);
-        for j in 2..62 {
-            for i in 2..82 {
-                g.set_free(i, j, true);
-            }
-        }
-        Arc::new(Building::new("room", g, 0))
+        Arc::new(Building::walled_room("room", 4.0, 3.0))
     }
 
     fn robot_at(x: f32, y: f32, heading: f32) -> EmulatedRobot {
