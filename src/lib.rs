@@ -20,6 +20,7 @@ pub mod nets;
 pub mod pose;
 pub mod ring;
 pub mod sim;
+pub mod tasks;
 
 pub use action::Action;
 pub use pose::Pose;

@@ -51,6 +51,8 @@ enum BenchCommand {
     Sim(cli::bench_sim::Args),
     /// Create 2 stream parser throughput; `--soak-s` audits every frame against the emulator.
     Create2(cli::bench_create2::Args),
+    /// Goal-task environment steps per second (PointGoal / AreaGoal), one thread.
+    Env(cli::bench_env::Args),
 }
 
 #[derive(Subcommand)]
@@ -74,6 +76,7 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::Tick(args)) => cli::bench_tick::run(args),
         Command::Bench(BenchCommand::Sim(args)) => cli::bench_sim::run(args),
         Command::Bench(BenchCommand::Create2(args)) => cli::bench_create2::run(args),
+        Command::Bench(BenchCommand::Env(args)) => cli::bench_env::run(args),
         Command::Create2(Create2Command::Emulate(args)) => cli::create2_emulate::run(args),
         Command::Create2(Create2Command::Probe(args)) => cli::create2_probe::run(args),
     };

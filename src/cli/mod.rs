@@ -1,6 +1,7 @@
 //! One file per subcommand: argument struct and `run`.
 
 pub mod bench_create2;
+pub mod bench_env;
 pub mod bench_sim;
 pub mod bench_tick;
 pub mod check_models;

@@ -48,6 +48,8 @@ pub enum RenderError {
         value: String,
         expected: &'static str,
     },
+    #[error("frame buffer of {len} bytes: expected width x height x 3 = {expected}")]
+    Buffer { len: usize, expected: usize },
 }
 
 /// The pinhole the renderer draws through (paper defaults: 1.2 m, -15°, 60°).
@@ -288,6 +290,25 @@ impl Renderer {
         if out.dimensions() != (self.camera.width, self.camera.height) {
             *out = RgbImage::new(self.camera.width, self.camera.height);
         }
+        self.render_scratch(pose, out.as_mut());
+    }
+
+    /// Draws what the camera sees from `pose` into a caller's row-major RGB buffer (a slot of
+    /// a vector environment's frame batch, a numpy array), so frames need no copy. `out` must
+    /// hold exactly `width * height * 3` bytes; anything else is refused and left untouched.
+    pub fn render_into(&self, pose: &Pose, out: &mut [u8]) -> Result<(), RenderError> {
+        let expected = self.camera.width as usize * self.camera.height as usize * 3;
+        if out.len() != expected {
+            return Err(RenderError::Buffer {
+                len: out.len(),
+                expected,
+            });
+        }
+        self.render_scratch(pose, out);
+        Ok(())
+    }
+
+    fn render_scratch(&self, pose: &Pose, out: &mut [u8]) {
         match self.scratch.try_lock() {
             Ok(mut scratch) => self.render_with(pose, out, &mut scratch),
             Err(_) => self.render_with(pose, out, &mut Scratch::default()),
@@ -299,7 +320,7 @@ impl Renderer {
     pub fn wall_rows(&self, pose: &Pose) -> Vec<std::ops::Range<u32>> {
         let mut scratch = Scratch::default();
         let mut frame = RgbImage::new(self.camera.width, self.camera.height);
-        self.render_with(pose, &mut frame, &mut scratch);
+        self.render_with(pose, frame.as_mut(), &mut scratch);
         scratch
             .columns
             .iter()
@@ -307,7 +328,7 @@ impl Renderer {
             .collect()
     }
 
-    fn render_with(&self, pose: &Pose, out: &mut RgbImage, scratch: &mut Scratch) {
+    fn render_with(&self, pose: &Pose, out: &mut [u8], scratch: &mut Scratch) {
         let s = &*self.scene;
         let w = self.camera.width as usize;
         scratch.columns.resize(w, ColumnSpan::default());
@@ -375,7 +396,7 @@ impl Renderer {
     #[allow(clippy::too_many_arguments)]
     fn fill(
         &self,
-        out: &mut RgbImage,
+        out: &mut [u8],
         scratch: &Scratch,
         ox: f32,
         oy: f32,
@@ -389,12 +410,7 @@ impl Renderer {
         let dt = -1.0 / self.focal;
         let one = (1i64 << FIX) as f32;
         let (gw, gh) = (s.width as u32, s.height as u32);
-        for ((r, row), cast) in out
-            .as_mut()
-            .chunks_exact_mut(w * 3)
-            .enumerate()
-            .zip(&self.rows)
-        {
+        for ((r, row), cast) in out.chunks_exact_mut(w * 3).enumerate().zip(&self.rows) {
             let r = r as u32;
             // The world point under column 0 and its step per column, in fixed-point cells.
             // Distances beyond the farthest wall are never visible; clamping keeps the fixed
