@@ -446,6 +446,17 @@ fn vmsr_run_hardware_in_the_loop() {
     );
     let log = std::fs::read_to_string(out_dir.join("run.jsonl")).unwrap();
     assert_eq!(log.lines().count(), 24);
+    // On the robot the log has wall-clock times: increasing, and moves take real time.
+    let times: Vec<f64> = log
+        .lines()
+        .map(|l| {
+            serde_json::from_str::<serde_json::Value>(l).unwrap()["time_s"]
+                .as_f64()
+                .unwrap()
+        })
+        .collect();
+    assert!(times.windows(2).all(|w| w[1] >= w[0]), "{times:?}");
+    assert!(times[23] > 0.5, "{times:?}");
     assert!(out_dir.join("trajectory.png").exists());
 }
 

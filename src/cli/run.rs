@@ -177,7 +177,7 @@ fn drive<C: Camera, B: Base>(
     out: &Path,
     interrupt: Option<Arc<AtomicBool>>,
 ) -> anyhow::Result<EpisodeReport> {
-    if let Some(flag) = interrupt {
+    if let Some(flag) = interrupt.clone() {
         ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))
             .context("cannot install the Ctrl-C handler")?;
     }
@@ -186,6 +186,10 @@ fn drive<C: Camera, B: Base>(
         .with_context(|| format!("cannot create {}", path.display()))?;
     let mut log = RunLog::new(BufWriter::new(file));
     let mut control = ControlLoop::new(camera, base, agent, frame, SIM_TICK_S);
+    if interrupt.is_some() {
+        // A robot (or the emulator in real time): the log tells when each step happened.
+        control = control.with_wall_clock();
+    }
     let report = control.run_episode(agent, steps, &mut log).map_err(|e| {
         anyhow::anyhow!(
             "{e} (wheels stopped; the log so far is in {})",

@@ -12,7 +12,7 @@ use std::io::Write;
 #[derive(Debug, Serialize)]
 pub struct StepRecord<'a> {
     pub step: u32,
-    /// Nominal time: step × tick period, seconds.
+    /// Seconds: nominal (step × tick period) in the simulator, wall clock on a robot.
     pub time_s: f64,
     pub z: usize,
     /// True where z was drawn and h reset at this step.

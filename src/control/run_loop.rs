@@ -52,6 +52,9 @@ pub struct ControlLoop<C: Camera, B: Base> {
     preprocessor: Preprocessor,
     /// Seconds per tick, for the log's nominal time.
     tick_s: f64,
+    /// Log wall-clock time instead (a real robot); nominal time keeps simulated logs
+    /// byte-identical between runs.
+    wall_clock: bool,
 }
 
 impl<C: Camera, B: Base> ControlLoop<C, B> {
@@ -63,7 +66,14 @@ impl<C: Camera, B: Base> ControlLoop<C, B> {
             frame: RgbImage::new(frame_size.0, frame_size.1),
             preprocessor: Preprocessor::new(agent.input_spec()),
             tick_s,
+            wall_clock: false,
         }
+    }
+
+    /// Logs seconds since the episode began instead of `step × tick_s`.
+    pub fn with_wall_clock(mut self) -> Self {
+        self.wall_clock = true;
+        self
     }
 
     pub fn base(&self) -> &B {
@@ -123,12 +133,17 @@ impl<C: Camera, B: Base> ControlLoop<C, B> {
             ..EpisodeReport::default()
         };
         report.poses.extend(self.base.pose());
+        let started = std::time::Instant::now();
         for step in 0..steps {
             let tick = self.tick(agent)?;
             let d = tick.decision;
             let record = StepRecord {
                 step,
-                time_s: step as f64 * self.tick_s,
+                time_s: if self.wall_clock {
+                    started.elapsed().as_secs_f64()
+                } else {
+                    step as f64 * self.tick_s
+                },
                 z: d.z,
                 new_subroutine: d.new_subroutine,
                 affordance_probs: if d.new_subroutine {
