@@ -51,85 +51,59 @@ pub struct Config {
     pub create2: Option<Create2Config>,
 }
 
-/// The Create 2 driver (`backend = "create2"`): the port and how moves are executed.
+/// The Create 2 driver (`backend = "create2"`): the port and how moves are executed. Every
+/// key but `port` may be left out.
 #[derive(Clone, Debug, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct Create2Config {
     /// Serial port of the robot (`/dev/ttyUSB0`), or `"emulator"` to start the built-in
     /// emulator on a pseudo-terminal over the `[sim]` world (hardware in the loop).
     pub port: String,
-    #[serde(default = "default_baud")]
     pub baud: u32,
     /// Cruise wheel speed of forward steps, mm/s (the OI's limit is 500).
-    #[serde(default = "default_speed")]
     pub speed_mm_s: f64,
     /// Cruise wheel speed of turns, mm/s.
-    #[serde(default = "default_turn_speed")]
     pub turn_speed_mm_s: f64,
     /// Wheel speed at the start and end of every move, mm/s.
-    #[serde(default = "default_min_speed")]
     pub min_speed_mm_s: f64,
     /// Ramp acceleration, mm/s².
-    #[serde(default = "default_accel")]
     pub accel_mm_s2: f64,
     /// Distance backed off after a bump or cliff, metres.
-    #[serde(default = "default_backoff")]
     pub backoff_m: f64,
     /// No valid sensor frame for this long stops the wheels and reconnects.
-    #[serde(default = "default_frame_timeout")]
     pub frame_timeout_ms: u64,
     /// How long the robot has to answer Start / Safe / Stream.
-    #[serde(default = "default_connect_timeout")]
     pub connect_timeout_ms: u64,
     /// Reconnect attempts after a hang-up or silence (backoff doubles from
     /// `reconnect_backoff_ms`).
-    #[serde(default = "default_attempts")]
     pub reconnect_attempts: u32,
-    #[serde(default = "default_reconnect_backoff")]
     pub reconnect_backoff_ms: u64,
     /// A move taking longer than this stops the run (wheels stuck).
-    #[serde(default = "default_action_timeout")]
     pub action_timeout_s: f64,
     /// Emulated time per real second when `port = "emulator"` (faster-than-real-time tests).
-    #[serde(default = "default_time_scale")]
     pub time_scale: f64,
 }
 
-fn default_baud() -> u32 {
-    115_200
-}
-fn default_speed() -> f64 {
-    250.0
-}
-fn default_turn_speed() -> f64 {
-    150.0
-}
-fn default_min_speed() -> f64 {
-    40.0
-}
-fn default_accel() -> f64 {
-    500.0
-}
-fn default_backoff() -> f64 {
-    0.05
-}
-fn default_frame_timeout() -> u64 {
-    100
-}
-fn default_connect_timeout() -> u64 {
-    1000
-}
-fn default_attempts() -> u32 {
-    5
-}
-fn default_reconnect_backoff() -> u64 {
-    100
-}
-fn default_action_timeout() -> f64 {
-    10.0
-}
-fn default_time_scale() -> f64 {
-    1.0
+impl Default for Create2Config {
+    /// The driver's own defaults, so they are written down once (`DriverSettings::default`).
+    fn default() -> Self {
+        let d = crate::create2::DriverSettings::default();
+        Create2Config {
+            port: String::new(),
+            baud: 115_200,
+            speed_mm_s: d.speed_mm_s,
+            turn_speed_mm_s: d.turn_speed_mm_s,
+            min_speed_mm_s: d.min_speed_mm_s,
+            accel_mm_s2: d.accel_mm_s2,
+            backoff_m: d.backoff_mm / 1000.0,
+            frame_timeout_ms: d.frame_timeout.as_millis() as u64,
+            connect_timeout_ms: d.connect_timeout.as_millis() as u64,
+            reconnect_attempts: d.reconnect_attempts,
+            reconnect_backoff_ms: d.reconnect_backoff.as_millis() as u64,
+            action_timeout_s: d.action_timeout.as_secs_f64(),
+            time_scale: 1.0,
+        }
+    }
 }
 
 impl Create2Config {
@@ -362,6 +336,14 @@ impl Config {
             });
         }
         if let Some(k) = &self.create2 {
+            if k.port.trim().is_empty() {
+                return Err(ConfigError::Range {
+                    path: path.to_owned(),
+                    key: "create2.port",
+                    value: format!("{:?}", k.port),
+                    expected: "expected a serial port such as /dev/ttyUSB0, or \"emulator\"",
+                });
+            }
             check(
                 [9600, 19200, 57600, 115200].contains(&k.baud),
                 "create2.baud",
@@ -497,6 +479,11 @@ height = 60
                 .to_string();
             assert!(e.contains(key), "{bad}: {e}");
         }
+        let no_port = format!("{GOOD}\n[create2]\nbaud = 115200\n");
+        let e = Config::parse(&no_port, Path::new("x.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("create2.port"), "{e}");
         let missing = GOOD.replace("backend = \"sim\"", "backend = \"create2\"");
         let e = Config::parse(&missing, Path::new("x.toml"))
             .unwrap_err()

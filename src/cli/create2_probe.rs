@@ -31,10 +31,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     let mut robot = Create2::connect_passive(SerialConnector::new(&args.port, args.baud), settings)
         .with_context(|| format!("probing {}", args.port))?;
-    let stop = robot.interrupt_flag();
+    let flag = robot.interrupt_flag();
+    let stop = std::sync::Arc::clone(&flag);
     ctrlc::set_handler(move || stop.store(true, std::sync::atomic::Ordering::Relaxed))
         .context("cannot install the Ctrl-C handler")?;
-    let flag = robot.interrupt_flag();
     let started = Instant::now();
     let mut stdout = std::io::stdout().lock();
     let mut printed = 0;

@@ -251,14 +251,8 @@ impl<C: Connector> Create2<C> {
         self.mode_offset = (self.latest.get(35).unwrap_or(1) - 1).clamp(0, 1);
         if safe {
             self.send(&Command::Safe, "sending Safe")?;
-            self.wait_for(|d| d.mode() == Some(OiMode::Safe), "entering Safe mode")
-                .map_err(|e| match e {
-                    DriverError::NoFrames { .. } => e,
-                    _ => DriverError::NotSafe {
-                        port: self.port.clone(),
-                        mode: format!("{:?}", self.mode()),
-                    },
-                })?;
+            // Frames that never show Safe come back as NotSafe, naming the mode they show.
+            self.wait_for(|d| d.mode() == Some(OiMode::Safe), "entering Safe mode")?;
         }
         self.events = Events::default();
         self.last_frame = Instant::now();

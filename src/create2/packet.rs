@@ -134,11 +134,12 @@ impl SensorValues {
 
     /// Copies every value present in `other` over this one.
     pub fn merge(&mut self, other: &SensorValues) {
-        for id in 7..=MAX_PACKET_ID {
-            if let Some(v) = other.get(id) {
-                self.set(id, v);
+        for id in 7..=MAX_PACKET_ID as usize {
+            if other.present & (1 << id) != 0 {
+                self.raw[id] = other.raw[id];
             }
         }
+        self.present |= other.present;
     }
 
     /// True if no packet was set.

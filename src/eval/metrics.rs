@@ -82,8 +82,12 @@ pub fn average_distance_to_trajectory(grid: &OccupancyGrid, poses: &[Pose]) -> f
         return 0.0;
     }
     let field = GeodesicField::from_sources(grid, &visited);
-    let (sum, count) = field
-        .values()
+    mean_finite(field.values())
+}
+
+/// Mean of the finite distances (unreachable cells are infinite), in f64; 0 if there are none.
+fn mean_finite(values: &[f32]) -> f32 {
+    let (sum, count) = values
         .iter()
         .filter(|d| d.is_finite())
         .fold((0.0f64, 0usize), |(s, n), &d| (s + d as f64, n + 1));
@@ -275,16 +279,7 @@ impl GeodesicSolver {
         if self.solve_from_poses(poses) == 0 {
             return 0.0;
         }
-        let (sum, count) = self
-            .values
-            .iter()
-            .filter(|d| d.is_finite())
-            .fold((0.0f64, 0usize), |(s, n), &d| (s + d as f64, n + 1));
-        if count == 0 {
-            0.0
-        } else {
-            (sum / count as f64) as f32
-        }
+        mean_finite(&self.values)
     }
 
     /// The metrics of one episode; `start` is [`Self::start_field`] of its first pose.

@@ -34,11 +34,17 @@ pub struct VecEnv {
     envs: Vec<GoalEnv>,
     seed: u64,
     frame_len: usize,
+    own: OwnBatch,
+    last_episode: Vec<Option<EpisodeInfo>>,
+}
+
+/// The buffers of [`VecEnv::step`], laid out as [`Batch`].
+#[derive(Default)]
+struct OwnBatch {
     frames: Vec<u8>,
     goals: Vec<f32>,
     rewards: Vec<f32>,
     dones: Vec<u8>,
-    last_episode: Vec<Option<EpisodeInfo>>,
 }
 
 /// The action with index `value` for environment `env`, or an error naming both.
@@ -87,10 +93,12 @@ impl VecEnv {
             envs,
             seed,
             frame_len,
-            frames: vec![0; n * frame_len],
-            goals: vec![0.0; n * 2],
-            rewards: vec![0.0; n],
-            dones: vec![0; n],
+            own: OwnBatch {
+                frames: vec![0; n * frame_len],
+                goals: vec![0.0; n * 2],
+                rewards: vec![0.0; n],
+                dones: vec![0; n],
+            },
             last_episode: vec![None; n],
         })
     }
@@ -113,37 +121,31 @@ impl VecEnv {
     /// Reseeds environment `i` with `seed + i` and starts its first episode, into the own
     /// buffers (rewards and dones zeroed).
     pub fn reset(&mut self) -> Result<(), TaskError> {
-        let mut frames = std::mem::take(&mut self.frames);
-        let mut goals = std::mem::take(&mut self.goals);
-        let mut rewards = std::mem::take(&mut self.rewards);
-        let mut dones = std::mem::take(&mut self.dones);
-        let result = self.reset_into(Batch {
-            frames: &mut frames,
-            goals: &mut goals,
-            rewards: &mut rewards,
-            dones: &mut dones,
-        });
-        (self.frames, self.goals, self.rewards, self.dones) = (frames, goals, rewards, dones);
-        result
+        self.with_own(|env, batch| env.reset_into(batch))
     }
 
     /// Steps environment `i` with `actions[i]` (0 stay, 1 left, 2 right, 3 forward) into the
     /// own buffers. Every action is checked before any environment moves.
     pub fn step(&mut self, actions: &[u8]) -> Result<(), TaskError> {
-        let mut frames = std::mem::take(&mut self.frames);
-        let mut goals = std::mem::take(&mut self.goals);
-        let mut rewards = std::mem::take(&mut self.rewards);
-        let mut dones = std::mem::take(&mut self.dones);
-        let result = self.step_into(
-            actions,
+        self.with_own(|env, batch| env.step_into(actions, batch))
+    }
+
+    /// Runs `f` on the own buffers, lent out as a [`Batch`] for the time of the call.
+    fn with_own(
+        &mut self,
+        f: impl FnOnce(&mut Self, Batch<'_>) -> Result<(), TaskError>,
+    ) -> Result<(), TaskError> {
+        let mut own = std::mem::take(&mut self.own);
+        let result = f(
+            self,
             Batch {
-                frames: &mut frames,
-                goals: &mut goals,
-                rewards: &mut rewards,
-                dones: &mut dones,
+                frames: &mut own.frames,
+                goals: &mut own.goals,
+                rewards: &mut own.rewards,
+                dones: &mut own.dones,
             },
         );
-        (self.frames, self.goals, self.rewards, self.dones) = (frames, goals, rewards, dones);
+        self.own = own;
         result
     }
 
@@ -170,12 +172,12 @@ impl VecEnv {
                 expected: self.envs.len(),
             });
         }
-        let actions = actions
-            .iter()
-            .enumerate()
-            .map(|(i, &a)| action_from(i, i64::from(a)))
-            .collect::<Result<Vec<_>, _>>()?;
-        for (i, (env, action)) in self.envs.iter_mut().zip(actions).enumerate() {
+        // All checked before any environment moves; no allocation per step.
+        for (i, &a) in actions.iter().enumerate() {
+            action_from(i, i64::from(a))?;
+        }
+        for (i, (env, &a)) in self.envs.iter_mut().zip(actions).enumerate() {
+            let action = action_from(i, i64::from(a))?;
             let frame = &mut out.frames[i * self.frame_len..(i + 1) * self.frame_len];
             let goal = &mut out.goals[i * 2..i * 2 + 2];
             let step = env.step(action, frame, goal)?;
@@ -211,21 +213,21 @@ impl VecEnv {
 
     /// Frames `[N, H, W, 3]`, row-major RGB.
     pub fn frames(&self) -> &[u8] {
-        &self.frames
+        &self.own.frames
     }
 
     /// Goal vectors `[N, 2]`: (distance m, angle rad); zeros for AreaGoal.
     pub fn goals(&self) -> &[f32] {
-        &self.goals
+        &self.own.goals
     }
 
     pub fn rewards(&self) -> &[f32] {
-        &self.rewards
+        &self.own.rewards
     }
 
     /// 1 where the last step ended an episode (and the environment was reset).
     pub fn dones(&self) -> &[u8] {
-        &self.dones
+        &self.own.dones
     }
 
     /// Per environment, the last finished episode (since the last reset).
