@@ -163,27 +163,14 @@ impl Agent {
             self.z = self.choose_z()?;
             self.ring.push_zeros();
         }
-        self.subroutine
-            .set_z_and_prev_action(self.z, self.prev_action)?;
-        let h = self.ring.newest().unwrap_or(&[]);
-        let dst = self.subroutine.h_mut()?;
-        if dst.len() != h.len() {
-            return Err(RingError::WrongLength {
-                expected: dst.len(),
-                found: h.len(),
-            }
-            .into());
-        }
-        dst.copy_from_slice(h);
-        let (logits, h_next) = self.subroutine.run()?;
-        let mut action_probs = [0f32; Action::COUNT];
-        softmax(logits, &mut action_probs);
-        self.ring.push(h_next)?;
-        let index = match self.settings.action {
-            ActionMode::Argmax => argmax(&action_probs),
-            ActionMode::Sample => sample(&action_probs, self.rng.random::<f32>()),
-        };
-        let action = Action::from_index(index).unwrap_or(Action::Stay);
+        let (action, action_probs) = step_subroutine(
+            &mut self.subroutine,
+            &mut self.ring,
+            self.z,
+            self.prev_action,
+            self.settings.action,
+            &mut self.rng,
+        )?;
         self.prev_action = action;
         self.steps_in_subroutine = (self.steps_in_subroutine + 1) % self.t;
         Ok(Decision {
@@ -215,6 +202,77 @@ impl Agent {
             }
         }
     }
+}
+
+/// What the control loop needs of an executor: a frame buffer to preprocess into, one step
+/// per tick, an episode reset, and the chooser's softmax for the run log. The exploration
+/// [`Agent`] (α chooses z) and the goal agent (μ chooses z) both are one.
+pub trait Executor {
+    /// The image size and normalisation the frame buffer expects.
+    fn input_spec(&self) -> InputSpec;
+    /// The frame buffer for the next step ([1,3,H,W], normalised).
+    fn frame_mut(&mut self) -> Result<&mut [f32], AgentError>;
+    /// One step on the frame already in [`Executor::frame_mut`].
+    fn step(&mut self) -> Result<Decision, AgentError>;
+    /// Starts a new episode (a new z at the next step); the RNG continues.
+    fn reset(&mut self);
+    /// The softmax of whatever drew z at the last subroutine start, if a net did.
+    fn chooser_probs(&self) -> Option<&[f32]>;
+}
+
+impl Executor for Agent {
+    fn input_spec(&self) -> InputSpec {
+        Agent::input_spec(self)
+    }
+    fn frame_mut(&mut self) -> Result<&mut [f32], AgentError> {
+        Agent::frame_mut(self)
+    }
+    fn step(&mut self) -> Result<Decision, AgentError> {
+        Agent::step(self)
+    }
+    fn reset(&mut self) {
+        Agent::reset(self)
+    }
+    fn chooser_probs(&self) -> Option<&[f32]> {
+        self.affordance_probs()
+    }
+}
+
+/// One π step within a subroutine, shared by every executor: z and the previous action as
+/// one-hots, h from the ring's newest state, h_next pushed, and the action taken by `mode`
+/// (a sample draws one uniform from `rng`; argmax draws nothing). Returns the action and π's
+/// softmax.
+pub(crate) fn step_subroutine(
+    subroutine: &mut Subroutine,
+    ring: &mut AgentRing,
+    z: usize,
+    prev_action: Action,
+    mode: ActionMode,
+    rng: &mut ChaCha8Rng,
+) -> Result<(Action, [f32; Action::COUNT]), AgentError> {
+    subroutine.set_z_and_prev_action(z, prev_action)?;
+    let h = ring.newest().unwrap_or(&[]);
+    let dst = subroutine.h_mut()?;
+    if dst.len() != h.len() {
+        return Err(RingError::WrongLength {
+            expected: dst.len(),
+            found: h.len(),
+        }
+        .into());
+    }
+    dst.copy_from_slice(h);
+    let (logits, h_next) = subroutine.run()?;
+    let mut action_probs = [0f32; Action::COUNT];
+    softmax(logits, &mut action_probs);
+    ring.push(h_next)?;
+    let index = match mode {
+        ActionMode::Argmax => argmax(&action_probs),
+        ActionMode::Sample => sample(&action_probs, rng.random::<f32>()),
+    };
+    Ok((
+        Action::from_index(index).unwrap_or(Action::Stay),
+        action_probs,
+    ))
 }
 
 /// Numerically stable softmax of `logits` into `out` (same length).

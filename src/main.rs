@@ -22,6 +22,8 @@ enum Command {
     Explore(cli::explore::Args),
     /// Run the control loop on the config's backend: a Create 2, the emulator, the simulator.
     Run(cli::run::Args),
+    /// Drive to a point (x ahead, y left of the start) with a PointGoal meta-controller.
+    Goto(cli::goto::Args),
     /// Pseudo-label a video or a walks dataset with the inverse model.
     Label(cli::label::Args),
     /// Load each model, check its contract, print it and its single-thread latency.
@@ -29,7 +31,7 @@ enum Command {
     /// Make datasets for the training tools.
     #[command(subcommand)]
     Dataset(cli::dataset::Command),
-    /// Evaluations (the paper's Table 1).
+    /// Evaluations (the paper's Table 1; goal-task success rates).
     #[command(subcommand)]
     Eval(cli::eval::Command),
     /// Look at the simulator.
@@ -65,23 +67,25 @@ enum Create2Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    let done = |r: anyhow::Result<()>| r.map(|()| ExitCode::SUCCESS);
     let result = match cli.command {
-        Command::Explore(args) => cli::explore::run(args),
-        Command::Run(args) => cli::run::run(args),
-        Command::Label(args) => cli::label::run(args),
-        Command::CheckModels(args) => cli::check_models::run(args),
-        Command::Dataset(cmd) => cli::dataset::run(cmd),
-        Command::Eval(cmd) => cli::eval::run(cmd),
-        Command::Sim(cmd) => cli::sim::run(cmd),
-        Command::Bench(BenchCommand::Tick(args)) => cli::bench_tick::run(args),
-        Command::Bench(BenchCommand::Sim(args)) => cli::bench_sim::run(args),
-        Command::Bench(BenchCommand::Create2(args)) => cli::bench_create2::run(args),
-        Command::Bench(BenchCommand::Env(args)) => cli::bench_env::run(args),
-        Command::Create2(Create2Command::Emulate(args)) => cli::create2_emulate::run(args),
-        Command::Create2(Create2Command::Probe(args)) => cli::create2_probe::run(args),
+        Command::Explore(args) => done(cli::explore::run(args)),
+        Command::Run(args) => done(cli::run::run(args)),
+        Command::Goto(args) => cli::goto::run(args),
+        Command::Label(args) => done(cli::label::run(args)),
+        Command::CheckModels(args) => done(cli::check_models::run(args)),
+        Command::Dataset(cmd) => done(cli::dataset::run(cmd)),
+        Command::Eval(cmd) => done(cli::eval::run(cmd)),
+        Command::Sim(cmd) => done(cli::sim::run(cmd)),
+        Command::Bench(BenchCommand::Tick(args)) => done(cli::bench_tick::run(args)),
+        Command::Bench(BenchCommand::Sim(args)) => done(cli::bench_sim::run(args)),
+        Command::Bench(BenchCommand::Create2(args)) => done(cli::bench_create2::run(args)),
+        Command::Bench(BenchCommand::Env(args)) => done(cli::bench_env::run(args)),
+        Command::Create2(Create2Command::Emulate(args)) => done(cli::create2_emulate::run(args)),
+        Command::Create2(Create2Command::Probe(args)) => done(cli::create2_probe::run(args)),
     };
     match result {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(code) => code,
         Err(e) => {
             eprintln!("error: {e:#}");
             ExitCode::FAILURE

@@ -156,3 +156,54 @@ fn a_tick_allocates_only_inside_tract_run() {
          bare tract runs allocate {tract_per_period} (α {tract_alpha}, π {tract_pi})"
     );
 }
+
+#[test]
+fn a_goal_tick_allocates_only_inside_tract_run() {
+    use vmsr::control::PointGoal;
+    use vmsr::goal_agent::{GoalAgent, GoalSettings};
+    let image: &[usize] = &[1, 3, 24, 32];
+    let tract_mu = bare_tract_run_allocs("meta.onnx", &[image, &[1, 2]]);
+    let tract_pi = bare_tract_run_allocs("subroutine.onnx", &[image, &[1, 4], &[1, 4], &[1, 32]]);
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/tiny");
+    let settings = GoalSettings {
+        action: ActionMode::Sample,
+        seed: 1,
+    };
+    let mut agent = GoalAgent::load(&dir, settings).unwrap();
+    let l = agent.policy().option_length() as u32;
+    let mut control = ControlLoop::new(StillCamera, NullBase, &agent, (32, 24), 1.0);
+    let mut log = RunLog::new(std::io::sink());
+    // NullBase never moves, so a far goal runs the whole budget.
+    let goal = |budget| PointGoal {
+        x: 40.0,
+        y: -3.0,
+        radius_m: 0.4,
+        budget,
+    };
+    control
+        .run_to_goal(&mut agent, &goal(2 * l), &mut log)
+        .unwrap();
+    let (_, short) = count(|| {
+        control
+            .run_to_goal(&mut agent, &goal(2 * l), &mut log)
+            .unwrap()
+    });
+    let (_, long) = count(|| {
+        control
+            .run_to_goal(&mut agent, &goal(6 * l), &mut log)
+            .unwrap()
+    });
+    // The reports' pose tracks differ in capacity, not in number of allocations.
+    assert_eq!(
+        (long - short) % 4,
+        0,
+        "allocations per option must be constant"
+    );
+    let per_option = (long - short) / 4;
+    let tract_per_option = tract_mu + l as u64 * tract_pi;
+    assert_eq!(
+        per_option, tract_per_option,
+        "one option (μ once, π {l} times) allocated {per_option} times, \
+         bare tract runs allocate {tract_per_option} (μ {tract_mu}, π {tract_pi})"
+    );
+}

@@ -5,7 +5,7 @@
 use prost::Message;
 use std::path::{Path, PathBuf};
 use tract_onnx::pb::ModelProto;
-use vmsr::nets::{self, Affordance, Inverse, NetError, Nets, Role, Subroutine};
+use vmsr::nets::{self, Affordance, GoalTask, Inverse, Meta, NetError, Nets, Role, Subroutine};
 
 fn fixture_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/tiny")
@@ -300,5 +300,139 @@ fn passing_a_different_h_changes_pi_and_no_state_hides_in_tract() {
     assert_eq!(
         zero_a, zero_b,
         "same inputs, same outputs: no state kept inside tract"
+    );
+}
+
+#[test]
+fn a_meta_controller_loads_with_its_task_and_reads_the_goal() {
+    let (path, bytes) = fixture("meta.onnx");
+    let mut mu = Meta::from_bytes(&bytes, &path, 1).unwrap();
+    let c = mu.model().contract();
+    assert_eq!(c.role, Role::Meta);
+    assert_eq!(c.task, Some(GoalTask::PointGoal));
+    assert_eq!((c.input.height, c.input.width), (24, 32));
+    assert_eq!((mu.num_subroutines(), mu.subroutine_length()), (4, 3));
+    assert_eq!(c.hidden_size, None);
+    let text = c.to_string();
+    assert!(
+        text.contains("task: pointgoal") && text.contains("input  goal [N,2]"),
+        "{text}"
+    );
+    let frame = vec![0.2f32; 3 * 24 * 32];
+    let near = mu.logits(&frame, [0.5, 0.0]).unwrap().to_vec();
+    let far = mu.logits(&frame, [6.0, -2.0]).unwrap().to_vec();
+    assert_eq!(near.len(), 4);
+    assert_ne!(near, far, "μ's logits must depend on the goal");
+    assert_eq!(near, mu.logits(&frame, [0.5, 0.0]).unwrap());
+    let e = message(mu.logits(&frame[1..], [0.5, 0.0]).unwrap_err());
+    assert!(e.contains("`obs`") && e.contains("2303"), "{e}");
+    let (spath, sbytes) = fixture("subroutine.onnx");
+    let pi = Subroutine::from_bytes(&sbytes, &spath, 1, 512).unwrap();
+    nets::check_meta_agree(mu.model(), pi.model()).unwrap();
+}
+
+#[test]
+fn meta_metadata_is_checked_by_key() {
+    let (path, bytes) = fixture("affordance.onnx");
+    let e = message(Meta::from_bytes(&bytes, &path, 1).unwrap_err());
+    assert!(
+        e.contains("vmsr.role") && e.contains("\"meta\"") && e.contains("\"affordance\""),
+        "{e}"
+    );
+    let (path, bytes) = fixture("meta.onnx");
+    let e = message(Affordance::from_bytes(&bytes, &path, 1).unwrap_err());
+    assert!(e.contains("vmsr.role") && e.contains("\"meta\""), "{e}");
+    let (path, bytes) = edited("meta.onnx", |p| {
+        p.metadata_props.retain(|e| e.key != "vmsr.task")
+    });
+    let e = message(Meta::from_bytes(&bytes, &path, 1).unwrap_err());
+    assert!(
+        e.contains("vmsr.task") && e.contains("no such key") && e.contains("meta.onnx"),
+        "{e}"
+    );
+    let (path, bytes) = edited("meta.onnx", |p| set_meta(p, "vmsr.task", "objectgoal"));
+    let e = message(Meta::from_bytes(&bytes, &path, 1).unwrap_err());
+    assert!(
+        e.contains("vmsr.task") && e.contains("objectgoal") && e.contains("pointgoal"),
+        "{e}"
+    );
+    let (path, bytes) = edited("meta.onnx", |p| set_meta(p, "vmsr.task", "areagoal"));
+    let mu = Meta::from_bytes(&bytes, &path, 1).unwrap();
+    assert_eq!(mu.task(), GoalTask::AreaGoal);
+    let (path, bytes) = edited("meta.onnx", |p| rename_tensor(p, "goal", "target"));
+    let e = message(Meta::from_bytes(&bytes, &path, 1).unwrap_err());
+    assert!(e.contains("goal") && e.contains("target"), "{e}");
+}
+
+#[test]
+fn meta_and_pi_must_agree_on_k_and_the_image_but_not_on_t() {
+    let (spath, sbytes) = fixture("subroutine.onnx");
+    let pi = Subroutine::from_bytes(&sbytes, &spath, 1, 512).unwrap();
+    // L = 7 against π's T = 3 is fine: L is how long μ lets each choice run.
+    let (path, bytes) = edited("meta.onnx", |p| set_meta(p, "vmsr.subroutine_length", "7"));
+    let mu = Meta::from_bytes(&bytes, &path, 1).unwrap();
+    assert_eq!(mu.subroutine_length(), 7);
+    nets::check_meta_agree(mu.model(), pi.model()).unwrap();
+    // A μ over K = 5 subroutines (its heads grown by a zero row) with π's K = 4.
+    let (path, bytes) = edited("meta.onnx", |p| {
+        set_meta(p, "vmsr.num_subroutines", "5");
+        let g = p.graph.as_mut().unwrap();
+        for t in g.initializer.iter_mut() {
+            if [
+                "head.weight",
+                "head.bias",
+                "goal_out.weight",
+                "goal_out.bias",
+            ]
+            .contains(&t.name.as_str())
+            {
+                let row: usize = t.dims[1..].iter().product::<i64>() as usize;
+                t.dims[0] += 1;
+                if t.raw_data.is_empty() {
+                    t.float_data.extend(std::iter::repeat_n(0.0, row));
+                } else {
+                    t.raw_data.extend(std::iter::repeat_n(0u8, 4 * row));
+                }
+            }
+        }
+        for v in &mut g.output {
+            if let Some(tract_onnx::pb::type_proto::Value::TensorType(t)) =
+                v.r#type.as_mut().and_then(|t| t.value.as_mut())
+            {
+                if let Some(shape) = t.shape.as_mut() {
+                    shape.dim[1].value =
+                        Some(tract_onnx::pb::tensor_shape_proto::dimension::Value::DimValue(5));
+                }
+            }
+        }
+    });
+    let mut mu5 = Meta::from_bytes(&bytes, &path, 1).unwrap();
+    assert_eq!(mu5.num_subroutines(), 5);
+    assert_eq!(
+        mu5.logits(&vec![0.1; 3 * 24 * 32], [1.0, 0.2])
+            .unwrap()
+            .len(),
+        5
+    );
+    let e = nets::check_meta_agree(mu5.model(), pi.model())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("vmsr.num_subroutines") && e.contains("Some(5)") && e.contains("Some(4)"),
+        "{e}"
+    );
+    // Another normalisation cannot share π's frame either.
+    let (mpath, mbytes) = fixture("meta.onnx");
+    let mu = Meta::from_bytes(&mbytes, &mpath, 1).unwrap();
+    let (spath2, sbytes2) = edited("subroutine.onnx", |p| {
+        set_meta(p, "vmsr.pixel_std", "0.5,0.5,0.5")
+    });
+    let pi_other = Subroutine::from_bytes(&sbytes2, &spath2, 1, 512).unwrap();
+    let e = nets::check_meta_agree(mu.model(), pi_other.model())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("normalisation") && e.contains("meta.onnx"),
+        "{e}"
     );
 }

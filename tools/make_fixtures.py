@@ -33,7 +33,7 @@ TINY = ModelSpec(
 
 def main() -> None:
     out = ROOT / "tests" / "fixtures" / "tiny"
-    errs = export_fresh(out, TINY, seed=7)
+    errs = export_fresh(out, TINY, seed=7, meta=True)
     total = 0
     for p in sorted(out.glob("*.onnx")):
         total += p.stat().st_size

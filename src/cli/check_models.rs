@@ -1,14 +1,19 @@
 //! `vmsr check-models [DIR]`: load each model, check its contract, print it and its
 //! single-thread latency (batch 1, median of timed runs after warm-up).
+//!
+//! A folder holds the exploration models (inverse, affordance, subroutine), and may hold a
+//! goal task's meta-controller (`meta.onnx`) too; a goal-task folder (meta and subroutine
+//! only, as `vmsr goto` loads it) is checked as such.
 
 use anyhow::Context;
 use std::path::PathBuf;
 use std::time::Instant;
-use vmsr::nets::{self, Affordance, Inverse, Subroutine};
+use vmsr::nets::{self, Affordance, Inverse, Meta, Subroutine};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Folder holding inverse.onnx, affordance.onnx, subroutine.onnx.
+    /// Folder holding inverse.onnx, affordance.onnx, subroutine.onnx (and optionally
+    /// meta.onnx), or a goal-task folder holding meta.onnx and subroutine.onnx.
     #[arg(default_value = "models")]
     pub dir: PathBuf,
     /// Timed runs per model.
@@ -23,20 +28,30 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         args.dir.display()
     );
     let [inv_path, aff_path, sub_path] = nets::model_paths(&args.dir);
+    let meta_path = args.dir.join(nets::META_FILE);
     let runs = args.runs.max(1);
+    let has_meta = meta_path.is_file();
+    // A goal-task folder needs no ψ or α; an exploration folder needs all three.
+    let exploration = !has_meta || inv_path.exists() || aff_path.exists();
+    let mut checked = 0;
 
-    let mut inverse = Inverse::load(&inv_path, 1)?;
-    fill(inverse.obs_t_mut()?);
-    fill(inverse.obs_next_mut()?);
-    print_contract(&inv_path, inverse.model().contract());
-    let ms = median_ms(runs, || inverse.run().map(|_| ()))?;
-    println!("latency (1 thread, batch 1): p50 {ms:.3} ms\n");
+    let mut affordance = None;
+    if exploration {
+        let mut inverse = Inverse::load(&inv_path, 1)?;
+        fill(inverse.obs_t_mut()?);
+        fill(inverse.obs_next_mut()?);
+        print_contract(&inv_path, inverse.model().contract());
+        let ms = median_ms(runs, || inverse.run().map(|_| ()))?;
+        println!("latency (1 thread, batch 1): p50 {ms:.3} ms\n");
 
-    let mut affordance = Affordance::load(&aff_path, 1)?;
-    fill(affordance.obs_mut()?);
-    print_contract(&aff_path, affordance.model().contract());
-    let ms = median_ms(runs, || affordance.run().map(|_| ()))?;
-    println!("latency (1 thread, batch 1): p50 {ms:.3} ms\n");
+        let mut aff = Affordance::load(&aff_path, 1)?;
+        fill(aff.obs_mut()?);
+        print_contract(&aff_path, aff.model().contract());
+        let ms = median_ms(runs, || aff.run().map(|_| ()))?;
+        println!("latency (1 thread, batch 1): p50 {ms:.3} ms\n");
+        affordance = Some(aff);
+        checked += 2;
+    }
 
     let mut subroutine = Subroutine::load(&sub_path, 1, vmsr::agent::MAX_HIDDEN)?;
     fill(subroutine.obs_mut()?);
@@ -44,11 +59,30 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     print_contract(&sub_path, subroutine.model().contract());
     let ms = median_ms(runs, || subroutine.run().map(|_| ()))?;
     println!("latency (1 thread, batch 1): p50 {ms:.3} ms\n");
+    checked += 1;
 
-    nets::check_agree(affordance.model(), subroutine.model())
-        .context("affordance and subroutine models cannot run together")?;
+    if has_meta {
+        let mut meta = Meta::load(&meta_path, 1)?;
+        fill(meta.obs_mut()?);
+        meta.goal_mut()?.copy_from_slice(&[2.0, 0.5]);
+        print_contract(&meta_path, meta.model().contract());
+        let ms = median_ms(runs, || meta.run().map(|_| ()))?;
+        println!("latency (1 thread, batch 1): p50 {ms:.3} ms\n");
+        nets::check_meta_agree(meta.model(), subroutine.model())
+            .context("meta and subroutine models cannot run together")?;
+        checked += 1;
+    }
+
+    if let Some(affordance) = &affordance {
+        nets::check_agree(affordance.model(), subroutine.model())
+            .context("affordance and subroutine models cannot run together")?;
+    }
+    let count = match checked {
+        3 => "all three".to_string(),
+        n => format!("all {n}"),
+    };
     println!(
-        "all three models satisfy contract {}",
+        "{count} models satisfy contract {}",
         nets::contract::CONTRACT_VERSION
     );
     Ok(())

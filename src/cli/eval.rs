@@ -19,6 +19,8 @@ use vmsr::sim::splits;
 pub enum Command {
     /// Table 1: ADT, max distance and collision rate of the baselines and the subroutines.
     Explore(ExploreArgs),
+    /// PointGoal success rate, SPL, steps and collisions of a goal task's models.
+    Goto(super::eval_goto::Args),
 }
 
 #[derive(clap::Args)]
@@ -72,6 +74,7 @@ pub struct ExploreArgs {
 pub fn run(cmd: Command) -> anyhow::Result<()> {
     match cmd {
         Command::Explore(args) => explore(args),
+        Command::Goto(args) => super::eval_goto::run(args),
     }
 }
 
@@ -263,7 +266,7 @@ fn explore(args: ExploreArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn write(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
+pub(crate) fn write(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
     if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent)
             .with_context(|| format!("cannot create {}", parent.display()))?;

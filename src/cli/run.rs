@@ -199,7 +199,7 @@ fn drive<C: Camera, B: Base>(
     Ok(report)
 }
 
-fn load_world(config: &Config) -> anyhow::Result<Building> {
+pub(crate) fn load_world(config: &Config) -> anyhow::Result<Building> {
     match &config.sim.map {
         Some(map) => load_map(map),
         None => splits::building(&config.sim.building)
@@ -207,7 +207,7 @@ fn load_world(config: &Config) -> anyhow::Result<Building> {
     }
 }
 
-fn sim_camera(
+pub(crate) fn sim_camera(
     building: &Arc<Building>,
     config: &Config,
     pose: vmsr::sim::robot::PoseHandle,
@@ -216,13 +216,13 @@ fn sim_camera(
     Ok(SimCamera::new(renderer, pose))
 }
 
-fn robot_camera(config: &Config) -> anyhow::Result<RobotCamera> {
+pub(crate) fn robot_camera(config: &Config) -> anyhow::Result<RobotCamera> {
     let c = &config.camera;
     RobotCamera::open(&c.source, c.width, c.height)
         .with_context(|| format!("cannot open the camera source {:?}", c.source.kind()))
 }
 
-fn spawn_emulator(
+pub(crate) fn spawn_emulator(
     building: &Arc<Building>,
     config: &Config,
     k: &Create2Config,

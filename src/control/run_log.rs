@@ -17,13 +17,17 @@ pub struct StepRecord<'a> {
     pub z: usize,
     /// True where z was drawn and h reset at this step.
     pub new_subroutine: bool,
-    /// α's softmax where it ran this step, else null.
+    /// α's softmax where it ran this step, else null (in a goal run: μ's).
     pub affordance_probs: Option<&'a [f32]>,
     pub action_probs: [f32; Action::COUNT],
     pub action: Action,
     pub outcome: Outcome,
     /// Pose after the action, where the base knows it.
     pub pose: Option<Pose>,
+    /// Goal runs only: the goal vector the executor saw (distance m, angle rad). Left out of
+    /// exploration logs, so they keep their bytes.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub goal: Option<[f32; 2]>,
 }
 
 /// One step as read back by tools and tests.
@@ -38,6 +42,8 @@ pub struct StepEntry {
     pub action: Action,
     pub outcome: Outcome,
     pub pose: Option<Pose>,
+    #[serde(default)]
+    pub goal: Option<[f32; 2]>,
 }
 
 /// Writes step records as JSON lines to any writer (a file, a buffer, `io::sink()`).
@@ -104,11 +110,16 @@ mod tests {
             action: Action::Forward,
             outcome: Outcome::Collided,
             pose: Some(Pose::new(1.0, 2.0, 0.5)),
+            goal: None,
         })
         .unwrap();
         let text = String::from_utf8(log.into_inner()).unwrap();
         assert_eq!(text.lines().count(), 1);
         assert!(text.contains("\"action\":\"forward\""), "{text}");
+        assert!(
+            !text.contains("goal"),
+            "no goal field outside goal runs: {text}"
+        );
         let entries = parse(&text).unwrap();
         assert_eq!(entries[0].outcome, Outcome::Collided);
         assert_eq!(entries[0].affordance_probs, Some(vec![0.25, 0.75]));

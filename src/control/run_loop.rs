@@ -4,7 +4,7 @@
 
 use super::preprocess::{PreprocessError, Preprocessor};
 use super::run_log::{RunLog, StepRecord};
-use crate::agent::{Agent, AgentError, Decision};
+use crate::agent::{AgentError, Decision, Executor};
 use crate::hal::{Base, Camera, Outcome};
 use crate::pose::Pose;
 use image::RgbImage;
@@ -23,6 +23,9 @@ pub enum LoopError<CE: std::error::Error + 'static, BE: std::error::Error + 'sta
     Preprocess(#[from] PreprocessError),
     #[error("run log: {0}")]
     Log(#[source] std::io::Error),
+    /// A goal is re-expressed from the pose estimate every tick: no estimate, no goal.
+    #[error("base: no pose estimate, and a goal task needs one (wheels stopped)")]
+    NoPose,
 }
 
 /// What one tick did.
@@ -31,6 +34,32 @@ pub struct Tick {
     pub decision: Decision,
     pub outcome: Outcome,
     pub pose: Option<Pose>,
+}
+
+impl Tick {
+    /// The run-log line of this tick; `chooser_probs` is the executor's z softmax (α's or
+    /// μ's), logged only where z was drawn.
+    pub fn record<'a>(
+        &self,
+        step: u32,
+        time_s: f64,
+        chooser_probs: Option<&'a [f32]>,
+        goal: Option<[f32; 2]>,
+    ) -> StepRecord<'a> {
+        let d = &self.decision;
+        StepRecord {
+            step,
+            time_s,
+            z: d.z,
+            new_subroutine: d.new_subroutine,
+            affordance_probs: chooser_probs.filter(|_| d.new_subroutine),
+            action_probs: d.action_probs,
+            action: d.action,
+            outcome: self.outcome,
+            pose: self.pose,
+            goal,
+        }
+    }
 }
 
 /// Counts and the pose track of one episode.
@@ -59,7 +88,13 @@ pub struct ControlLoop<C: Camera, B: Base> {
 
 impl<C: Camera, B: Base> ControlLoop<C, B> {
     /// A loop for `agent`'s input size; `frame_size` is the camera's (width, height).
-    pub fn new(camera: C, base: B, agent: &Agent, frame_size: (u32, u32), tick_s: f64) -> Self {
+    pub fn new<E: Executor>(
+        camera: C,
+        base: B,
+        agent: &E,
+        frame_size: (u32, u32),
+        tick_s: f64,
+    ) -> Self {
         ControlLoop {
             camera,
             base,
@@ -80,6 +115,20 @@ impl<C: Camera, B: Base> ControlLoop<C, B> {
         &self.base
     }
 
+    /// Tells the base to stop now (best effort is the caller's choice).
+    pub fn stop(&mut self) -> Result<(), B::Error> {
+        self.base.stop()
+    }
+
+    /// The run log's time for `step`: nominal, or wall-clock seconds since `started`.
+    pub(crate) fn log_time(&self, step: u32, started: std::time::Instant) -> f64 {
+        if self.wall_clock {
+            started.elapsed().as_secs_f64()
+        } else {
+            step as f64 * self.tick_s
+        }
+    }
+
     pub fn camera(&self) -> &C {
         &self.camera
     }
@@ -94,7 +143,10 @@ impl<C: Camera, B: Base> ControlLoop<C, B> {
     }
 
     /// One tick: capture, preprocess, decide, act.
-    pub fn tick(&mut self, agent: &mut Agent) -> Result<Tick, LoopError<C::Error, B::Error>> {
+    pub fn tick<E: Executor>(
+        &mut self,
+        agent: &mut E,
+    ) -> Result<Tick, LoopError<C::Error, B::Error>> {
         let result = self.tick_inner(agent);
         if result.is_err() {
             // Best effort: the original error matters more than a failing stop.
@@ -103,7 +155,10 @@ impl<C: Camera, B: Base> ControlLoop<C, B> {
         result
     }
 
-    fn tick_inner(&mut self, agent: &mut Agent) -> Result<Tick, LoopError<C::Error, B::Error>> {
+    fn tick_inner<E: Executor>(
+        &mut self,
+        agent: &mut E,
+    ) -> Result<Tick, LoopError<C::Error, B::Error>> {
         self.camera
             .capture(&mut self.frame)
             .map_err(LoopError::Camera)?;
@@ -121,9 +176,9 @@ impl<C: Camera, B: Base> ControlLoop<C, B> {
     }
 
     /// Runs an episode of `steps` ticks from the agent's reset state, logging every tick.
-    pub fn run_episode<W: Write>(
+    pub fn run_episode<E: Executor, W: Write>(
         &mut self,
-        agent: &mut Agent,
+        agent: &mut E,
         steps: u32,
         log: &mut RunLog<W>,
     ) -> Result<EpisodeReport, LoopError<C::Error, B::Error>> {
@@ -137,25 +192,12 @@ impl<C: Camera, B: Base> ControlLoop<C, B> {
         for step in 0..steps {
             let tick = self.tick(agent)?;
             let d = tick.decision;
-            let record = StepRecord {
+            let record = tick.record(
                 step,
-                time_s: if self.wall_clock {
-                    started.elapsed().as_secs_f64()
-                } else {
-                    step as f64 * self.tick_s
-                },
-                z: d.z,
-                new_subroutine: d.new_subroutine,
-                affordance_probs: if d.new_subroutine {
-                    agent.affordance_probs()
-                } else {
-                    None
-                },
-                action_probs: d.action_probs,
-                action: d.action,
-                outcome: tick.outcome,
-                pose: tick.pose,
-            };
+                self.log_time(step, started),
+                agent.chooser_probs(),
+                None,
+            );
             if let Err(e) = log.record(&record) {
                 let _ = self.base.stop();
                 return Err(LoopError::Log(e));

@@ -1,10 +1,12 @@
 //! Evaluation: exploration metrics over episode tracks and simulated rollouts (used by
 //! `vmsr explore`), and the Table 1 protocol (`vmsr eval explore`): baselines, batched
-//! subroutine rollouts, statistics, the table, pictures and the consistency study.
+//! subroutine rollouts, statistics, the table, pictures and the consistency study; and the
+//! PointGoal success rate of the goal executor (`vmsr eval goto`).
 
 pub mod baselines;
 pub mod consistency;
 pub mod explore;
+pub mod goto;
 pub mod metrics;
 pub mod pictures;
 pub mod rollout;

@@ -11,7 +11,7 @@ use std::path::Path;
 /// The contract version this runtime implements (`vmsr.contract`).
 pub const CONTRACT_VERSION: &str = "1";
 
-/// Which of the three nets a file is.
+/// Which net a file is.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Role {
     /// ψ(o_t, o_t+1) → action logits.
@@ -20,6 +20,39 @@ pub enum Role {
     Affordance,
     /// π(o, z, a_prev, h) → (action logits, h_next).
     Subroutine,
+    /// μ(o, goal) → subroutine logits: the meta-controller of a goal task (paper §5.2).
+    Meta,
+}
+
+/// The goal task a meta-controller was trained for (`vmsr.task`). It decides what the goal
+/// input means: PointGoal's (distance, angle) to the goal, or AreaGoal's zeros.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GoalTask {
+    PointGoal,
+    AreaGoal,
+}
+
+impl GoalTask {
+    pub fn name(self) -> &'static str {
+        match self {
+            GoalTask::PointGoal => "pointgoal",
+            GoalTask::AreaGoal => "areagoal",
+        }
+    }
+
+    fn from_name(s: &str) -> Option<GoalTask> {
+        match s {
+            "pointgoal" => Some(GoalTask::PointGoal),
+            "areagoal" => Some(GoalTask::AreaGoal),
+            _ => None,
+        }
+    }
+}
+
+impl std::fmt::Display for GoalTask {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
 }
 
 /// One dimension of a contract tensor.
@@ -74,6 +107,7 @@ impl Role {
             Role::Inverse => "inverse",
             Role::Affordance => "affordance",
             Role::Subroutine => "subroutine",
+            Role::Meta => "meta",
         }
     }
 
@@ -82,6 +116,7 @@ impl Role {
             "inverse" => Some(Role::Inverse),
             "affordance" => Some(Role::Affordance),
             "subroutine" => Some(Role::Subroutine),
+            "meta" => Some(Role::Meta),
             _ => None,
         }
     }
@@ -107,12 +142,15 @@ pub struct InputSpec {
 pub struct Contract {
     pub role: Role,
     pub input: InputSpec,
-    /// K: number of subroutines (affordance, subroutine).
+    /// K: number of subroutines (affordance, subroutine, meta).
     pub num_subroutines: Option<usize>,
     /// Hd: recurrent state width (subroutine).
     pub hidden_size: Option<usize>,
-    /// T: steps per subroutine (affordance, subroutine).
+    /// T: steps per subroutine (affordance, subroutine). For meta it is L, the steps each
+    /// chosen subroutine runs before μ chooses again, which need not be π's T.
     pub subroutine_length: Option<usize>,
+    /// The goal task a meta-controller was trained for (meta only).
+    pub task: Option<GoalTask>,
     /// Free text: how the model was made.
     pub producer: Option<String>,
 }
@@ -142,7 +180,7 @@ impl Contract {
             get(key).ok_or_else(|| err(key, what.to_string(), "no such key".to_string()))
         };
 
-        let role_text = require("vmsr.role", "inverse | affordance | subroutine")?;
+        let role_text = require("vmsr.role", "inverse | affordance | subroutine | meta")?;
         match Role::from_name(role_text) {
             Some(r) if r == expected => {}
             _ => {
@@ -225,6 +263,24 @@ impl Contract {
                 Some(positive("vmsr.hidden_size")?),
                 Some(positive("vmsr.subroutine_length")?),
             ),
+            Role::Meta => (
+                Some(positive("vmsr.num_subroutines")?),
+                None,
+                Some(positive("vmsr.subroutine_length")?),
+            ),
+        };
+        let task = match expected {
+            Role::Meta => {
+                let text = require("vmsr.task", "\"pointgoal\" | \"areagoal\"")?;
+                Some(GoalTask::from_name(text.trim()).ok_or_else(|| {
+                    err(
+                        "vmsr.task",
+                        "\"pointgoal\" | \"areagoal\"".into(),
+                        format!("\"{text}\""),
+                    )
+                })?)
+            }
+            _ => None,
         };
         Ok(Contract {
             role: expected,
@@ -232,6 +288,7 @@ impl Contract {
             num_subroutines,
             hidden_size,
             subroutine_length,
+            task,
             producer: get("vmsr.producer").map(str::to_string),
         })
     }
@@ -250,6 +307,10 @@ impl Contract {
         match self.role {
             Role::Inverse => vec![spec("obs_t", image.clone()), spec("obs_next", image)],
             Role::Affordance => vec![spec("obs", image)],
+            Role::Meta => vec![
+                spec("obs", image),
+                spec("goal", vec![Dim::Batch, Dim::Fixed(2)]),
+            ],
             Role::Subroutine => vec![
                 spec("obs", image),
                 spec("z", vec![Dim::Batch, Dim::Fixed(k)]),
@@ -265,7 +326,7 @@ impl Contract {
         let actions = vec![Dim::Batch, Dim::Fixed(Action::COUNT)];
         match self.role {
             Role::Inverse => vec![spec("action_logits", actions)],
-            Role::Affordance => vec![spec(
+            Role::Affordance | Role::Meta => vec![spec(
                 "subroutine_logits",
                 vec![Dim::Batch, Dim::Fixed(self.num_subroutines.unwrap_or(0))],
             )],
@@ -290,8 +351,13 @@ impl std::fmt::Display for Contract {
         if let Some(k) = self.num_subroutines {
             writeln!(f, "subroutines K: {k}")?;
         }
-        if let Some(t) = self.subroutine_length {
-            writeln!(f, "subroutine length T: {t}")?;
+        match (self.role, self.subroutine_length) {
+            (Role::Meta, Some(l)) => writeln!(f, "steps per chosen subroutine L: {l}")?,
+            (_, Some(t)) => writeln!(f, "subroutine length T: {t}")?,
+            _ => {}
+        }
+        if let Some(task) = self.task {
+            writeln!(f, "task: {task}")?;
         }
         if let Some(h) = self.hidden_size {
             writeln!(f, "hidden size: {h}")?;

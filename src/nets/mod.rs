@@ -1,4 +1,5 @@
-//! The three nets (ψ inverse, α affordance, π subroutine) behind the model contract.
+//! The nets (ψ inverse, α affordance, π subroutine, and μ meta for goal tasks) behind the
+//! model contract.
 //!
 //! This module knows ONNX and the contract, not the robot: each wrapper exposes its inputs as
 //! preallocated buffers to fill and its outputs as slices, at a batch size fixed at load.
@@ -7,7 +8,7 @@ pub mod contract;
 pub mod error;
 pub mod model;
 
-pub use contract::{Contract, InputSpec, Role};
+pub use contract::{Contract, GoalTask, InputSpec, Role};
 pub use error::NetError;
 pub use model::Model;
 
@@ -18,6 +19,8 @@ use std::path::{Path, PathBuf};
 pub const INVERSE_FILE: &str = "inverse.onnx";
 pub const AFFORDANCE_FILE: &str = "affordance.onnx";
 pub const SUBROUTINE_FILE: &str = "subroutine.onnx";
+/// The meta-controller of a goal-task folder (with `subroutine.onnx`; no ψ or α needed).
+pub const META_FILE: &str = "meta.onnx";
 
 /// ψ(o_t, o_t+1) → action logits, for pseudo-labelling videos.
 #[derive(Debug)]
@@ -108,6 +111,96 @@ impl Affordance {
     pub fn run(&mut self) -> Result<&[f32], NetError> {
         self.model.run()?;
         Ok(self.model.output(0))
+    }
+}
+
+/// μ(o, goal) → subroutine logits: which subroutine π runs next in a goal task.
+#[derive(Debug)]
+pub struct Meta {
+    model: Model,
+    k: usize,
+    l: usize,
+    task: GoalTask,
+}
+
+impl Meta {
+    pub fn load(path: &Path, batch: usize) -> Result<Meta, NetError> {
+        Meta::new(Model::load(path, Role::Meta, batch)?)
+    }
+
+    pub fn from_bytes(bytes: &[u8], path: &Path, batch: usize) -> Result<Meta, NetError> {
+        Meta::new(Model::from_bytes(bytes, path, Role::Meta, batch)?)
+    }
+
+    fn new(model: Model) -> Result<Meta, NetError> {
+        let c = model.contract();
+        let (k, l) = (
+            c.num_subroutines.unwrap_or(1),
+            c.subroutine_length.unwrap_or(1),
+        );
+        let task = c.task.unwrap_or(GoalTask::PointGoal);
+        Ok(Meta { model, k, l, task })
+    }
+
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+
+    /// K, the number of subroutines μ chooses from.
+    pub fn num_subroutines(&self) -> usize {
+        self.k
+    }
+
+    /// L, the steps each chosen subroutine runs before μ chooses again (not necessarily π's T).
+    pub fn subroutine_length(&self) -> usize {
+        self.l
+    }
+
+    /// The task μ was trained for.
+    pub fn task(&self) -> GoalTask {
+        self.task
+    }
+
+    /// Frames, NCHW normalised, [N,3,H,W].
+    pub fn obs_mut(&mut self) -> Result<&mut [f32], NetError> {
+        self.model.input_mut(0)
+    }
+
+    /// Goal vectors [N,2]: (distance m, angle rad counter-clockwise from the heading); zeros
+    /// for AreaGoal.
+    pub fn goal_mut(&mut self) -> Result<&mut [f32], NetError> {
+        self.model.input_mut(1)
+    }
+
+    /// Runs μ on the inputs already written; returns subroutine logits [N,K].
+    pub fn run(&mut self) -> Result<&[f32], NetError> {
+        self.model.run()?;
+        Ok(self.model.output(0))
+    }
+
+    /// Runs μ on one normalised frame ([3,H,W], every batch row the same) and one goal vector;
+    /// returns subroutine logits [N,K]. Copies into the preallocated inputs: no allocation
+    /// outside tract's own run.
+    pub fn logits(&mut self, frame: &[f32], goal: [f32; 2]) -> Result<&[f32], NetError> {
+        let batch = self.model.batch();
+        let obs = self.model.input_mut(0)?;
+        let row_len = obs.len() / batch;
+        if frame.len() != row_len {
+            return Err(NetError::InputLength {
+                path: self.model.path().to_owned(),
+                role: Role::Meta.name(),
+                input: "obs",
+                expected: row_len,
+                found: frame.len(),
+            });
+        }
+        for row in obs.chunks_exact_mut(row_len) {
+            row.copy_from_slice(frame);
+        }
+        for row in self.goal_mut()?.chunks_exact_mut(2) {
+            row.copy_from_slice(&goal);
+        }
+        self.run()
     }
 }
 
@@ -251,6 +344,34 @@ impl Nets {
         check_agree(nets.affordance.model(), nets.subroutine.model())?;
         Ok(nets)
     }
+}
+
+/// Checks that μ and π can share one preprocessed frame and one z: same image size,
+/// normalisation and K. T may differ: μ's L is how long it lets each choice run.
+pub fn check_meta_agree(meta: &Model, subroutine: &Model) -> Result<(), NetError> {
+    let (m, s) = (meta.contract(), subroutine.contract());
+    let mismatch = |what: &'static str, first: String, second: String| NetError::Mismatch {
+        what,
+        first: meta.path().to_owned(),
+        first_value: first,
+        second: subroutine.path().to_owned(),
+        second_value: second,
+    };
+    if m.input != s.input {
+        return Err(mismatch(
+            "image size and normalisation",
+            format!("{:?}", m.input),
+            format!("{:?}", s.input),
+        ));
+    }
+    if m.num_subroutines != s.num_subroutines {
+        return Err(mismatch(
+            "vmsr.num_subroutines",
+            format!("{:?}", m.num_subroutines),
+            format!("{:?}", s.num_subroutines),
+        ));
+    }
+    Ok(())
 }
 
 /// Checks that α and π can share one preprocessed frame and one z: same image size,

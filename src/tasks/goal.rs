@@ -105,16 +105,21 @@ impl Episode {
     /// robot's heading) from `pose`; zeros for AreaGoal.
     pub fn goal_vector(&self, pose: &Pose) -> [f32; 2] {
         match self.goal {
-            Some((gx, gy)) => {
-                let (dx, dy) = (gx - pose.x, gy - pose.y);
-                [
-                    (dx * dx + dy * dy).sqrt(),
-                    wrap_angle(dy.atan2(dx) - pose.heading),
-                ]
-            }
+            Some(goal) => point_goal_vector(goal, pose),
             None => [0.0, 0.0],
         }
     }
+}
+
+/// PointGoal's goal vector of a goal point (world metres) seen from `pose`: (distance m,
+/// angle rad counter-clockwise from the heading, in (-π, π]). One formula for the
+/// environment and for `vmsr goto` on a pose estimate, so μ sees the same input in both.
+pub fn point_goal_vector(goal: (f32, f32), pose: &Pose) -> [f32; 2] {
+    let (dx, dy) = (goal.0 - pose.x, goal.1 - pose.y);
+    [
+        (dx * dx + dy * dy).sqrt(),
+        wrap_angle(dy.atan2(dx) - pose.heading),
+    ]
 }
 
 /// Where the goal's distance field comes from.

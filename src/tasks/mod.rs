@@ -14,6 +14,6 @@ pub mod vec_env;
 
 pub use env::{EpisodeInfo, GoalEnv, GoalEnvConfig, Step};
 pub use error::TaskError;
-pub use goal::{Episode, GoalSampler, Task};
+pub use goal::{point_goal_vector, Episode, GoalSampler, Task};
 pub use scoring::{RewardKind, Scoring};
 pub use vec_env::VecEnv;

@@ -29,6 +29,7 @@ from .nets import (
     NUM_ACTIONS,
     AffordanceModel,
     InverseModel,
+    MetaController,
     ModelSpec,
     SubroutinePolicy,
     build_models,
@@ -36,15 +37,27 @@ from .nets import (
 
 CONTRACT_VERSION = "1"
 OPSET = 17
-FILE_NAMES = {"inverse": "inverse.onnx", "affordance": "affordance.onnx", "subroutine": "subroutine.onnx"}
+FILE_NAMES = {
+    "inverse": "inverse.onnx",
+    "affordance": "affordance.onnx",
+    "subroutine": "subroutine.onnx",
+    "meta": "meta.onnx",
+}
+TASKS = ("pointgoal", "areagoal")
 
 
 class ExportMismatch(RuntimeError):
     """onnxruntime and PyTorch disagree on an exported file: the file is not shipped."""
 
 
-def contract_metadata(role: str, spec: ModelSpec, producer: str | None) -> dict[str, str]:
-    """The `vmsr.*` metadata_props for a role (all values strings, as the contract says)."""
+def contract_metadata(
+    role: str, spec: ModelSpec, producer: str | None, task: str | None = None
+) -> dict[str, str]:
+    """The `vmsr.*` metadata_props for a role (all values strings, as the contract says).
+
+    For `meta`, T (`vmsr.subroutine_length`) is the number of steps each chosen subroutine
+    runs before μ chooses again, and `vmsr.task` the task it was trained for.
+    """
     meta = {
         "vmsr.role": role,
         "vmsr.contract": CONTRACT_VERSION,
@@ -54,11 +67,15 @@ def contract_metadata(role: str, spec: ModelSpec, producer: str | None) -> dict[
         "vmsr.pixel_std": ",".join(f"{v:g}" for v in spec.pixel_std),
         "vmsr.actions": ",".join(ACTIONS),
     }
-    if role in ("affordance", "subroutine"):
+    if role in ("affordance", "subroutine", "meta"):
         meta["vmsr.num_subroutines"] = str(spec.num_subroutines)
         meta["vmsr.subroutine_length"] = str(spec.subroutine_length)
     if role == "subroutine":
         meta["vmsr.hidden_size"] = str(spec.hidden_size)
+    if role == "meta":
+        if task not in TASKS:
+            raise ValueError(f"meta needs a task, one of {TASKS}; got {task!r}")
+        meta["vmsr.task"] = task
     if producer:
         meta["vmsr.producer"] = producer
     return meta
@@ -79,6 +96,9 @@ def example_inputs(role: str, spec: ModelSpec, n: int, seed: int) -> dict[str, n
         return {"obs_t": image(), "obs_next": image()}
     if role == "affordance":
         return {"obs": image()}
+    if role == "meta":
+        goal = np.stack([rng.uniform(0.0, 8.0, size=n), rng.uniform(-np.pi, np.pi, size=n)], axis=1)
+        return {"obs": image(), "goal": goal.astype(np.float32)}
     if role == "subroutine":
         return {
             "obs": image(),
@@ -93,6 +113,7 @@ OUTPUT_NAMES = {
     "inverse": ["action_logits"],
     "affordance": ["subroutine_logits"],
     "subroutine": ["action_logits", "h_next"],
+    "meta": ["subroutine_logits"],
 }
 
 
@@ -103,6 +124,7 @@ def export_role(
     path: str | os.PathLike,
     producer: str | None = None,
     atol: float = 1e-4,
+    task: str | None = None,
 ) -> float:
     """Export one net to `path`, write its metadata, check it; returns the max |ort - torch|."""
     path = Path(path)
@@ -129,7 +151,7 @@ def export_role(
         )
     model = onnx.load(str(tmp))
     del model.metadata_props[:]
-    for key, value in contract_metadata(role, spec, producer).items():
+    for key, value in contract_metadata(role, spec, producer, task).items():
         entry = model.metadata_props.add()
         entry.key, entry.value = key, value
     model.producer_name = "vmsr_train"
@@ -177,11 +199,23 @@ def export_all(
     }
 
 
-def export_fresh(out_dir: str | os.PathLike, spec: ModelSpec | None = None, seed: int = 0) -> dict[str, float]:
-    """Untrained but contract-complete models (for runtime tests and fixtures)."""
+def export_fresh(
+    out_dir: str | os.PathLike, spec: ModelSpec | None = None, seed: int = 0, meta: bool = False
+) -> dict[str, float]:
+    """Untrained but contract-complete models (for runtime tests and fixtures); with `meta`,
+    also a PointGoal meta-controller whose goal path is random too (not zero), so a test can
+    see the goal change its choice."""
     spec = spec or ModelSpec()
     psi, alpha, pi = build_models(spec, seed)
-    return export_all(psi, alpha, pi, spec, out_dir, producer=f"vmsr_train.export fresh seed={seed}")
+    producer = f"vmsr_train.export fresh seed={seed}"
+    errs = export_all(psi, alpha, pi, spec, out_dir, producer=producer)
+    if meta:
+        torch.manual_seed(seed + 1)
+        mu = MetaController(spec)
+        torch.nn.init.normal_(mu.goal_out.weight, std=0.5)
+        path = Path(out_dir) / FILE_NAMES["meta"]
+        errs["meta"] = export_role(mu, "meta", spec, path, producer, task="pointgoal")
+    return errs
 
 
 def read_metadata(path: str | os.PathLike) -> dict[str, str]:
@@ -200,6 +234,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--subroutines", type=int, default=4)
     p.add_argument("--hidden", type=int, default=128)
     p.add_argument("--backbone", default="small", choices=["small", "resnet18"])
+    p.add_argument("--meta", action="store_true", help="with --fresh, also write a PointGoal meta.onnx")
     a = p.parse_args(argv)
     if a.fresh:
         spec = ModelSpec(
@@ -209,7 +244,7 @@ def main(argv: list[str] | None = None) -> None:
             hidden_size=a.hidden,
             backbone=a.backbone,
         )
-        errs = export_fresh(a.out, spec, a.seed)
+        errs = export_fresh(a.out, spec, a.seed, meta=a.meta)
     else:
         from .checkpoints import load_trained
 

@@ -4,6 +4,7 @@
 α  AffordanceModel   o                        -> subroutine logits [N, K]
 π  SubroutinePolicy  (o_t, z, a_t-1, h_t)    -> (action logits [N, 4], h_t+1 [N, Hd])
 f  TrajectoryEncoder pseudo-action sequence   -> subroutine logits [N, K] (training only)
+μ  MetaController    (o, goal)                -> subroutine logits [N, K] (goal tasks, HRL)
 
 Images enter already normalised, `(pixel/255 - mean[c]) / std[c]`, because the runtime
 normalises with the mean/std written in each model's metadata (see `normalise`).
@@ -223,8 +224,13 @@ class SubroutinePolicy(nn.Module):
     def forward(
         self, obs: torch.Tensor, z: torch.Tensor, prev_action: torch.Tensor, h: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        x = torch.cat([self.trunk(obs), z, prev_action], dim=1)
-        h_next = self.gru(x, h)
+        return self.step_features(self.trunk(obs), z, prev_action, h)
+
+    def step_features(
+        self, feats: torch.Tensor, z: torch.Tensor, prev_action: torch.Tensor, h: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """The step after the trunk, for callers that also use the features (RL's value head)."""
+        h_next = self.gru(torch.cat([feats, z, prev_action], dim=1), h)
         return self.head(h_next), h_next
 
     def unroll(
@@ -261,6 +267,39 @@ class TrajectoryEncoder(nn.Module):
     def forward(self, actions_onehot: torch.Tensor) -> torch.Tensor:
         y = self.convs(actions_onehot.transpose(1, 2))
         return self.head(y.flatten(1))
+
+
+class MetaController(nn.Module):
+    """μ: which subroutine to run next for a goal task (paper §5.2): α's trunk and head, plus
+    a goal path added to α's logits.
+
+    `goal` is the task's vector as the environment gives it, (distance m, angle rad
+    counter-clockwise from the heading), zeros for AreaGoal; it is encoded inside the net
+    as (d / 5, sin, cos) so the runtime passes the raw vector. The goal path's last layer
+    starts at zero, so a meta-controller initialised from α starts out as α exactly.
+    """
+
+    def __init__(self, spec: ModelSpec, goal_hidden: int = 64):
+        super().__init__()
+        self.trunk = make_trunk(3, spec)
+        self.head = nn.Linear(spec.feature_size, spec.num_subroutines)
+        self.goal_in = nn.Linear(spec.feature_size + 3, goal_hidden)
+        self.goal_out = nn.Linear(goal_hidden, spec.num_subroutines)
+        nn.init.zeros_(self.goal_out.weight)
+        nn.init.zeros_(self.goal_out.bias)
+
+    @staticmethod
+    def encode_goal(goal: torch.Tensor) -> torch.Tensor:
+        d, a = goal[:, 0:1], goal[:, 1:2]
+        return torch.cat([d * 0.2, torch.sin(a), torch.cos(a)], dim=1)
+
+    def forward(self, obs: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
+        return self.from_features(self.trunk(obs), goal)
+
+    def from_features(self, feats: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
+        """The logits from the trunk's features (RL stores features, not frames)."""
+        g = F.relu(self.goal_in(torch.cat([feats, self.encode_goal(goal)], dim=1)))
+        return self.head(feats) + self.goal_out(g)
 
 
 def build_models(spec: ModelSpec, seed: int) -> tuple[InverseModel, AffordanceModel, SubroutinePolicy]:

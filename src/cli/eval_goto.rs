@@ -1,0 +1,105 @@
+//! `vmsr eval goto`: the PointGoal success rate of a goal task's models (μ `meta.onnx` and π
+//! `subroutine.onnx`) over episodes of the test building sampled as the Python trainer
+//! samples them (`vmsr_env.VecEnv(task="pointgoal", building=..., n=min(episodes, envs),
+//! seed=...)`: the paper robot and camera, 80x60, paper scoring, budget 50). Prints a
+//! Markdown table; `--json FILE` writes every figure and episode (same seed, same bytes).
+
+use super::eval::write;
+use super::goto::{load_goal_agent, ActionArg};
+use anyhow::Context;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Instant;
+use vmsr::eval::goto::{markdown, run_pointgoal, summarise, GotoEvalSettings};
+use vmsr::sim::splits;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Folder holding meta.onnx (a PointGoal meta-controller) and subroutine.onnx.
+    #[arg(long, default_value = "models/pointgoal")]
+    pub models: PathBuf,
+    /// A named building (see `vmsr sim list`); the paper evaluates goal tasks in `test`.
+    #[arg(long, default_value = "test")]
+    pub building: String,
+    /// Episodes to evaluate.
+    #[arg(long, default_value_t = 200)]
+    pub episodes: usize,
+    /// Environments stepped together (the trainer's `--envs`); they decide which episodes
+    /// are drawn, so keep it equal to the trainer's to compare.
+    #[arg(long, default_value_t = 32)]
+    pub envs: usize,
+    /// Seed of the episodes (environment i gets seed + i), the sampling and the intervals.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Steps per episode (default: PointGoal's 50).
+    #[arg(long)]
+    pub budget: Option<u32>,
+    /// Sample z and actions from the softmaxes (as trained), or take the argmax.
+    #[arg(long, value_enum, default_value_t = ActionArg::Sample)]
+    pub action: ActionArg,
+    /// Also write the results (settings, figures, every episode) as JSON here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    anyhow::ensure!(args.episodes >= 1, "--episodes must be at least 1, found 0");
+    anyhow::ensure!(
+        (1..=vmsr::tasks::vec_env::MAX_ENVS).contains(&args.envs),
+        "--envs must be 1..={}, found {}",
+        vmsr::tasks::vec_env::MAX_ENVS,
+        args.envs
+    );
+    anyhow::ensure!(
+        args.budget != Some(0),
+        "--budget must be at least 1 step, found 0"
+    );
+    let agent = load_goal_agent(&args.models, args.action.into(), args.seed)?;
+    let option_length = agent.policy().option_length();
+    let producer = agent.policy().meta().model().contract().producer.clone();
+    let mut policy = agent.into_policy();
+    let building = Arc::new(
+        splits::building(&args.building)
+            .with_context(|| format!("cannot make building `{}`", args.building))?,
+    );
+    let settings = GotoEvalSettings {
+        episodes: args.episodes,
+        envs: args.envs,
+        seed: args.seed,
+        budget: args.budget,
+    };
+    let started = Instant::now();
+    let episodes = run_pointgoal(&mut policy, Arc::clone(&building), &settings)
+        .with_context(|| format!("evaluating PointGoal in {}", building.name))?;
+    let wall_s = started.elapsed().as_secs_f64();
+    let summary = summarise(&episodes, args.seed);
+    println!(
+        "PointGoal in {} ({} episodes, {} envs, seed {}, L = {option_length}):\n",
+        building.name,
+        args.episodes,
+        args.envs.min(args.episodes),
+        args.seed
+    );
+    print!("{}", markdown(&summary));
+    println!("\n{:.1} s", wall_s);
+    if let Some(path) = &args.json {
+        let json = serde_json::json!({
+            "task": "pointgoal",
+            "building": building.name,
+            "episodes": args.episodes,
+            "envs": args.envs.min(args.episodes),
+            "seed": args.seed,
+            "budget": args.budget.unwrap_or(vmsr::tasks::Task::PointGoal.default_budget()),
+            "action": format!("{:?}", args.action).to_lowercase(),
+            "models": args.models,
+            "producer": producer,
+            "option_length": option_length,
+            "summary": summary,
+            "per_episode": episodes,
+            "software": format!("vmsr {}", env!("CARGO_PKG_VERSION")),
+        });
+        write(path, format!("{json:#}\n").as_bytes())?;
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}

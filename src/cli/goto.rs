@@ -1,0 +1,323 @@
+//! `vmsr goto --x METRES --y METRES`: drive to a point given relative to the robot's pose at
+//! the start (x ahead, y to the left) with a goal task's models (μ `meta.onnx` chooses the
+//! subroutine every L steps from the view and the goal, π `subroutine.onnx` runs it), on
+//! whatever backend the config names: the simulator, a real Create 2 (the pose estimate is
+//! the driver's wheel odometry), or the real driver on the built-in emulator (hardware in the
+//! loop). Ends on success, when the budget is spent, or on an error; the wheels are always
+//! left stopped.
+
+use super::run::{load_world, robot_camera, sim_camera, spawn_emulator};
+use anyhow::{bail, Context};
+use std::io::{BufWriter, Write};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Instant;
+use vmsr::camera::CameraSource;
+use vmsr::config::{ActionMode, Backend, Config};
+use vmsr::control::{ControlLoop, GoalReport, PointGoal, RunLog};
+use vmsr::create2::{Create2, SerialConnector};
+use vmsr::eval::start_pose;
+use vmsr::goal_agent::{GoalAgent, GoalSettings};
+use vmsr::hal::{Base, Camera};
+use vmsr::nets::{self, GoalTask};
+use vmsr::pose::Pose;
+use vmsr::sim::{Building, SimRobot};
+use vmsr::tasks::Task;
+
+/// Exit status when the budget ran out before the goal was reached (0: reached; 1: an error;
+/// 2: bad command-line usage, clap's own).
+pub const EXIT_BUDGET_SPENT: u8 = 3;
+
+/// Seconds per tick written in the simulator's run log (a robot logs real time).
+const SIM_TICK_S: f64 = 0.1;
+
+#[derive(clap::Args)]
+#[command(
+    after_help = "Exit status: 0 the goal was reached; 3 the budget ran out first; \
+1 an error (bad model, bad config, a device error); 2 bad command-line usage."
+)]
+pub struct Args {
+    /// Goal: metres ahead of the robot's start pose (negative: behind).
+    #[arg(long, allow_hyphen_values = true)]
+    pub x: f32,
+    /// Goal: metres to the left of the robot's start pose (negative: to the right).
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    pub y: f32,
+    /// Config file: backend (sim, or create2 with a port or "emulator"), robot, camera.
+    #[arg(long, default_value = "firmware_config/sim.toml")]
+    pub config: PathBuf,
+    /// Folder holding meta.onnx (a PointGoal meta-controller) and subroutine.onnx.
+    #[arg(long, default_value = "models/pointgoal")]
+    pub models: PathBuf,
+    /// Steps before giving up (default: the PointGoal task's, 50).
+    #[arg(long)]
+    pub budget: Option<u32>,
+    /// Success within this distance of the goal, metres (default: the robot's step_m).
+    #[arg(long)]
+    pub radius: Option<f32>,
+    /// Seed for the sampling (and, simulated, the start pose); default: the config's.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Sample z and actions from the softmaxes (as trained), or take the argmax.
+    #[arg(long, value_enum, default_value_t = ActionArg::Sample)]
+    pub action: ActionArg,
+    /// Write the JSON-lines run log here (one line per step, as `vmsr explore`'s).
+    #[arg(long)]
+    pub log: Option<PathBuf>,
+    /// Print the summary as one JSON object instead of text.
+    #[arg(long)]
+    pub json: bool,
+    /// Simulated start x, metres in the building (default: a random free pose from the seed).
+    #[arg(long, allow_hyphen_values = true, requires = "start_y")]
+    pub start_x: Option<f32>,
+    /// Simulated start y, metres in the building.
+    #[arg(long, allow_hyphen_values = true, requires = "start_x")]
+    pub start_y: Option<f32>,
+    /// Simulated start heading, degrees counter-clockwise from the building's +x axis.
+    #[arg(long, allow_hyphen_values = true)]
+    pub start_heading: Option<f32>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum ActionArg {
+    Sample,
+    Argmax,
+}
+
+impl From<ActionArg> for ActionMode {
+    fn from(a: ActionArg) -> ActionMode {
+        match a {
+            ActionArg::Sample => ActionMode::Sample,
+            ActionArg::Argmax => ActionMode::Argmax,
+        }
+    }
+}
+
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    for (name, v) in [("--x", args.x), ("--y", args.y)] {
+        anyhow::ensure!(
+            v.is_finite(),
+            "{name} must be a finite number of metres, found {v}"
+        );
+    }
+    let config = Config::load(&args.config)?;
+    let budget = args.budget.unwrap_or(Task::PointGoal.default_budget());
+    anyhow::ensure!(budget >= 1, "--budget must be at least 1 step, found 0");
+    let radius = args.radius.unwrap_or(config.robot.step_m);
+    anyhow::ensure!(
+        radius.is_finite() && radius > 0.0,
+        "--radius must be a positive number of metres, found {radius}"
+    );
+    let seed = args.seed.unwrap_or(config.agent.seed);
+    let mut agent = load_goal_agent(&args.models, args.action.into(), seed)?;
+
+    let label = match (&config.backend, &config.create2) {
+        (Backend::Create2, Some(k)) if k.is_emulator() => "hil",
+        (Backend::Create2, _) => "create2",
+        (Backend::Sim, _) => "sim",
+    };
+    let mut log = match &args.log {
+        Some(path) => {
+            let file = std::fs::File::create(path)
+                .with_context(|| format!("cannot create the run log {}", path.display()))?;
+            RunLog::new(Box::new(BufWriter::new(file)) as Box<dyn Write>)
+        }
+        None => RunLog::new(Box::new(std::io::sink()) as Box<dyn Write>),
+    };
+    let frame = (config.camera.width, config.camera.height);
+    let drive = Drive {
+        ahead: args.x,
+        left: args.y,
+        radius,
+        budget,
+        frame,
+    };
+    let started = Instant::now();
+    let report = match config.backend {
+        Backend::Sim => {
+            let building = Arc::new(load_world(&config)?);
+            let start = start(&args, &building, &config, seed)?;
+            let robot = SimRobot::new(Arc::clone(&building), &config.robot, start, seed);
+            let camera = sim_camera(&building, &config, robot.pose_handle())?;
+            drive.run(camera, robot, &mut agent, &mut log, None)?
+        }
+        Backend::Create2 => {
+            let k = config
+                .create2
+                .as_ref()
+                .context("backend = \"create2\" needs a [create2] section")?;
+            let settings = k.driver_settings(&config.robot);
+            if k.is_emulator() {
+                let building = Arc::new(load_world(&config)?);
+                let start = start(&args, &building, &config, seed)?;
+                let emulator = spawn_emulator(&building, &config, k, start, seed)?;
+                let port = SerialConnector::new(emulator.path().to_string_lossy(), k.baud);
+                let base = Create2::connect(port, settings, start)
+                    .context("connecting to the emulator")?;
+                let stop = base.interrupt_flag();
+                let report = if matches!(config.camera.source, CameraSource::Sim {}) {
+                    let camera = sim_camera(&building, &config, emulator.pose_handle())?;
+                    drive.run(camera, base, &mut agent, &mut log, Some(stop))
+                } else {
+                    let camera = robot_camera(&config)?;
+                    drive.run(camera, base, &mut agent, &mut log, Some(stop))
+                };
+                emulator.shutdown();
+                report?
+            } else {
+                if matches!(config.camera.source, CameraSource::Sim {}) {
+                    bail!(
+                        "{}: camera.source is \"sim\", but [create2] port = {:?} is a real robot; \
+                         name a camera source (command, stdin, folder, v4l2) or set port = \"emulator\"",
+                        args.config.display(),
+                        k.port
+                    );
+                }
+                if args.start_x.is_some() || args.start_heading.is_some() {
+                    bail!("--start-x/--start-y/--start-heading place a simulated robot; a real one starts where it stands");
+                }
+                let camera = robot_camera(&config)?;
+                let port = SerialConnector::new(&k.port, k.baud);
+                let base = Create2::connect(port, settings, Pose::default())
+                    .with_context(|| format!("connecting to the Create 2 on {}", k.port))?;
+                let stop = base.interrupt_flag();
+                drive.run(camera, base, &mut agent, &mut log, Some(stop))?
+            }
+        }
+    };
+    let wall_s = started.elapsed().as_secs_f64();
+    let goal = PointGoal::relative_to(&report.start, args.x, args.y, radius, budget);
+    if args.json {
+        let summary = serde_json::json!({
+            "backend": label,
+            "success": report.success,
+            "steps": report.steps,
+            "budget": budget,
+            "final_distance_m": report.final_distance_m,
+            "collisions": report.collisions,
+            "forwards": report.forwards,
+            "goal_relative": { "x": args.x, "y": args.y },
+            "goal": { "x": goal.x, "y": goal.y },
+            "radius_m": radius,
+            "start": report.start,
+            "end": report.poses.last(),
+            "seed": seed,
+            "action": format!("{:?}", args.action).to_lowercase(),
+            "models": args.models,
+            "config": args.config,
+            "option_length": agent.policy().option_length(),
+            "wall_s": wall_s,
+            "software": format!("vmsr {}", env!("CARGO_PKG_VERSION")),
+        });
+        println!("{summary}");
+    } else {
+        println!(
+            "goto ({label}): goal {:.2} m ahead, {:.2} m left, within {radius:.2} m",
+            args.x, args.y
+        );
+        println!(
+            "success: {}, steps {} of {budget}, final distance to the goal {:.2} m (pose estimate)",
+            if report.success { "yes" } else { "no" },
+            report.steps,
+            report.final_distance_m
+        );
+        println!(
+            "collisions {}, forward moves {}, {:.1} s",
+            report.collisions, report.forwards, wall_s
+        );
+    }
+    Ok(if report.success {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(EXIT_BUDGET_SPENT)
+    })
+}
+
+/// Loads μ and π for a point goal, refusing a meta-controller trained for another task.
+pub(crate) fn load_goal_agent(
+    models: &std::path::Path,
+    action: ActionMode,
+    seed: u64,
+) -> anyhow::Result<GoalAgent> {
+    anyhow::ensure!(
+        models.is_dir(),
+        "model folder {} does not exist (pass --models: a folder with {} and {})",
+        models.display(),
+        nets::META_FILE,
+        nets::SUBROUTINE_FILE
+    );
+    let agent = GoalAgent::load(models, GoalSettings { action, seed })?;
+    let task = agent.policy().task();
+    if task != GoalTask::PointGoal {
+        bail!(
+            "{}: `vmsr.task` is \"{task}\", but goto drives to a point and needs a meta-controller \
+             trained for \"pointgoal\"",
+            models.join(nets::META_FILE).display()
+        );
+    }
+    Ok(agent)
+}
+
+/// The simulated start: `--start-x/--start-y/--start-heading` if given (and free), else the
+/// seed's random free pose, as `vmsr explore` and `vmsr run` pick it.
+fn start(args: &Args, building: &Building, config: &Config, seed: u64) -> anyhow::Result<Pose> {
+    let mut pose = start_pose(building, config.robot.radius_m, seed);
+    if let (Some(x), Some(y)) = (args.start_x, args.start_y) {
+        anyhow::ensure!(
+            x.is_finite() && y.is_finite(),
+            "--start-x/--start-y must be finite, found {x}, {y}"
+        );
+        anyhow::ensure!(
+            building.disc_is_free(x, y, config.robot.radius_m),
+            "start ({x}, {y}) is not free for the robot's {} m disc in building `{}`",
+            config.robot.radius_m,
+            building.name
+        );
+        pose = Pose::new(x, y, pose.heading);
+    }
+    if let Some(h) = args.start_heading {
+        anyhow::ensure!(h.is_finite(), "--start-heading must be finite, found {h}");
+        pose = Pose::new(pose.x, pose.y, h.to_radians());
+    }
+    Ok(pose)
+}
+
+/// The settings of one drive, the same on every backend.
+struct Drive {
+    ahead: f32,
+    left: f32,
+    radius: f32,
+    budget: u32,
+    frame: (u32, u32),
+}
+
+impl Drive {
+    /// The loop, generic over the camera and base the config chose; with `interrupt` (a
+    /// robot), Ctrl-C stops the wheels and the log has wall-clock times.
+    fn run<C: Camera, B: Base>(
+        &self,
+        camera: C,
+        base: B,
+        agent: &mut GoalAgent,
+        log: &mut RunLog<Box<dyn Write>>,
+        interrupt: Option<Arc<AtomicBool>>,
+    ) -> anyhow::Result<GoalReport> {
+        if let Some(flag) = interrupt.clone() {
+            ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))
+                .context("cannot install the Ctrl-C handler")?;
+        }
+        let Some(start) = base.pose() else {
+            bail!("the base has no pose estimate; goto needs one to find the goal");
+        };
+        let goal = PointGoal::relative_to(&start, self.ahead, self.left, self.radius, self.budget);
+        let mut control = ControlLoop::new(camera, base, agent, self.frame, SIM_TICK_S);
+        if interrupt.is_some() {
+            control = control.with_wall_clock();
+        }
+        control
+            .run_to_goal(agent, &goal, log)
+            .map_err(|e| anyhow::anyhow!("{e} (wheels stopped)"))
+    }
+}
