@@ -265,14 +265,19 @@ pub(crate) fn step_subroutine(
     let mut action_probs = [0f32; Action::COUNT];
     softmax(logits, &mut action_probs);
     ring.push(h_next)?;
-    let index = match mode {
-        ActionMode::Argmax => argmax(&action_probs),
-        ActionMode::Sample => sample(&action_probs, rng.random::<f32>()),
-    };
+    let index = choose(&action_probs, mode, rng);
     Ok((
         Action::from_index(index).unwrap_or(Action::Stay),
         action_probs,
     ))
+}
+
+/// An index from `probs` by `mode`: a sample draws one uniform from `rng`, argmax none.
+pub(crate) fn choose(probs: &[f32], mode: ActionMode, rng: &mut ChaCha8Rng) -> usize {
+    match mode {
+        ActionMode::Argmax => argmax(probs),
+        ActionMode::Sample => sample(probs, rng.random::<f32>()),
+    }
 }
 
 /// Numerically stable softmax of `logits` into `out` (same length).

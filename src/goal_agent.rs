@@ -14,11 +14,11 @@
 //! nothing is allocated per step.
 
 use crate::action::Action;
-use crate::agent::{argmax, sample, softmax, step_subroutine, AgentError, AgentRing, Decision};
+use crate::agent::{choose, softmax, step_subroutine, AgentError, AgentRing, Decision};
 use crate::agent::{Executor, MAX_HIDDEN};
 use crate::config::ActionMode;
 use crate::nets::{self, GoalTask, InputSpec, Meta, Subroutine};
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::path::Path;
 
@@ -213,10 +213,11 @@ impl GoalPolicy {
         let logits = self.meta.logits(frame, self.goal)?;
         softmax(logits, &mut self.meta_probs);
         self.meta_fresh = true;
-        Ok(match self.settings.action {
-            ActionMode::Argmax => argmax(&self.meta_probs),
-            ActionMode::Sample => sample(&self.meta_probs, self.rng.random::<f32>()),
-        })
+        Ok(choose(
+            &self.meta_probs,
+            self.settings.action,
+            &mut self.rng,
+        ))
     }
 }
 

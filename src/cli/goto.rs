@@ -6,32 +6,25 @@
 //! loop). Ends on success, when the budget is spent, or on an error; the wheels are always
 //! left stopped.
 
-use super::run::{load_world, robot_camera, sim_camera, spawn_emulator};
+use super::backend::{self, Job, SIM_TICK_S};
 use anyhow::{bail, Context};
 use std::io::{BufWriter, Write};
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
 use std::time::Instant;
-use vmsr::camera::CameraSource;
-use vmsr::config::{ActionMode, Backend, Config};
+use vmsr::config::{ActionMode, Config};
 use vmsr::control::{ControlLoop, GoalReport, PointGoal, RunLog};
-use vmsr::create2::{Create2, SerialConnector};
 use vmsr::eval::start_pose;
 use vmsr::goal_agent::{GoalAgent, GoalSettings};
 use vmsr::hal::{Base, Camera};
 use vmsr::nets::{self, GoalTask};
 use vmsr::pose::Pose;
-use vmsr::sim::{Building, SimRobot};
+use vmsr::sim::Building;
 use vmsr::tasks::Task;
 
 /// Exit status when the budget ran out before the goal was reached (0: reached; 1: an error;
 /// 2: bad command-line usage, clap's own).
 pub const EXIT_BUDGET_SPENT: u8 = 3;
-
-/// Seconds per tick written in the simulator's run log (a robot logs real time).
-const SIM_TICK_S: f64 = 0.1;
 
 #[derive(clap::Args)]
 #[command(
@@ -113,12 +106,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let seed = args.seed.unwrap_or(config.agent.seed);
     let mut agent = load_goal_agent(&args.models, args.action.into(), seed)?;
 
-    let label = match (&config.backend, &config.create2) {
-        (Backend::Create2, Some(k)) if k.is_emulator() => "hil",
-        (Backend::Create2, _) => "create2",
-        (Backend::Sim, _) => "sim",
-    };
-    let mut log = match &args.log {
+    let label = backend::label(&config);
+    if label == "create2" && (args.start_x.is_some() || args.start_heading.is_some()) {
+        bail!("--start-x/--start-y/--start-heading place a simulated robot; a real one starts where it stands");
+    }
+    let log = match &args.log {
         Some(path) => {
             let file = std::fs::File::create(path)
                 .with_context(|| format!("cannot create the run log {}", path.display()))?;
@@ -126,67 +118,18 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         }
         None => RunLog::new(Box::new(std::io::sink()) as Box<dyn Write>),
     };
-    let frame = (config.camera.width, config.camera.height);
-    let drive = Drive {
+    let mut drive = Drive {
+        agent: &mut agent,
+        log,
         ahead: args.x,
         left: args.y,
         radius,
         budget,
-        frame,
+        frame: (config.camera.width, config.camera.height),
     };
     let started = Instant::now();
-    let report = match config.backend {
-        Backend::Sim => {
-            let building = Arc::new(load_world(&config)?);
-            let start = start(&args, &building, &config, seed)?;
-            let robot = SimRobot::new(Arc::clone(&building), &config.robot, start, seed);
-            let camera = sim_camera(&building, &config, robot.pose_handle())?;
-            drive.run(camera, robot, &mut agent, &mut log, None)?
-        }
-        Backend::Create2 => {
-            let k = config
-                .create2
-                .as_ref()
-                .context("backend = \"create2\" needs a [create2] section")?;
-            let settings = k.driver_settings(&config.robot);
-            if k.is_emulator() {
-                let building = Arc::new(load_world(&config)?);
-                let start = start(&args, &building, &config, seed)?;
-                let emulator = spawn_emulator(&building, &config, k, start, seed)?;
-                let port = SerialConnector::new(emulator.path().to_string_lossy(), k.baud);
-                let base = Create2::connect(port, settings, start)
-                    .context("connecting to the emulator")?;
-                let stop = base.interrupt_flag();
-                let report = if matches!(config.camera.source, CameraSource::Sim {}) {
-                    let camera = sim_camera(&building, &config, emulator.pose_handle())?;
-                    drive.run(camera, base, &mut agent, &mut log, Some(stop))
-                } else {
-                    let camera = robot_camera(&config)?;
-                    drive.run(camera, base, &mut agent, &mut log, Some(stop))
-                };
-                emulator.shutdown();
-                report?
-            } else {
-                if matches!(config.camera.source, CameraSource::Sim {}) {
-                    bail!(
-                        "{}: camera.source is \"sim\", but [create2] port = {:?} is a real robot; \
-                         name a camera source (command, stdin, folder, v4l2) or set port = \"emulator\"",
-                        args.config.display(),
-                        k.port
-                    );
-                }
-                if args.start_x.is_some() || args.start_heading.is_some() {
-                    bail!("--start-x/--start-y/--start-heading place a simulated robot; a real one starts where it stands");
-                }
-                let camera = robot_camera(&config)?;
-                let port = SerialConnector::new(&k.port, k.baud);
-                let base = Create2::connect(port, settings, Pose::default())
-                    .with_context(|| format!("connecting to the Create 2 on {}", k.port))?;
-                let stop = base.interrupt_flag();
-                drive.run(camera, base, &mut agent, &mut log, Some(stop))?
-            }
-        }
-    };
+    let place = |b: &Building| start(&args, b, &config, seed);
+    let (report, _) = backend::run_on(&config, &args.config, seed, place, &mut drive)?;
     let wall_s = started.elapsed().as_secs_f64();
     let goal = PointGoal::relative_to(&report.start, args.x, args.y, radius, budget);
     if args.json {
@@ -284,8 +227,10 @@ fn start(args: &Args, building: &Building, config: &Config, seed: u64) -> anyhow
     Ok(pose)
 }
 
-/// The settings of one drive, the same on every backend.
-struct Drive {
+/// One drive to the goal, the same on every backend.
+struct Drive<'a> {
+    agent: &'a mut GoalAgent,
+    log: RunLog<Box<dyn Write>>,
     ahead: f32,
     left: f32,
     radius: f32,
@@ -293,31 +238,28 @@ struct Drive {
     frame: (u32, u32),
 }
 
-impl Drive {
-    /// The loop, generic over the camera and base the config chose; with `interrupt` (a
-    /// robot), Ctrl-C stops the wheels and the log has wall-clock times.
+impl Job for Drive<'_> {
+    type Output = GoalReport;
+
+    /// The goal is placed relative to the base's pose estimate at the start; on a robot the
+    /// log has wall-clock times.
     fn run<C: Camera, B: Base>(
-        &self,
+        &mut self,
         camera: C,
         base: B,
-        agent: &mut GoalAgent,
-        log: &mut RunLog<Box<dyn Write>>,
-        interrupt: Option<Arc<AtomicBool>>,
+        robot: bool,
     ) -> anyhow::Result<GoalReport> {
-        if let Some(flag) = interrupt.clone() {
-            ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))
-                .context("cannot install the Ctrl-C handler")?;
-        }
         let Some(start) = base.pose() else {
             bail!("the base has no pose estimate; goto needs one to find the goal");
         };
         let goal = PointGoal::relative_to(&start, self.ahead, self.left, self.radius, self.budget);
+        let agent = &mut *self.agent;
         let mut control = ControlLoop::new(camera, base, agent, self.frame, SIM_TICK_S);
-        if interrupt.is_some() {
+        if robot {
             control = control.with_wall_clock();
         }
         control
-            .run_to_goal(agent, &goal, log)
+            .run_to_goal(agent, &goal, &mut self.log)
             .map_err(|e| anyhow::anyhow!("{e} (wheels stopped)"))
     }
 }

@@ -1,5 +1,6 @@
 //! One file per subcommand: argument struct and `run`.
 
+pub(crate) mod backend;
 pub mod bench_create2;
 pub mod bench_env;
 pub mod bench_sim;

@@ -349,38 +349,21 @@ impl Nets {
 /// Checks that μ and π can share one preprocessed frame and one z: same image size,
 /// normalisation and K. T may differ: μ's L is how long it lets each choice run.
 pub fn check_meta_agree(meta: &Model, subroutine: &Model) -> Result<(), NetError> {
-    let (m, s) = (meta.contract(), subroutine.contract());
-    let mismatch = |what: &'static str, first: String, second: String| NetError::Mismatch {
-        what,
-        first: meta.path().to_owned(),
-        first_value: first,
-        second: subroutine.path().to_owned(),
-        second_value: second,
-    };
-    if m.input != s.input {
-        return Err(mismatch(
-            "image size and normalisation",
-            format!("{:?}", m.input),
-            format!("{:?}", s.input),
-        ));
-    }
-    if m.num_subroutines != s.num_subroutines {
-        return Err(mismatch(
-            "vmsr.num_subroutines",
-            format!("{:?}", m.num_subroutines),
-            format!("{:?}", s.num_subroutines),
-        ));
-    }
-    Ok(())
+    check_chooser_agrees(meta, subroutine, false)
 }
 
 /// Checks that α and π can share one preprocessed frame and one z: same image size,
 /// normalisation, K and T.
 pub fn check_agree(affordance: &Model, subroutine: &Model) -> Result<(), NetError> {
-    let (a, s) = (affordance.contract(), subroutine.contract());
+    check_chooser_agrees(affordance, subroutine, true)
+}
+
+/// The net that chooses z against π: image and normalisation, K, and T when `same_t`.
+fn check_chooser_agrees(chooser: &Model, subroutine: &Model, same_t: bool) -> Result<(), NetError> {
+    let (a, s) = (chooser.contract(), subroutine.contract());
     let mismatch = |what: &'static str, first: String, second: String| NetError::Mismatch {
         what,
-        first: affordance.path().to_owned(),
+        first: chooser.path().to_owned(),
         first_value: first,
         second: subroutine.path().to_owned(),
         second_value: second,
@@ -399,7 +382,7 @@ pub fn check_agree(affordance: &Model, subroutine: &Model) -> Result<(), NetErro
             format!("{:?}", s.num_subroutines),
         ));
     }
-    if a.subroutine_length != s.subroutine_length {
+    if same_t && a.subroutine_length != s.subroutine_length {
         return Err(mismatch(
             "vmsr.subroutine_length",
             format!("{:?}", a.subroutine_length),

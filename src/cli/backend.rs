@@ -1,0 +1,168 @@
+//! The backend a config names, built once for every command that drives: the simulator, the
+//! real driver on the built-in emulator (hardware in the loop), or a real Create 2 with a
+//! camera source. A command says what to do with a camera and a base ([`Job`]); this file
+//! says where they come from, installs Ctrl-C on a robot, and reports where the world is known.
+
+use super::explore::load_map;
+use anyhow::{bail, Context};
+use std::path::Path;
+use std::sync::atomic::Ordering;
+use std::sync::Arc;
+use vmsr::camera::{CameraSource, RobotCamera};
+use vmsr::config::{Backend, Config, Create2Config};
+use vmsr::create2::emulator::{EmulatorHandle, EmulatorOptions};
+use vmsr::create2::link::Connector;
+use vmsr::create2::{Create2, SerialConnector};
+use vmsr::hal::{Base, Camera};
+use vmsr::pose::Pose;
+use vmsr::sim::camera::SimCamera;
+use vmsr::sim::render::{CameraModel, Renderer};
+use vmsr::sim::robot::read_pose;
+use vmsr::sim::{splits, Building, SimRobot};
+
+/// Seconds per tick written in the simulator's run log (a robot logs real time).
+pub(crate) const SIM_TICK_S: f64 = 0.1;
+
+/// What a command does once the backend has given it a camera and a base.
+pub(crate) trait Job {
+    type Output;
+    /// `robot`: a Create 2 (real or emulated), so the log should carry wall-clock times.
+    fn run<C: Camera, B: Base>(
+        &mut self,
+        camera: C,
+        base: B,
+        robot: bool,
+    ) -> anyhow::Result<Self::Output>;
+}
+
+/// The simulated world a run happened in (none for a real robot).
+pub(crate) struct World {
+    pub building: Arc<Building>,
+    pub start: Pose,
+    /// The emulator's true pose at the end, to compare with odometry (HIL only).
+    pub truth: Option<Pose>,
+}
+
+/// "sim", "hil" or "create2", for summaries and output folder names.
+pub(crate) fn label(config: &Config) -> &'static str {
+    match (&config.backend, &config.create2) {
+        (Backend::Create2, Some(k)) if k.is_emulator() => "hil",
+        (Backend::Create2, _) => "create2",
+        (Backend::Sim, _) => "sim",
+    }
+}
+
+/// Runs `job` on the config's backend. `start` places a simulated robot (simulator and
+/// emulator); a real one starts at the origin of its odometry, where it stands.
+pub(crate) fn run_on<J: Job>(
+    config: &Config,
+    config_path: &Path,
+    seed: u64,
+    start: impl Fn(&Building) -> anyhow::Result<Pose>,
+    job: &mut J,
+) -> anyhow::Result<(J::Output, Option<World>)> {
+    match config.backend {
+        Backend::Sim => {
+            let building = Arc::new(load_world(config)?);
+            let start = start(&building)?;
+            let robot = SimRobot::new(Arc::clone(&building), &config.robot, start, seed);
+            let camera = sim_camera(&building, config, robot.pose_handle())?;
+            let out = job.run(camera, robot, false)?;
+            let world = World {
+                building,
+                start,
+                truth: None,
+            };
+            Ok((out, Some(world)))
+        }
+        Backend::Create2 => {
+            let k = config
+                .create2
+                .as_ref()
+                .context("backend = \"create2\" needs a [create2] section")?;
+            let settings = k.driver_settings(&config.robot);
+            if k.is_emulator() {
+                let building = Arc::new(load_world(config)?);
+                let start = start(&building)?;
+                let emulator = spawn_emulator(&building, config, k, start, seed)?;
+                let port = SerialConnector::new(emulator.path().to_string_lossy(), k.baud);
+                let base = Create2::connect(port, settings, start)
+                    .context("connecting to the emulator")?;
+                stop_on_ctrl_c(&base)?;
+                let out = if matches!(config.camera.source, CameraSource::Sim {}) {
+                    let camera = sim_camera(&building, config, emulator.pose_handle())?;
+                    job.run(camera, base, true)
+                } else {
+                    job.run(robot_camera(config)?, base, true)
+                };
+                let truth = read_pose(&emulator.pose_handle());
+                emulator.shutdown();
+                let world = World {
+                    building,
+                    start,
+                    truth: Some(truth),
+                };
+                Ok((out?, Some(world)))
+            } else {
+                if matches!(config.camera.source, CameraSource::Sim {}) {
+                    bail!(
+                        "{}: camera.source is \"sim\", but [create2] port = {:?} is a real robot; \
+                         name a camera source (command, stdin, folder, v4l2) or set port = \"emulator\"",
+                        config_path.display(),
+                        k.port
+                    );
+                }
+                let camera = robot_camera(config)?;
+                let port = SerialConnector::new(&k.port, k.baud);
+                let base = Create2::connect(port, settings, Pose::default())
+                    .with_context(|| format!("connecting to the Create 2 on {}", k.port))?;
+                stop_on_ctrl_c(&base)?;
+                Ok((job.run(camera, base, true)?, None))
+            }
+        }
+    }
+}
+
+/// Ctrl-C raises the driver's interrupt flag: it stops the wheels and leaves Passive.
+fn stop_on_ctrl_c<L: Connector>(base: &Create2<L>) -> anyhow::Result<()> {
+    let flag = base.interrupt_flag();
+    ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))
+        .context("cannot install the Ctrl-C handler")
+}
+
+pub(crate) fn load_world(config: &Config) -> anyhow::Result<Building> {
+    match &config.sim.map {
+        Some(map) => load_map(map),
+        None => splits::building(&config.sim.building)
+            .with_context(|| format!("cannot make building `{}`", config.sim.building)),
+    }
+}
+
+pub(crate) fn sim_camera(
+    building: &Arc<Building>,
+    config: &Config,
+    pose: vmsr::sim::robot::PoseHandle,
+) -> anyhow::Result<SimCamera> {
+    let renderer = Renderer::new(Arc::clone(building), CameraModel::from(&config.camera))?;
+    Ok(SimCamera::new(renderer, pose))
+}
+
+pub(crate) fn robot_camera(config: &Config) -> anyhow::Result<RobotCamera> {
+    let c = &config.camera;
+    RobotCamera::open(&c.source, c.width, c.height)
+        .with_context(|| format!("cannot open the camera source {:?}", c.source.kind()))
+}
+
+pub(crate) fn spawn_emulator(
+    building: &Arc<Building>,
+    config: &Config,
+    k: &Create2Config,
+    start: Pose,
+    seed: u64,
+) -> anyhow::Result<EmulatorHandle> {
+    let mut options = EmulatorOptions::new(start);
+    options.radius_m = config.robot.radius_m;
+    options.time_scale = k.time_scale;
+    options.seed = seed;
+    EmulatorHandle::spawn(Arc::clone(building), options).context("cannot start the emulator")
+}
