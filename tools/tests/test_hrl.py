@@ -135,3 +135,14 @@ def test_steps_to_target_and_rolling_rate():
     r = rolling(steps, success, 4, np.array([50, 300, 400, 1000]))
     assert np.isnan(r[0]) and np.isnan(r[1])  # no rate before a whole window has finished
     assert r[2] == 0.25 and r[3] == 1.0
+
+
+def test_eval_hrl_replays_the_runs_final_evaluation(checkpoints, tmp_path, capsys):
+    from vmsr_train import eval_hrl
+
+    args = HrlArgs(out=str(tmp_path / "r"), init="ours", checkpoints=str(checkpoints), steps=256, envs=4,
+                   rollout=16, eval_episodes=6, option_length=4)
+    final = train(args)["final"]
+    capsys.readouterr()
+    eval_hrl.main(["--run", str(tmp_path / "r"), "--episodes", "6", "--seed", str(final["seed"])])
+    assert json.loads(capsys.readouterr().out) == final
