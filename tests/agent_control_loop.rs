@@ -2,108 +2,48 @@
 //! another size), steps the agent, executes on the base, logs every tick as JSON lines, counts
 //! forwards and collisions, and stops the base when a device fails.
 
-use image::RgbImage;
 use std::path::Path;
-use vmsr::agent::{Agent, AgentSettings};
-use vmsr::config::{ActionMode, ZMode};
-use vmsr::control::{run_log, ControlLoop, LoopError, RunLog};
-use vmsr::hal::{self, Base, Camera, ErrorKind, ErrorType, Outcome};
-use vmsr::nets::{Affordance, Subroutine};
-use vmsr::{Action, Pose};
+use vmsr_runtime::config::{ActionMode, ZMode};
+use vmsr_runtime::control::{run_log, ControlLoop, LoopError, RunLog, CAPTURE_RETRIES};
+use vmsr_runtime::executor::{AgentSettings, ExploreAgent};
+use vmsr_runtime::hal::{ErrorKind, Outcome};
+use vmsr_runtime::mock::{obedient_outcome, CameraTx, MockBase, MockCamera, MockError};
+use vmsr_runtime::nets::{Affordance, Subroutine};
+use vmsr_runtime::Action;
 
-#[derive(Debug, thiserror::Error)]
-#[error("mock device failed")]
-struct MockError;
-
-impl hal::Error for MockError {
-    fn kind(&self) -> ErrorKind {
-        ErrorKind::Disconnected
-    }
-}
-
-/// A camera whose picture brightens every frame; fails after `fail_after` frames.
-struct MockCamera {
-    frames: u32,
-    fail_after: u32,
-}
-
-impl ErrorType for MockCamera {
-    type Error = MockError;
-}
-
-impl Camera for MockCamera {
-    fn capture(&mut self, frame: &mut RgbImage) -> Result<(), MockError> {
-        if self.frames >= self.fail_after {
-            return Err(MockError);
-        }
-        self.frames += 1;
-        let v = (self.frames * 13 % 256) as u8;
-        for (i, p) in frame.pixels_mut().enumerate() {
-            p.0 = [v, (i % 256) as u8, 255 - v];
-        }
-        Ok(())
-    }
-}
-
-/// A base on a line: forward moves +1 m, but every third forward collides.
-#[derive(Default)]
-struct MockBase {
-    x: f32,
-    forwards: u32,
-    executed: Vec<Action>,
-    stops: u32,
-}
-
-impl ErrorType for MockBase {
-    type Error = MockError;
-}
-
-impl Base for MockBase {
-    fn execute(&mut self, action: Action) -> Result<Outcome, MockError> {
-        self.executed.push(action);
-        Ok(match action {
-            Action::Stay => Outcome::Stayed,
-            Action::Left | Action::Right => Outcome::Turned,
-            Action::Forward => {
-                self.forwards += 1;
-                if self.forwards.is_multiple_of(3) {
-                    Outcome::Collided
-                } else {
-                    self.x += 1.0;
-                    Outcome::Moved
-                }
-            }
+/// The base on which every third forward step collides.
+fn colliding_base() -> MockBase {
+    MockBase::responding(|action, forwards| {
+        Ok(if action == Action::Forward && forwards.is_multiple_of(3) {
+            Outcome::Collided
+        } else {
+            obedient_outcome(action)
         })
-    }
-    fn pose(&self) -> Option<Pose> {
-        Some(Pose::new(self.x, 0.0, 0.0))
-    }
-    fn stop(&mut self) -> Result<(), MockError> {
-        self.stops += 1;
-        Ok(())
-    }
+    })
 }
 
-fn agent(seed: u64) -> Agent {
+fn agent(seed: u64) -> ExploreAgent {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/tiny");
     let aff = Affordance::load(&dir.join("affordance.onnx"), 1).unwrap();
-    let sub = Subroutine::load(&dir.join("subroutine.onnx"), 1, vmsr::agent::MAX_HIDDEN).unwrap();
+    let sub = Subroutine::load(
+        &dir.join("subroutine.onnx"),
+        1,
+        vmsr_runtime::executor::MAX_HIDDEN,
+    )
+    .unwrap();
     let settings = AgentSettings {
         z: ZMode::Affordance,
         action: ActionMode::Sample,
         seed,
     };
-    Agent::new(aff, sub, settings).unwrap()
+    ExploreAgent::new(aff, sub, settings).unwrap()
 }
 
 /// Runs `steps` ticks with a 64x48 camera (the models take 32x24) and returns the log text.
-fn episode(seed: u64, steps: u32) -> (String, vmsr::control::EpisodeReport, MockBase) {
+fn episode(seed: u64, steps: u32) -> (String, vmsr_runtime::control::EpisodeReport, MockBase) {
     let mut agent = agent(seed);
-    let camera = MockCamera {
-        frames: 0,
-        fail_after: u32::MAX,
-    };
-    let mut control = ControlLoop::new(camera, MockBase::default(), &agent, (64, 48), 1.0);
+    let camera = MockCamera::changing();
+    let mut control = ControlLoop::new(camera, colliding_base(), &agent, (64, 48), 1.0);
     let mut log = RunLog::new(Vec::new());
     let report = control.run_episode(&mut agent, steps, &mut log).unwrap();
     let (_, base) = control.into_parts();
@@ -120,7 +60,8 @@ fn logs_every_tick_and_counts_outcomes() {
     for (i, e) in entries.iter().enumerate() {
         assert_eq!(e.step as usize, i);
         assert_eq!(
-            e.action, base.executed[i],
+            e.action,
+            base.executed()[i],
             "the logged action is the executed one"
         );
         assert_eq!(e.new_subroutine, i % 3 == 0);
@@ -128,7 +69,7 @@ fn logs_every_tick_and_counts_outcomes() {
         assert_eq!(e.pose, Some(report.poses[i + 1]));
     }
     let forwards = base
-        .executed
+        .executed()
         .iter()
         .filter(|a| **a == Action::Forward)
         .count() as u32;
@@ -150,16 +91,64 @@ fn the_same_seed_gives_the_same_log_bytes() {
 #[test]
 fn a_failing_camera_stops_the_base() {
     let mut agent = agent(0);
-    let camera = MockCamera {
-        frames: 0,
-        fail_after: 4,
-    };
-    let mut control = ControlLoop::new(camera, MockBase::default(), &agent, (32, 24), 1.0);
+    let frames = (1..=4).map(CameraTx::Frame);
+    let camera = MockCamera::new(frames.chain([CameraTx::Fail(ErrorKind::Disconnected)]));
+    let mut control = ControlLoop::new(camera, colliding_base(), &agent, (32, 24), 1.0);
     let mut log = RunLog::new(Vec::new());
     let e = control.run_episode(&mut agent, 10, &mut log).unwrap_err();
-    assert!(matches!(e, LoopError::Camera(MockError)), "{e}");
-    assert_eq!(control.base().executed.len(), 4);
-    assert_eq!(control.base().stops, 1);
+    assert!(
+        matches!(e, LoopError::Camera(MockError(ErrorKind::Disconnected))),
+        "{e}"
+    );
+    assert_eq!(e.kind(), ErrorKind::Disconnected);
+    assert_eq!(control.base().executed().len(), 4);
+    assert_eq!(control.base().stops(), 1);
+    control.camera().done();
     let text = String::from_utf8(log.into_inner()).unwrap();
     assert_eq!(run_log::parse(&text).unwrap().len(), 4);
+}
+
+#[test]
+fn a_late_frame_is_waited_for_with_the_wheels_stopped_and_a_dead_camera_is_not() {
+    // Timeouts are retried (wheels stopped each time), up to CAPTURE_RETRIES in a row.
+    let mut agent = agent(0);
+    let timeout = CameraTx::Fail(ErrorKind::Timeout);
+    let camera = MockCamera::new([
+        CameraTx::Frame(1),
+        timeout,
+        CameraTx::Frame(2),
+        timeout,
+        timeout,
+        CameraTx::Frame(3),
+    ]);
+    let mut control = ControlLoop::new(camera, MockBase::obedient(), &agent, (32, 24), 1.0);
+    let report = control
+        .run_episode(&mut agent, 3, &mut RunLog::new(std::io::sink()))
+        .unwrap();
+    assert_eq!(report.steps, 3);
+    assert_eq!(control.base().stops(), 3, "one stop per timed-out capture");
+    control.camera().done();
+    // One timeout more than the retries: the run ends, as a timeout.
+    let fails = [timeout; CAPTURE_RETRIES as usize + 1];
+    let camera = MockCamera::new(fails);
+    let mut control = ControlLoop::new(camera, MockBase::obedient(), &agent, (32, 24), 1.0);
+    let e = control
+        .run_episode(&mut agent, 3, &mut RunLog::new(std::io::sink()))
+        .unwrap_err();
+    assert_eq!(e.kind(), ErrorKind::Timeout, "{e}");
+    assert!(control.base().executed().is_empty());
+    control.camera().done();
+}
+
+#[test]
+fn a_base_error_stops_the_run_with_its_kind() {
+    let mut agent = agent(2);
+    let base = MockBase::responding(|_, _| Err(ErrorKind::Safety));
+    let mut control = ControlLoop::new(MockCamera::changing(), base, &agent, (32, 24), 1.0);
+    let e = control
+        .run_episode(&mut agent, 5, &mut RunLog::new(std::io::sink()))
+        .unwrap_err();
+    assert_eq!(e.kind(), ErrorKind::Safety, "{e}");
+    assert_eq!(control.base().executed().len(), 1);
+    assert_eq!(control.base().stops(), 1, "stopped after the failed move");
 }

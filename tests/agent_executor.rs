@@ -3,27 +3,36 @@
 //! a seed fixes the run.
 
 use std::path::{Path, PathBuf};
-use vmsr::agent::{Agent, AgentError, AgentSettings, Decision};
-use vmsr::config::{ActionMode, ZMode};
-use vmsr::nets::{Affordance, Subroutine};
+use vmsr_runtime::config::{ActionMode, ZMode};
+use vmsr_runtime::executor::{AgentError, AgentSettings, Decision, ExploreAgent};
+use vmsr_runtime::nets::{Affordance, Subroutine};
 
 fn fixture_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/tiny")
 }
 
-fn agent_with(z: ZMode, action: ActionMode, seed: u64, batch: usize) -> Result<Agent, AgentError> {
+fn agent_with(
+    z: ZMode,
+    action: ActionMode,
+    seed: u64,
+    batch: usize,
+) -> Result<ExploreAgent, AgentError> {
     let dir = fixture_dir();
     let aff = Affordance::load(&dir.join("affordance.onnx"), batch)?;
-    let sub = Subroutine::load(&dir.join("subroutine.onnx"), batch, vmsr::agent::MAX_HIDDEN)?;
-    Agent::new(aff, sub, AgentSettings { z, action, seed })
+    let sub = Subroutine::load(
+        &dir.join("subroutine.onnx"),
+        batch,
+        vmsr_runtime::executor::MAX_HIDDEN,
+    )?;
+    ExploreAgent::new(aff, sub, AgentSettings { z, action, seed })
 }
 
-fn agent(z: ZMode, action: ActionMode, seed: u64) -> Agent {
+fn agent(z: ZMode, action: ActionMode, seed: u64) -> ExploreAgent {
     agent_with(z, action, seed, 1).unwrap()
 }
 
 /// Steps the agent on a frame that changes a little every step.
-fn run(agent: &mut Agent, steps: usize) -> Vec<Decision> {
+fn run(agent: &mut ExploreAgent, steps: usize) -> Vec<Decision> {
     (0..steps)
         .map(|i| {
             let frame = agent.frame_mut().unwrap();
@@ -50,10 +59,11 @@ fn draws_a_new_z_every_t_steps_and_resets_h() {
             step % 3 == 0,
             "step {step}: h reset only at subroutine starts"
         );
-        let p = a
-            .affordance_probs()
-            .expect("α ran at the last subroutine start");
-        assert!((p.iter().sum::<f32>() - 1.0).abs() < 1e-5);
+        // α's softmax is reported on the step it drew z, and only then.
+        assert_eq!(a.affordance_probs().is_some(), step % 3 == 0, "step {step}");
+        if let Some(p) = a.affordance_probs() {
+            assert!((p.iter().sum::<f32>() - 1.0).abs() < 1e-5);
+        }
         assert!((d.action_probs.iter().sum::<f32>() - 1.0).abs() < 1e-5);
     }
 }
@@ -91,7 +101,7 @@ fn fixed_z_is_used_and_checked_against_k() {
 fn argmax_takes_the_most_likely_action() {
     let mut a = agent(ZMode::Affordance, ActionMode::Argmax, 0);
     for d in run(&mut a, 9) {
-        let best = vmsr::agent::argmax(&d.action_probs);
+        let best = vmsr_runtime::executor::argmax(&d.action_probs);
         assert_eq!(d.action.index(), best);
     }
 }

@@ -2,18 +2,17 @@
 //! that a whole control-loop tick (capture, preprocess, α every T steps, π, base, run log)
 //! allocates exactly as often as the bare tract plans it runs, built and run directly.
 
-use image::RgbImage;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use tract_onnx::prelude::*;
-use vmsr::agent::{Agent, AgentSettings};
-use vmsr::config::{ActionMode, ZMode};
-use vmsr::control::{ControlLoop, RunLog};
-use vmsr::hal::{Base, Camera, ErrorType, Outcome};
-use vmsr::nets::{Affordance, Subroutine};
-use vmsr::{Action, Pose};
+use vmsr_runtime::config::{ActionMode, ZMode};
+use vmsr_runtime::control::{ControlLoop, RunLog};
+use vmsr_runtime::executor::{AgentSettings, ExploreAgent};
+use vmsr_runtime::mock::{CameraTx, MockBase, MockCamera};
+use vmsr_runtime::nets::{Affordance, Subroutine};
+use vmsr_runtime::Pose;
 
 struct Counting;
 
@@ -87,37 +86,14 @@ fn bare_tract_run_allocs(name: &str, shapes: &[&[usize]]) -> u64 {
     counts[0]
 }
 
-struct StillCamera;
-impl ErrorType for StillCamera {
-    type Error = std::convert::Infallible;
-}
-impl Camera for StillCamera {
-    fn capture(&mut self, frame: &mut RgbImage) -> Result<(), Self::Error> {
-        for (i, p) in frame.pixels_mut().enumerate() {
-            p.0 = [(i % 251) as u8, 90, 200];
-        }
-        Ok(())
-    }
+/// The same frame every tick.
+fn still_camera() -> MockCamera {
+    MockCamera::repeat(CameraTx::Frame(90))
 }
 
-struct NullBase;
-impl ErrorType for NullBase {
-    type Error = std::convert::Infallible;
-}
-impl Base for NullBase {
-    fn execute(&mut self, action: Action) -> Result<Outcome, Self::Error> {
-        Ok(match action {
-            Action::Forward => Outcome::Moved,
-            Action::Stay => Outcome::Stayed,
-            _ => Outcome::Turned,
-        })
-    }
-    fn pose(&self) -> Option<Pose> {
-        Some(Pose::new(1.0, 2.0, 0.5))
-    }
-    fn stop(&mut self) -> Result<(), Self::Error> {
-        Ok(())
-    }
+/// A base that accepts every move and stays where it is (so a far goal runs the budget).
+fn still_base() -> MockBase {
+    MockBase::obedient().with_pose(Some(Pose::new(1.0, 2.0, 0.5)))
 }
 
 #[test]
@@ -127,15 +103,20 @@ fn a_tick_allocates_only_inside_tract_run() {
     let tract_pi = bare_tract_run_allocs("subroutine.onnx", &[image, &[1, 4], &[1, 4], &[1, 32]]);
 
     let aff = Affordance::load(&fixture("affordance.onnx"), 1).unwrap();
-    let sub = Subroutine::load(&fixture("subroutine.onnx"), 1, vmsr::agent::MAX_HIDDEN).unwrap();
+    let sub = Subroutine::load(
+        &fixture("subroutine.onnx"),
+        1,
+        vmsr_runtime::executor::MAX_HIDDEN,
+    )
+    .unwrap();
     let t = sub.subroutine_length() as u32;
     let settings = AgentSettings {
         z: ZMode::Affordance,
         action: ActionMode::Sample,
         seed: 1,
     };
-    let mut agent = Agent::new(aff, sub, settings).unwrap();
-    let mut control = ControlLoop::new(StillCamera, NullBase, &agent, (32, 24), 1.0);
+    let mut agent = ExploreAgent::new(aff, sub, settings).unwrap();
+    let mut control = ControlLoop::new(still_camera(), still_base(), &agent, (32, 24), 1.0);
     let mut log = RunLog::new(std::io::sink());
     // Warm up, then measure episodes of 2T and 6T ticks: the difference is 4T ticks, free of
     // the per-episode set-up (the pose track's one allocation).
@@ -159,8 +140,8 @@ fn a_tick_allocates_only_inside_tract_run() {
 
 #[test]
 fn a_goal_tick_allocates_only_inside_tract_run() {
-    use vmsr::control::PointGoal;
-    use vmsr::goal_agent::{GoalAgent, GoalSettings};
+    use vmsr_runtime::control::PointGoal;
+    use vmsr_runtime::executor::{GoalAgent, GoalSettings};
     let image: &[usize] = &[1, 3, 24, 32];
     let tract_mu = bare_tract_run_allocs("meta.onnx", &[image, &[1, 2]]);
     let tract_pi = bare_tract_run_allocs("subroutine.onnx", &[image, &[1, 4], &[1, 4], &[1, 32]]);
@@ -170,10 +151,10 @@ fn a_goal_tick_allocates_only_inside_tract_run() {
         seed: 1,
     };
     let mut agent = GoalAgent::load(&dir, settings).unwrap();
-    let l = agent.policy().option_length() as u32;
-    let mut control = ControlLoop::new(StillCamera, NullBase, &agent, (32, 24), 1.0);
+    let l = agent.subroutine_length() as u32;
+    let mut control = ControlLoop::new(still_camera(), still_base(), &agent, (32, 24), 1.0);
     let mut log = RunLog::new(std::io::sink());
-    // NullBase never moves, so a far goal runs the whole budget.
+    // The goal is farther than the budget can take the base.
     let goal = |budget| PointGoal {
         x: 40.0,
         y: -3.0,

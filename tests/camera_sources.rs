@@ -5,8 +5,8 @@
 use image::{Rgb, RgbImage};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
-use vmsr::camera::{CameraError, CameraSource, CommandSource, FolderSource, RobotCamera};
-use vmsr::hal::{Camera, Error, ErrorKind};
+use vmsr_runtime::camera::{CameraError, CameraSource, CommandSource, FolderSource, RobotCamera};
+use vmsr_runtime::hal::{Camera, Error, ErrorKind};
 
 const W: u32 = 4;
 const H: u32 = 3;

@@ -7,12 +7,12 @@ use std::io::{Read, Write};
 use std::path::Path;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
-use vmsr::create2::emulator::{EmulatorHandle, EmulatorOptions};
-use vmsr::create2::packet::data_len;
-use vmsr::create2::{Command, Geometry, SensorValues, StreamParser};
-use vmsr::pose::Pose;
-use vmsr::sim::building::Building;
-use vmsr::sim::robot::read_pose;
+use vmsr_runtime::create2::packet::data_len;
+use vmsr_runtime::create2::{Command, Geometry, SensorValues, StreamParser};
+use vmsr_runtime::pose::Pose;
+use vmsr_sim::emulator::{EmulatorHandle, EmulatorOptions};
+use vmsr_sim::robot::read_pose;
+use vmsr_sim::Building;
 
 const SCALE: f64 = 4.0;
 
@@ -237,7 +237,7 @@ fn stream_for(
     c: &mut Client,
     ids: &[u8],
     t: Duration,
-) -> (u64, vmsr::create2::ParserStats, f64) {
+) -> (u64, vmsr_runtime::create2::ParserStats, f64) {
     let mut p = StreamParser::expecting(ids);
     let t0 = emu.stats().emulated_s;
     let bytes = c.read_for(t);
@@ -274,7 +274,7 @@ fn stream_frames_every_15_ms_with_valid_checksums_and_pause() {
         c.read_for(Duration::from_millis(100)).is_empty(),
         "Stop ends the stream"
     );
-    assert_eq!(emu.stats().mode, Some(vmsr::create2::OiMode::Off));
+    assert_eq!(emu.stats().mode, Some(vmsr_runtime::create2::OiMode::Off));
 }
 
 #[test]
@@ -287,7 +287,7 @@ fn query_list_answers_exactly_the_byte_counts() {
     assert_eq!(got.len(), 1 + 80 + 2 + 2 + 2 + 52);
     let mut v = SensorValues::default();
     v.decode(100, &got[1..]).unwrap();
-    assert_eq!(v.oi_mode(), Some(vmsr::create2::OiMode::Passive));
+    assert_eq!(v.oi_mode(), Some(vmsr_runtime::create2::OiMode::Passive));
 }
 
 #[test]
@@ -300,7 +300,7 @@ fn reset_prints_an_ascii_banner_and_goes_off() {
     assert!(banner.starts_with(b"bl-start\r\n"), "{banner:?}");
     assert!(banner.is_ascii() && banner.len() > 40);
     wait_until("Off", || {
-        emu.stats().mode == Some(vmsr::create2::OiMode::Off)
+        emu.stats().mode == Some(vmsr_runtime::create2::OiMode::Off)
     });
 }
 
@@ -390,7 +390,7 @@ fn forced_passive_and_mode_off_by_one() {
     start_safe(&mut c);
     emu.faults().force_passive();
     wait_until("Passive", || {
-        emu.stats().mode == Some(vmsr::create2::OiMode::Passive)
+        emu.stats().mode == Some(vmsr_runtime::create2::OiMode::Passive)
     });
     assert_eq!(c.mode(), 1);
     emu.faults().set_mode_off_by_one(true);

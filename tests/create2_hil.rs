@@ -5,13 +5,13 @@
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
-use vmsr::create2::emulator::{EmulatorHandle, EmulatorOptions};
-use vmsr::create2::{Create2, DriverSettings, OiMode, SerialConnector};
-use vmsr::hal::{Base, Error as _, ErrorKind, Outcome};
-use vmsr::pose::Pose;
-use vmsr::sim::building::Building;
-use vmsr::sim::robot::read_pose;
-use vmsr::Action;
+use vmsr_runtime::create2::{Create2, DriverSettings, OiMode, SerialConnector};
+use vmsr_runtime::hal::{Base, Error as _, ErrorKind, Outcome};
+use vmsr_runtime::pose::Pose;
+use vmsr_runtime::Action;
+use vmsr_sim::emulator::{EmulatorHandle, EmulatorOptions};
+use vmsr_sim::robot::read_pose;
+use vmsr_sim::Building;
 
 const SCALE: f64 = 4.0;
 
@@ -461,10 +461,10 @@ fn vmsr_run_hardware_in_the_loop() {
 }
 
 /// The shipped models' agent (the closed loop needs real nets).
-fn agent() -> vmsr::agent::Agent {
-    use vmsr::agent::{Agent, AgentSettings, MAX_HIDDEN};
-    use vmsr::config::{ActionMode, ZMode};
-    use vmsr::nets::{model_paths, Affordance, Subroutine};
+fn agent() -> vmsr_runtime::executor::ExploreAgent {
+    use vmsr_runtime::config::{ActionMode, ZMode};
+    use vmsr_runtime::executor::{AgentSettings, ExploreAgent, MAX_HIDDEN};
+    use vmsr_runtime::nets::{model_paths, Affordance, Subroutine};
     let models = Path::new(env!("CARGO_MANIFEST_DIR")).join("models");
     let [_, aff, sub] = model_paths(&models);
     let settings = AgentSettings {
@@ -472,7 +472,7 @@ fn agent() -> vmsr::agent::Agent {
         action: ActionMode::Sample,
         seed: 0,
     };
-    Agent::new(
+    ExploreAgent::new(
         Affordance::load(&aff, 1).unwrap(),
         Subroutine::load(&sub, 1, MAX_HIDDEN).unwrap(),
         settings,
@@ -482,8 +482,8 @@ fn agent() -> vmsr::agent::Agent {
 
 #[test]
 fn a_camera_that_stops_delivering_stops_the_run_with_the_wheels_stopped() {
-    use vmsr::camera::CommandSource;
-    use vmsr::control::{ControlLoop, LoopError, RunLog};
+    use vmsr_runtime::camera::CommandSource;
+    use vmsr_runtime::control::{ControlLoop, LoopError, RunLog};
     let r = rig("camera", Pose::new(1.0, 1.5, 0.0));
     let robot = connect(&r);
     // Three 80x60 frames, then nothing.

@@ -3,7 +3,7 @@
 //! more than a million bytes per property.
 
 use proptest::prelude::*;
-use vmsr::create2::{encode_frame, SensorValues, StreamParser, STREAM_IDS};
+use vmsr_runtime::create2::{encode_frame, SensorValues, StreamParser, STREAM_IDS};
 
 /// A piece of a hostile stream.
 #[derive(Clone, Debug)]

@@ -4,7 +4,7 @@
 
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
-use vmsr::sim::dataset::{
+use vmsr_sim::dataset::{
     generate, generate_with, index, read_manifest, DatasetError, DatasetKind, DatasetSpec,
     RunOptions, RunReport, ShardSelection, SplitBuildings,
 };

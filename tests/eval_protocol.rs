@@ -3,11 +3,11 @@
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use vmsr::config::Config;
-use vmsr::eval::explore::{run_protocol, ExploreError, Method, ProtocolSettings};
-use vmsr::eval::table;
-use vmsr::sim::building::generate;
-use vmsr::sim::{Building, FloorSize};
+use vmsr_runtime::config::Config;
+use vmsr_sim::building::generate;
+use vmsr_sim::eval::explore::{run_protocol, ExploreError, Method, ProtocolSettings};
+use vmsr_sim::eval::table;
+use vmsr_sim::{Building, FloorSize};
 
 fn config() -> Config {
     Config::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("firmware_config/sim.toml")).unwrap()

@@ -48,7 +48,7 @@ fn explore_writes_log_picture_and_summary() {
         "prints the folder: {stdout}"
     );
     let log = std::fs::read_to_string(out.join("run.jsonl")).unwrap();
-    let entries = vmsr::control::run_log::parse(&log).unwrap();
+    let entries = vmsr_runtime::control::run_log::parse(&log).unwrap();
     assert_eq!(entries.len(), 7);
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();

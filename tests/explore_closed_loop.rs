@@ -5,14 +5,14 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use vmsr::agent::{Agent, AgentSettings};
-use vmsr::config::{ActionMode, Config, ZMode};
-use vmsr::control::RunLog;
-use vmsr::eval::{run_sim_episode, start_pose, ExplorationMetrics};
-use vmsr::hal::Base;
-use vmsr::nets::{self, Affordance, Subroutine};
-use vmsr::sim::{splits, Building, SimRobot};
-use vmsr::Action;
+use vmsr_runtime::config::{ActionMode, Config, ZMode};
+use vmsr_runtime::control::RunLog;
+use vmsr_runtime::executor::{AgentSettings, ExploreAgent};
+use vmsr_runtime::hal::Base;
+use vmsr_runtime::nets::{self, Affordance, Subroutine};
+use vmsr_runtime::Action;
+use vmsr_sim::eval::{run_sim_episode, start_pose, ExplorationMetrics};
+use vmsr_sim::{splits, Building, SimRobot};
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -22,16 +22,16 @@ fn config() -> Config {
     Config::load(&root().join("firmware_config/sim.toml")).unwrap()
 }
 
-fn agent(models: &Path, seed: u64) -> Agent {
+fn agent(models: &Path, seed: u64) -> ExploreAgent {
     let [_, aff, sub] = nets::model_paths(models);
     let settings = AgentSettings {
         z: ZMode::Affordance,
         action: ActionMode::Sample,
         seed,
     };
-    Agent::new(
+    ExploreAgent::new(
         Affordance::load(&aff, 1).unwrap(),
-        Subroutine::load(&sub, 1, vmsr::agent::MAX_HIDDEN).unwrap(),
+        Subroutine::load(&sub, 1, vmsr_runtime::executor::MAX_HIDDEN).unwrap(),
         settings,
     )
     .unwrap()

@@ -87,7 +87,8 @@ fn goto_in_the_simulator_prints_the_summary_and_exits_by_outcome() {
             && stdout.contains("collisions"),
         "{stdout}"
     );
-    let entries = vmsr::control::run_log::parse(&std::fs::read_to_string(&log).unwrap()).unwrap();
+    let entries =
+        vmsr_runtime::control::run_log::parse(&std::fs::read_to_string(&log).unwrap()).unwrap();
     assert!(!entries.is_empty() && entries.len() <= 12);
     assert!(entries.iter().all(|e| e.goal.is_some()));
     if code == Some(BUDGET_SPENT) {

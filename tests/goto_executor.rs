@@ -5,10 +5,10 @@
 use prost::Message;
 use std::path::{Path, PathBuf};
 use tract_onnx::pb::ModelProto;
-use vmsr::agent::{AgentError, Decision, MAX_HIDDEN};
-use vmsr::config::ActionMode;
-use vmsr::goal_agent::{GoalAgent, GoalPolicy, GoalSettings, OptionState};
-use vmsr::nets::{Meta, Subroutine};
+use vmsr_runtime::config::ActionMode;
+use vmsr_runtime::executor::{AgentError, Decision, MAX_HIDDEN};
+use vmsr_runtime::executor::{GoalAgent, GoalSettings};
+use vmsr_runtime::nets::{Meta, Subroutine};
 
 fn fixture_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/tiny")
@@ -18,8 +18,8 @@ fn settings(action: ActionMode, seed: u64) -> GoalSettings {
     GoalSettings { action, seed }
 }
 
-fn policy(action: ActionMode, seed: u64) -> GoalPolicy {
-    GoalPolicy::load(&fixture_dir(), settings(action, seed)).unwrap()
+fn policy(action: ActionMode, seed: u64) -> GoalAgent {
+    GoalAgent::load(&fixture_dir(), settings(action, seed)).unwrap()
 }
 
 /// μ from the fixture with `vmsr.subroutine_length` set to `l`.
@@ -39,14 +39,14 @@ fn pi() -> Subroutine {
 }
 
 /// Steps on a frame that changes every step and a goal that comes closer.
-fn run(p: &mut GoalPolicy, state: &mut OptionState, steps: usize) -> Vec<Decision> {
+fn run(p: &mut GoalAgent, steps: usize) -> Vec<Decision> {
     (0..steps)
         .map(|i| {
             for (j, v) in p.frame_mut().unwrap().iter_mut().enumerate() {
                 *v = (((i * 31 + j * 7) % 97) as f32 / 97.0) * 2.0 - 1.0;
             }
             p.set_goal([5.0 - 0.1 * i as f32, 0.3 * i as f32 - 1.0]);
-            p.step(state).unwrap()
+            p.step().unwrap()
         })
         .collect()
 }
@@ -54,29 +54,28 @@ fn run(p: &mut GoalPolicy, state: &mut OptionState, steps: usize) -> Vec<Decisio
 #[test]
 fn z_is_drawn_every_l_steps_of_mu_not_pi_and_h_is_reset() {
     for l in [3usize, 5] {
-        let mut p = GoalPolicy::new(meta_with_l(l), pi(), settings(ActionMode::Sample, 2)).unwrap();
-        assert_eq!(p.option_length(), l);
-        let mut s = p.new_state().unwrap();
+        let mut p = GoalAgent::new(meta_with_l(l), pi(), settings(ActionMode::Sample, 2)).unwrap();
+        assert_eq!(p.subroutine_length(), l);
         for step in 0..4 * l {
-            let d = run(&mut p, &mut s, 1)[0];
+            let d = run(&mut p, 1)[0];
             let start = step % l == 0;
             assert_eq!(d.new_subroutine, start, "L {l} step {step}");
             assert_eq!(
-                p.meta_probs().is_some(),
+                p.chooser_probs().is_some(),
                 start,
                 "μ runs only at option starts"
             );
-            if let Some(probs) = p.meta_probs() {
+            if let Some(probs) = p.chooser_probs() {
                 assert!((probs.iter().sum::<f32>() - 1.0).abs() < 1e-5);
             }
-            let h_seen = s.ring().get(1).unwrap();
+            let h_seen = p.ring().get(1).unwrap();
             assert_eq!(
                 h_seen.iter().all(|v| *v == 0.0),
                 start,
                 "L {l} step {step}: h is zero exactly at option starts"
             );
-            assert_eq!(s.steps_in_option(), (step + 1) % l);
-            assert_eq!(s.prev_action(), d.action);
+            assert_eq!(p.episode().steps_in_subroutine(), (step + 1) % l);
+            assert_eq!(p.episode().prev_action(), d.action);
         }
     }
 }
@@ -84,27 +83,30 @@ fn z_is_drawn_every_l_steps_of_mu_not_pi_and_h_is_reset() {
 #[test]
 fn z_stays_fixed_within_an_option_and_argmax_takes_the_argmaxes() {
     let mut p = policy(ActionMode::Argmax, 0);
-    let mut s = p.new_state().unwrap();
-    let ds = run(&mut p, &mut s, 12);
+    let ds = run(&mut p, 12);
     for chunk in ds.chunks(3) {
         assert!(chunk.iter().all(|d| d.z == chunk[0].z));
     }
     for d in &ds {
-        assert_eq!(d.action.index(), vmsr::agent::argmax(&d.action_probs));
+        assert_eq!(
+            d.action.index(),
+            vmsr_runtime::executor::argmax(&d.action_probs)
+        );
     }
     // At an option start, argmax z is μ's most likely subroutine.
     let mut p = policy(ActionMode::Argmax, 0);
-    let mut s = p.new_state().unwrap();
-    let d = run(&mut p, &mut s, 1)[0];
-    assert_eq!(d.z, vmsr::agent::argmax(p.meta_probs().unwrap()));
+    let d = run(&mut p, 1)[0];
+    assert_eq!(
+        d.z,
+        vmsr_runtime::executor::argmax(p.chooser_probs().unwrap())
+    );
 }
 
 #[test]
 fn the_same_seed_gives_the_same_run_and_another_seed_another() {
     let go = |seed| {
         let mut p = policy(ActionMode::Sample, seed);
-        let mut s = p.new_state().unwrap();
-        run(&mut p, &mut s, 30)
+        run(&mut p, 30)
     };
     let (a, b, c) = (go(42), go(42), go(43));
     assert_eq!(a, b);
@@ -117,11 +119,10 @@ fn the_goal_reaches_mu() {
     // Same frame, same seed, two goals: μ's softmax differs, so the goal path is live.
     let probs = |goal: [f32; 2]| {
         let mut p = policy(ActionMode::Sample, 1);
-        let mut s = p.new_state().unwrap();
         p.frame_mut().unwrap().fill(0.1);
         p.set_goal(goal);
-        p.step(&mut s).unwrap();
-        p.meta_probs().unwrap().to_vec()
+        p.step().unwrap();
+        p.chooser_probs().unwrap().to_vec()
     };
     let near = probs([0.5, 0.0]);
     assert_ne!(near, probs([6.0, 2.5]));
@@ -131,22 +132,21 @@ fn the_goal_reaches_mu() {
 #[test]
 fn an_episode_reset_restarts_the_option_and_prev_action() {
     let mut agent = GoalAgent::load(&fixture_dir(), settings(ActionMode::Sample, 4)).unwrap();
-    use vmsr::agent::Executor;
     agent.frame_mut().unwrap().fill(0.3);
     agent.set_goal([2.0, 0.1]);
     assert!(agent.step().unwrap().new_subroutine);
     assert!(!agent.step().unwrap().new_subroutine);
     agent.reset();
-    assert_eq!(agent.state().steps_in_option(), 0);
-    assert_eq!(agent.state().prev_action(), vmsr::Action::Stay);
-    assert!(agent.state().ring().is_empty());
+    assert_eq!(agent.episode().steps_in_subroutine(), 0);
+    assert_eq!(agent.episode().prev_action(), vmsr_runtime::Action::Stay);
+    assert!(agent.ring().is_empty());
     assert!(agent.step().unwrap().new_subroutine);
 }
 
 #[test]
 fn the_executor_runs_one_robot() {
     let meta = Meta::load(&fixture_dir().join("meta.onnx"), 2).unwrap();
-    let e = GoalPolicy::new(meta, pi(), settings(ActionMode::Sample, 0))
+    let e = GoalAgent::new(meta, pi(), settings(ActionMode::Sample, 0))
         .err()
         .unwrap();
     assert!(matches!(e, AgentError::Batch(2)), "{e}");
@@ -155,13 +155,12 @@ fn the_executor_runs_one_robot() {
 mod in_the_loop {
     use super::*;
     use std::sync::Arc;
-    use vmsr::config::RobotConfig;
-    use vmsr::control::{ControlLoop, LoopError, PointGoal, RunLog};
-    use vmsr::hal::{Base, ErrorType, Outcome};
-    use vmsr::sim::camera::SimCamera;
-    use vmsr::sim::render::{CameraModel, Renderer};
-    use vmsr::sim::{Building, SimRobot};
-    use vmsr::{Action, Pose};
+    use vmsr_runtime::config::RobotConfig;
+    use vmsr_runtime::control::{ControlLoop, LoopError, PointGoal, RunLog};
+    use vmsr_runtime::Pose;
+    use vmsr_sim::camera::SimCamera;
+    use vmsr_sim::render::{CameraModel, Renderer};
+    use vmsr_sim::{Building, SimRobot};
 
     fn rig(start: Pose) -> ControlLoop<SimCamera, SimRobot> {
         let room = Arc::new(Building::walled_room("room", 6.0, 4.0));
@@ -193,43 +192,28 @@ mod in_the_loop {
         let mut log = RunLog::new(Vec::new());
         let report = control.run_to_goal(&mut agent, &goal, &mut log).unwrap();
         let entries =
-            vmsr::control::run_log::parse(&String::from_utf8(log.into_inner()).unwrap()).unwrap();
-        assert_eq!(entries.len() as u32, report.steps);
-        assert_eq!(report.poses.len() as u32, report.steps + 1);
-        for (e, before) in entries.iter().zip(&report.poses) {
+            vmsr_runtime::control::run_log::parse(&String::from_utf8(log.into_inner()).unwrap())
+                .unwrap();
+        assert_eq!(entries.len() as u32, report.episode.steps);
+        assert_eq!(report.episode.poses.len() as u32, report.episode.steps + 1);
+        for (e, before) in entries.iter().zip(&report.episode.poses) {
             assert_eq!(
                 e.goal,
                 Some(goal.vector(before)),
                 "μ sees the goal from the pose"
             );
         }
-        let last = report.poses.last().unwrap();
+        let last = report.episode.poses.last().unwrap();
         assert!((report.final_distance_m - goal.distance(last)).abs() < 1e-6);
         assert_eq!(report.success, report.final_distance_m <= 0.4);
-        assert!(report.success || report.steps == 8, "{report:?}");
+        assert!(report.success || report.episode.steps == 8, "{report:?}");
         // Already there: success without a step.
         let here = PointGoal::relative_to(&start, 0.1, 0.0, 0.4, 8);
         let mut control = rig(start);
         let r = control
             .run_to_goal(&mut agent, &here, &mut RunLog::new(std::io::sink()))
             .unwrap();
-        assert!(r.success && r.steps == 0);
-    }
-
-    struct Blind;
-    impl ErrorType for Blind {
-        type Error = std::convert::Infallible;
-    }
-    impl Base for Blind {
-        fn execute(&mut self, _: Action) -> Result<Outcome, Self::Error> {
-            Ok(Outcome::Stayed)
-        }
-        fn pose(&self) -> Option<Pose> {
-            None
-        }
-        fn stop(&mut self) -> Result<(), Self::Error> {
-            Ok(())
-        }
+        assert!(r.success && r.episode.steps == 0);
     }
 
     #[test]
@@ -237,7 +221,8 @@ mod in_the_loop {
         let control = rig(Pose::new(3.0, 2.0, 0.0));
         let (camera, _) = control.into_parts();
         let mut agent = GoalAgent::load(&fixture_dir(), settings(ActionMode::Sample, 0)).unwrap();
-        let mut control = ControlLoop::new(camera, Blind, &agent, (32, 24), 1.0);
+        let blind = vmsr_runtime::mock::MockBase::obedient().with_pose(None);
+        let mut control = ControlLoop::new(camera, blind, &agent, (32, 24), 1.0);
         let goal = PointGoal {
             x: 1.0,
             y: 1.0,

@@ -6,10 +6,10 @@
 
 use std::path::Path;
 use std::sync::Arc;
-use vmsr::config::ActionMode;
-use vmsr::eval::goto::{run_pointgoal, summarise, GotoEvalSettings};
-use vmsr::goal_agent::{GoalPolicy, GoalSettings};
-use vmsr::sim::splits;
+use vmsr_runtime::config::ActionMode;
+use vmsr_runtime::executor::{GoalAgent, GoalSettings};
+use vmsr_sim::eval::goto::{run_pointgoal, summarise, GotoEvalSettings};
+use vmsr_sim::splits;
 
 #[test]
 fn shipped_pointgoal_policy_reaches_goals_at_its_training_success_rate() {
@@ -29,8 +29,9 @@ fn shipped_pointgoal_policy_reaches_goals_at_its_training_success_rate() {
         action: ActionMode::Sample,
         seed,
     };
-    let mut policy = GoalPolicy::load(&dir, settings).unwrap();
-    assert_eq!(policy.option_length(), 5, "L comes from meta.onnx");
+    let agent = GoalAgent::load(&dir, settings).unwrap();
+    assert_eq!(agent.subroutine_length(), 5, "L comes from meta.onnx");
+    let (mut policy, mut rng) = agent.into_parts();
     let building = Arc::new(splits::building("test").unwrap());
     let run = GotoEvalSettings {
         episodes,
@@ -38,7 +39,7 @@ fn shipped_pointgoal_policy_reaches_goals_at_its_training_success_rate() {
         seed,
         budget: None,
     };
-    let finished = run_pointgoal(&mut policy, building, &run).unwrap();
+    let finished = run_pointgoal(&mut policy, &mut rng, building, &run).unwrap();
     assert_eq!(finished.len(), episodes);
     let summary = summarise(&finished, seed);
     let python = trained["success"].as_f64().unwrap();

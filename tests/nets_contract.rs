@@ -5,7 +5,9 @@
 use prost::Message;
 use std::path::{Path, PathBuf};
 use tract_onnx::pb::ModelProto;
-use vmsr::nets::{self, Affordance, GoalTask, Inverse, Meta, NetError, Nets, Role, Subroutine};
+use vmsr_runtime::nets::{
+    self, Affordance, GoalTask, Inverse, Meta, NetError, Nets, Role, Subroutine,
+};
 
 fn fixture_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/tiny")
@@ -286,7 +288,8 @@ fn passing_a_different_h_changes_pi_and_no_state_hides_in_tract() {
     let (path, bytes) = fixture("subroutine.onnx");
     let mut pi = Subroutine::from_bytes(&bytes, &path, 1, 512).unwrap();
     pi.obs_mut().unwrap().fill(0.2);
-    pi.set_z_and_prev_action(1, vmsr::Action::Forward).unwrap();
+    pi.set_z_and_prev_action(1, vmsr_runtime::Action::Forward)
+        .unwrap();
     let mut run_with_h = |value: f32| {
         pi.h_mut().unwrap().fill(value);
         let (logits, h_next) = pi.run().unwrap();

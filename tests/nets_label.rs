@@ -6,8 +6,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::path::{Path, PathBuf};
 use std::process::Command;
-use vmsr::control::Preprocessor;
-use vmsr::nets::Inverse;
+use vmsr_runtime::control::Preprocessor;
+use vmsr_runtime::nets::Inverse;
 
 const FIXTURES: &str = "tests/fixtures/tiny";
 
@@ -61,7 +61,7 @@ fn reference_probs(a: &[u8], b: &[u8], w: u32, h: u32) -> [f32; 4] {
     pre.write_rgb(a, w, h, inv.obs_t_mut().unwrap()).unwrap();
     pre.write_rgb(b, w, h, inv.obs_next_mut().unwrap()).unwrap();
     let mut p = [0.0; 4];
-    vmsr::agent::softmax(inv.run().unwrap(), &mut p);
+    vmsr_runtime::executor::softmax(inv.run().unwrap(), &mut p);
     p
 }
 
@@ -105,7 +105,7 @@ fn labels_an_npy_video_in_batches_like_one_pair_at_a_time() {
                 &p[i * 4..i * 4 + 4]
             );
         }
-        assert_eq!(actions[i] as usize, vmsr::agent::argmax(&want));
+        assert_eq!(actions[i] as usize, vmsr_runtime::executor::argmax(&want));
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -155,7 +155,7 @@ fn labels_a_walks_dataset_in_shard_order() {
     );
     assert_eq!(
         actions[2 * steps + steps - 1] as usize,
-        vmsr::agent::argmax(&want)
+        vmsr_runtime::executor::argmax(&want)
     );
 
     // A shard whose shape disagrees with the manifest is named.

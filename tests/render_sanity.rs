@@ -2,12 +2,12 @@
 //! height), appearance (per-building palettes, per-region colours) and determinism.
 
 use std::sync::Arc;
-use vmsr::hal::Camera;
-use vmsr::pose::Pose;
-use vmsr::sim::camera::SimCamera;
-use vmsr::sim::render::{CameraModel, Renderer};
-use vmsr::sim::robot::write_pose;
-use vmsr::sim::{OccupancyGrid, Region, RegionKind};
+use vmsr_runtime::hal::Camera;
+use vmsr_runtime::pose::Pose;
+use vmsr_sim::camera::SimCamera;
+use vmsr_sim::render::{CameraModel, Renderer};
+use vmsr_sim::robot::write_pose;
+use vmsr_sim::{OccupancyGrid, Region, RegionKind};
 
 fn region(id: u16, kind: RegionKind) -> Region {
     Region {

@@ -1,10 +1,10 @@
 //! Generated buildings and splits: determinism, size, rooms, washrooms, one connected free
 //! space a robot can reach every room of, and the top-down picture.
 
-use vmsr::sim::building::{generate, FloorSize};
-use vmsr::sim::geodesic::clearance;
-use vmsr::sim::{splits, topdown, Building, GeodesicField, OccupancyGrid, RegionKind};
-use vmsr::Pose;
+use vmsr_runtime::map::geodesic::clearance;
+use vmsr_runtime::Pose;
+use vmsr_sim::building::{generate, FloorSize};
+use vmsr_sim::{splits, topdown, Building, GeodesicField, OccupancyGrid, RegionKind};
 
 /// FNV-1a over occupancy and region ids: a fingerprint of a building's bytes.
 fn fingerprint(g: &OccupancyGrid) -> u64 {

@@ -3,9 +3,9 @@
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use vmsr::sim::building::{generate, FloorSize};
-use vmsr::sim::expert::{self, ExpertPlanner, ExpertSettings};
-use vmsr::sim::{Building, OccupancyGrid, Region, RegionKind};
+use vmsr_sim::building::{generate, FloorSize};
+use vmsr_sim::expert::{self, ExpertPlanner, ExpertSettings};
+use vmsr_sim::{Building, OccupancyGrid, Region, RegionKind};
 
 fn floor() -> Building {
     generate(
@@ -49,7 +49,7 @@ fn walks_have_exact_length_pure_moves_and_never_collide() {
                     b.segment_is_free((p.x, p.y), (q.x, q.y), 0.18),
                     "move {k} collides"
                 );
-                assert_eq!(s.robot_action(), vmsr::Action::Forward);
+                assert_eq!(s.robot_action(), vmsr_runtime::Action::Forward);
             } else {
                 assert!(
                     (s.turn_rad.abs() - f32::to_radians(turn)).abs() < 1e-4,

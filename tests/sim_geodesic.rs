@@ -1,6 +1,6 @@
 //! Geodesic distance fields on small hand-made maps, where the answers are known exactly.
 
-use vmsr::sim::{GeodesicField, OccupancyGrid, Region, RegionKind};
+use vmsr_sim::{GeodesicField, OccupancyGrid, Region, RegionKind};
 
 const C: f32 = 0.05;
 
@@ -120,7 +120,7 @@ fn weighted_within_limit_stops_and_stays_exact() {
 #[test]
 fn clearance_is_distance_to_the_nearest_wall() {
     let g = grid(&["#######", "#.....#", "#.....#", "#.....#", "#######"]);
-    let room = vmsr::sim::geodesic::clearance(&g);
+    let room = vmsr_runtime::map::geodesic::clearance(&g);
     let at = |i: usize, j: usize| room[j * g.width() + i];
     assert!(close(at(0, 0), 0.0));
     assert!(close(at(1, 2), C));
@@ -149,7 +149,7 @@ fn random_map(seed: u64, w: usize, h: usize, density: f64) -> (OccupancyGrid, Ve
 #[test]
 fn bucket_search_agrees_with_the_reference_bit_for_bit() {
     use rand::{Rng, SeedableRng};
-    use vmsr::sim::geodesic::WeightedSearch;
+    use vmsr_runtime::map::geodesic::WeightedSearch;
     for seed in 0..16u64 {
         let (g, cost) = random_map(seed, 21 + 3 * seed as usize, 19, 0.05 + 0.03 * seed as f64);
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(50 + seed);
@@ -185,7 +185,7 @@ fn bucket_search_agrees_with_the_reference_bit_for_bit() {
 
 #[test]
 fn bucket_search_with_a_target_stops_early_and_its_path_is_shortest() {
-    use vmsr::sim::geodesic::WeightedSearch;
+    use vmsr_runtime::map::geodesic::WeightedSearch;
     let (mut g, cost) = random_map(7, 60, 40, 0.08);
     g.set_free(1, 1, true);
     let full = GeodesicField::from_sources_weighted(&g, &[(1, 1)], &cost);

@@ -3,11 +3,11 @@
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::sync::Arc;
-use vmsr::config::RobotConfig;
-use vmsr::hal::{Base, Outcome};
-use vmsr::sim::robot::{read_pose, try_random_free_pose};
-use vmsr::sim::{random_free_pose, Building, OccupancyGrid, Region, RegionKind, SimRobot};
-use vmsr::{Action, Pose};
+use vmsr_runtime::config::RobotConfig;
+use vmsr_runtime::hal::{Base, Outcome};
+use vmsr_runtime::{Action, Pose};
+use vmsr_sim::robot::{read_pose, try_random_free_pose};
+use vmsr_sim::{random_free_pose, Building, OccupancyGrid, Region, RegionKind, SimRobot};
 
 /// A 4 m x 2 m room (walls one cell thick) with nothing in it.
 fn room() -> Arc<Building> {
@@ -121,7 +121,7 @@ fn noise_is_bounded_seeded_and_varies() {
         "{a:?}"
     );
     assert!(a.iter().any(|d| !close(*d, 0.4)));
-    let f = vmsr::sim::robot::truncated_normal_factor;
+    let f = vmsr_sim::robot::truncated_normal_factor;
     let mut rng = ChaCha8Rng::seed_from_u64(0);
     let draws: Vec<f32> = (0..2000).map(|_| f(0.2, &mut rng)).collect();
     assert!(draws.iter().all(|x| (0.6..=1.4).contains(x)));

@@ -2,8 +2,8 @@
 //! largest component, and bad input refused with the file and the problem named.
 
 use std::path::{Path, PathBuf};
-use vmsr::sim::rosmap::{self, MapMode};
-use vmsr::sim::RegionKind;
+use vmsr_runtime::map::rosmap::{self, MapMode};
+use vmsr_sim::RegionKind;
 
 /// A fresh folder for one test's files.
 fn folder(name: &str) -> PathBuf {
@@ -43,14 +43,14 @@ fn yaml(extra: &str) -> String {
 }
 
 /// Free at the world point of pixel (column, row-from-top) of a `h`-row image at 5 cm.
-fn free_at(b: &vmsr::sim::Building, col: usize, row: usize, h: usize) -> bool {
+fn free_at(b: &vmsr_sim::Building, col: usize, row: usize, h: usize) -> bool {
     let x = -1.0 + (col as f32 + 0.5) * 0.05;
     let y = 2.0 + ((h - 1 - row) as f32 + 0.5) * 0.05;
     let (i, j) = b.grid.cell_of(x, y);
     b.grid.is_free(i, j)
 }
 
-fn check_room(b: &vmsr::sim::Building, w: usize, h: usize) {
+fn check_room(b: &vmsr_sim::Building, w: usize, h: usize) {
     // The middle of the free rectangle is free; walls and the unknown band are not.
     for row in 7..h - 6 {
         for col in 6..w - 6 {

@@ -2,10 +2,10 @@
 //! rules, random actions mostly fail, Habitat's stop rule, determinism, auto-reset and errors.
 
 use std::sync::{Arc, OnceLock};
-use vmsr::pose::Pose;
-use vmsr::sim::{splits, Building, OccupancyGrid, Region, RegionKind, CELL_M};
-use vmsr::tasks::{GoalEnv, GoalEnvConfig, RewardKind, Scoring, Task, TaskError, VecEnv};
-use vmsr::Action;
+use vmsr_runtime::pose::Pose;
+use vmsr_runtime::Action;
+use vmsr_sim::tasks::{GoalEnv, GoalEnvConfig, RewardKind, Scoring, Task, TaskError, VecEnv};
+use vmsr_sim::{splits, Building, OccupancyGrid, Region, RegionKind, CELL_M};
 
 fn test_building() -> Arc<Building> {
     static B: OnceLock<Arc<Building>> = OnceLock::new();
@@ -38,10 +38,12 @@ fn simulate(env: &GoalEnv, p: Pose, action: Action) -> Pose {
         Action::Left => Pose::new(p.x, p.y, p.heading + r.turn_deg.to_radians()),
         Action::Right => Pose::new(p.x, p.y, p.heading - r.turn_deg.to_radians()),
         Action::Forward => {
-            let (dx, dy) = p.direction();
-            let to = (p.x + r.step_m * dx, p.y + r.step_m * dy);
-            if env.building().segment_is_free((p.x, p.y), to, r.radius_m) {
-                Pose::new(to.0, to.1, p.heading)
+            let to = p.ahead(r.step_m);
+            if env
+                .building()
+                .segment_is_free((p.x, p.y), (to.x, to.y), r.radius_m)
+            {
+                p.moved_to(to)
             } else {
                 p
             }
@@ -114,7 +116,7 @@ fn run_oracle(task: &str, scoring: Scoring, episodes: usize) -> (f32, f32) {
     let c = config(task, scoring);
     let radius = match scoring {
         Scoring::Paper => c.scoring.point_radius_m(c.robot.step_m),
-        Scoring::Habitat => vmsr::tasks::scoring::HABITAT_RADIUS_M,
+        Scoring::Habitat => vmsr_sim::tasks::scoring::HABITAT_RADIUS_M,
     };
     let mut b = buffers(&c);
     let mut env = GoalEnv::new(test_building(), c, 7).unwrap();
@@ -185,7 +187,7 @@ fn goal_vector_follows_the_robot() {
     env.step(Action::Left, &mut b.frame, &mut b.goal).unwrap();
     // A left turn of 30° leaves the distance and turns the goal 30° clockwise in view.
     assert!((b.goal[0] - before[0]).abs() < 1e-4);
-    let turned = vmsr::pose::wrap_angle(before[1] - 30f32.to_radians());
+    let turned = vmsr_runtime::pose::wrap_angle(before[1] - 30f32.to_radians());
     assert!(
         (b.goal[1] - turned).abs() < 1e-3,
         "{:?} {:?}",
@@ -257,7 +259,7 @@ fn habitat_stop_far_fails_and_stop_near_succeeds() {
     // Walk in, then stop: success, and the last reward carries the bonus.
     env.reset(&mut b.frame, &mut b.goal).unwrap();
     loop {
-        let a = oracle(&mut env, vmsr::tasks::scoring::HABITAT_RADIUS_M);
+        let a = oracle(&mut env, vmsr_sim::tasks::scoring::HABITAT_RADIUS_M);
         let step = env.step(a, &mut b.frame, &mut b.goal).unwrap();
         if step.done {
             assert_eq!(a, Action::Stay, "{step:?}");
@@ -331,7 +333,7 @@ fn auto_reset_returns_the_first_frame_of_the_next_episode() {
         let done = t == 5;
         assert_eq!(env.dones(), &[u8::from(done); 3][..], "step {t}");
     }
-    let renderer = vmsr::sim::render::Renderer::new(test_building(), c.camera).unwrap();
+    let renderer = vmsr_sim::render::Renderer::new(test_building(), c.camera).unwrap();
     let mut frame = vec![0; frame_len];
     for (i, e) in env.envs().iter().enumerate() {
         let last = env.last_episode()[i].expect("finished episode kept");
@@ -442,7 +444,7 @@ fn bad_inputs_are_refused_by_name() {
 #[ignore]
 fn measure_goal_field_bounds() {
     use std::time::Instant;
-    use vmsr::sim::geodesic::WeightedSearch;
+    use vmsr_runtime::map::geodesic::WeightedSearch;
     let b = test_building();
     let mut search = WeightedSearch::new(&b.grid, &[]);
     let free = b.free_cells();
@@ -471,7 +473,7 @@ fn a_bounded_pointgoal_field_grows_to_exact_values_far_away() {
     let (gx, gy) = env.episode().goal.unwrap();
     let building = test_building();
     let g = &building.grid;
-    let exact = vmsr::sim::GeodesicField::from_sources(g, &[g.cell_of(gx, gy)]);
+    let exact = vmsr_sim::GeodesicField::from_sources(g, &[g.cell_of(gx, gy)]);
     // The farthest reachable cell is far outside the first bound (17 steps + 2 m).
     let ((i, j), far) = exact.farthest().unwrap();
     assert!(far > 20.0, "{far}");

@@ -3,7 +3,7 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use vmsr::create2::{CommandDecoder, Decoded};
+use vmsr_runtime::create2::{CommandDecoder, Decoded};
 
 fuzz_target!(|data: &[u8]| {
     let mut dec = CommandDecoder::new();

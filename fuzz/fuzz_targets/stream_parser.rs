@@ -3,7 +3,7 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use vmsr::create2::{encode_frame, StreamParser, STREAM_IDS};
+use vmsr_runtime::create2::{encode_frame, StreamParser, STREAM_IDS};
 
 fuzz_target!(|data: &[u8]| {
     let mut any = StreamParser::new();

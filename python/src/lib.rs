@@ -12,9 +12,9 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 use std::sync::Arc;
-use vmsr::sim::splits;
-use vmsr::tasks::vec_env::{action_from, Batch};
-use vmsr::tasks::{EpisodeInfo, GoalEnvConfig, RewardKind, Scoring, Task};
+use vmsr_sim::splits;
+use vmsr_sim::tasks::vec_env::{action_from, Batch};
+use vmsr_sim::tasks::{EpisodeInfo, GoalEnvConfig, RewardKind, Scoring, Task};
 
 type Arrays = (
     Py<PyArray4<u8>>,
@@ -43,7 +43,7 @@ fn ranged(name: &str, value: i64, lo: i64, hi: i64) -> PyResult<u64> {
 /// and its finished episode is reported in `infos`).
 #[pyclass(module = "vmsr_env", name = "VecEnv")]
 struct VecEnv {
-    inner: vmsr::tasks::VecEnv,
+    inner: vmsr_sim::tasks::VecEnv,
     frames: Py<PyArray4<u8>>,
     goals: Py<PyArray2<f32>>,
     rewards: Py<PyArray1<f32>>,
@@ -75,14 +75,14 @@ impl VecEnv {
         config.budget = budget
             .map(|b| ranged("budget", b, 1, 100_000).map(|b| b as u32))
             .transpose()?;
-        let n = ranged("n", n, 1, vmsr::tasks::vec_env::MAX_ENVS as i64)? as usize;
+        let n = ranged("n", n, 1, vmsr_sim::tasks::vec_env::MAX_ENVS as i64)? as usize;
         let seed = ranged("seed", seed, 0, i64::MAX)?;
         let building = Arc::new(
             splits::building(building)
                 .map_err(|e| PyValueError::new_err(format!("building: {e}")))?,
         );
         let inner = py
-            .detach(|| vmsr::tasks::VecEnv::new(building, config, n, seed))
+            .detach(|| vmsr_sim::tasks::VecEnv::new(building, config, n, seed))
             .map_err(value_error)?;
         let (h, w, c) = inner.frame_shape();
         Ok(VecEnv {

@@ -3,25 +3,48 @@
 //! camera source. A command says what to do with a camera and a base ([`Job`]); this file
 //! says where they come from, installs Ctrl-C on a robot, and reports where the world is known.
 
-use super::explore::load_map;
+//!
+//! The robot build (`--no-default-features`) has the real Create 2 only: a config naming the
+//! simulator or the emulator is refused with a message that says how to get them.
+
 use anyhow::{bail, Context};
 use std::path::Path;
 use std::sync::atomic::Ordering;
 use std::sync::Arc;
-use vmsr::camera::{CameraSource, RobotCamera};
-use vmsr::config::{Backend, Config, Create2Config};
-use vmsr::create2::emulator::{EmulatorHandle, EmulatorOptions};
-use vmsr::create2::link::Connector;
-use vmsr::create2::{Create2, SerialConnector};
-use vmsr::hal::{Base, Camera};
-use vmsr::pose::Pose;
-use vmsr::sim::camera::SimCamera;
-use vmsr::sim::render::{CameraModel, Renderer};
-use vmsr::sim::robot::read_pose;
-use vmsr::sim::{splits, Building, SimRobot};
+use vmsr_runtime::camera::{CameraSource, RobotCamera};
+use vmsr_runtime::config::{Backend, Config};
+use vmsr_runtime::create2::link::Connector;
+use vmsr_runtime::create2::{Create2, SerialConnector};
+use vmsr_runtime::executor::{AgentSettings, ExploreAgent, MAX_HIDDEN};
+use vmsr_runtime::hal::{Base, Camera};
+use vmsr_runtime::map::Building;
+use vmsr_runtime::nets::{self, Affordance, Subroutine};
+use vmsr_runtime::pose::Pose;
+#[cfg(feature = "lab")]
+use {
+    vmsr_runtime::config::Create2Config,
+    vmsr_sim::camera::SimCamera,
+    vmsr_sim::emulator::{EmulatorHandle, EmulatorOptions},
+    vmsr_sim::render::{CameraModel, Renderer},
+    vmsr_sim::robot::read_pose,
+    vmsr_sim::{splits, SimRobot},
+};
 
-/// Seconds per tick written in the simulator's run log (a robot logs real time).
-pub(crate) const SIM_TICK_S: f64 = 0.1;
+/// Seconds per tick in the run log of a simulated loop (a robot logs wall-clock time).
+#[cfg(feature = "lab")]
+pub(crate) const SIM_TICK_S: f64 = vmsr_sim::SIM_TICK_S;
+#[cfg(not(feature = "lab"))]
+pub(crate) const SIM_TICK_S: f64 = 1.0;
+
+/// The refusal of a laboratory back end by the robot build.
+#[cfg(not(feature = "lab"))]
+fn no_lab(config_path: &Path, what: &str) -> anyhow::Error {
+    anyhow::anyhow!(
+        "{}: {what} needs the simulator, which the robot build leaves out; \
+         use the full build (`cargo build --release`, default features)",
+        config_path.display()
+    )
+}
 
 /// What a command does once the backend has given it a camera and a base.
 pub(crate) trait Job {
@@ -36,6 +59,7 @@ pub(crate) trait Job {
 }
 
 /// The simulated world a run happened in (none for a real robot).
+#[cfg_attr(not(feature = "lab"), allow(dead_code))]
 pub(crate) struct World {
     pub building: Arc<Building>,
     pub start: Pose,
@@ -62,6 +86,12 @@ pub(crate) fn run_on<J: Job>(
     job: &mut J,
 ) -> anyhow::Result<(J::Output, Option<World>)> {
     match config.backend {
+        #[cfg(not(feature = "lab"))]
+        Backend::Sim => {
+            let _ = (seed, &start);
+            Err(no_lab(config_path, "backend = \"sim\""))
+        }
+        #[cfg(feature = "lab")]
         Backend::Sim => {
             let building = Arc::new(load_world(config)?);
             let start = start(&building)?;
@@ -82,27 +112,10 @@ pub(crate) fn run_on<J: Job>(
                 .context("backend = \"create2\" needs a [create2] section")?;
             let settings = k.driver_settings(&config.robot);
             if k.is_emulator() {
-                let building = Arc::new(load_world(config)?);
-                let start = start(&building)?;
-                let emulator = spawn_emulator(&building, config, k, start, seed)?;
-                let port = SerialConnector::new(emulator.path().to_string_lossy(), k.baud);
-                let base = Create2::connect(port, settings, start)
-                    .context("connecting to the emulator")?;
-                stop_on_ctrl_c(&base)?;
-                let out = if matches!(config.camera.source, CameraSource::Sim {}) {
-                    let camera = sim_camera(&building, config, emulator.pose_handle())?;
-                    job.run(camera, base, true)
-                } else {
-                    job.run(robot_camera(config)?, base, true)
-                };
-                let truth = read_pose(&emulator.pose_handle());
-                emulator.shutdown();
-                let world = World {
-                    building,
-                    start,
-                    truth: Some(truth),
-                };
-                Ok((out?, Some(world)))
+                #[cfg(not(feature = "lab"))]
+                return Err(no_lab(config_path, "port = \"emulator\""));
+                #[cfg(feature = "lab")]
+                return run_on_emulator(config, k, seed, start, job);
             } else {
                 if matches!(config.camera.source, CameraSource::Sim {}) {
                     bail!(
@@ -123,6 +136,39 @@ pub(crate) fn run_on<J: Job>(
     }
 }
 
+/// Hardware in the loop: the real driver on the built-in emulator's pseudo-terminal, whose
+/// wheels move a simulated robot; the camera renders the emulated pose (or is a real source).
+#[cfg(feature = "lab")]
+fn run_on_emulator<J: Job>(
+    config: &Config,
+    k: &Create2Config,
+    seed: u64,
+    start: impl Fn(&Building) -> anyhow::Result<Pose>,
+    job: &mut J,
+) -> anyhow::Result<(J::Output, Option<World>)> {
+    let settings = k.driver_settings(&config.robot);
+    let building = Arc::new(load_world(config)?);
+    let start = start(&building)?;
+    let emulator = spawn_emulator(&building, config, k, start, seed)?;
+    let port = SerialConnector::new(emulator.path().to_string_lossy(), k.baud);
+    let base = Create2::connect(port, settings, start).context("connecting to the emulator")?;
+    stop_on_ctrl_c(&base)?;
+    let out = if matches!(config.camera.source, CameraSource::Sim {}) {
+        let camera = sim_camera(&building, config, emulator.pose_handle())?;
+        job.run(camera, base, true)
+    } else {
+        job.run(robot_camera(config)?, base, true)
+    };
+    let truth = read_pose(&emulator.pose_handle());
+    emulator.shutdown();
+    let world = World {
+        building,
+        start,
+        truth: Some(truth),
+    };
+    Ok((out?, Some(world)))
+}
+
 /// Ctrl-C raises the driver's interrupt flag: it stops the wheels and leaves Passive.
 fn stop_on_ctrl_c<L: Connector>(base: &Create2<L>) -> anyhow::Result<()> {
     let flag = base.interrupt_flag();
@@ -130,6 +176,7 @@ fn stop_on_ctrl_c<L: Connector>(base: &Create2<L>) -> anyhow::Result<()> {
         .context("cannot install the Ctrl-C handler")
 }
 
+#[cfg(feature = "lab")]
 pub(crate) fn load_world(config: &Config) -> anyhow::Result<Building> {
     match &config.sim.map {
         Some(map) => load_map(map),
@@ -138,10 +185,11 @@ pub(crate) fn load_world(config: &Config) -> anyhow::Result<Building> {
     }
 }
 
+#[cfg(feature = "lab")]
 pub(crate) fn sim_camera(
     building: &Arc<Building>,
     config: &Config,
-    pose: vmsr::sim::robot::PoseHandle,
+    pose: vmsr_sim::robot::PoseHandle,
 ) -> anyhow::Result<SimCamera> {
     let renderer = Renderer::new(Arc::clone(building), CameraModel::from(&config.camera))?;
     Ok(SimCamera::new(renderer, pose))
@@ -153,6 +201,7 @@ pub(crate) fn robot_camera(config: &Config) -> anyhow::Result<RobotCamera> {
         .with_context(|| format!("cannot open the camera source {:?}", c.source.kind()))
 }
 
+#[cfg(feature = "lab")]
 pub(crate) fn spawn_emulator(
     building: &Arc<Building>,
     config: &Config,
@@ -165,4 +214,34 @@ pub(crate) fn spawn_emulator(
     options.time_scale = k.time_scale;
     options.seed = seed;
     EmulatorHandle::spawn(Arc::clone(building), options).context("cannot start the emulator")
+}
+
+/// A ROS map_server map, with the file named in any error.
+#[cfg(feature = "lab")]
+pub(crate) fn load_map(path: &Path) -> anyhow::Result<Building> {
+    vmsr_runtime::map::rosmap::load(path)
+        .with_context(|| format!("cannot load map {}", path.display()))
+}
+
+/// The exploration agent (α and π at batch 1) from a model folder, z and actions as the
+/// config's `[agent]` says.
+pub(crate) fn load_agent(
+    models: &Path,
+    config: &Config,
+    seed: u64,
+) -> anyhow::Result<ExploreAgent> {
+    anyhow::ensure!(
+        models.is_dir(),
+        "model folder {} does not exist (set [agent] models in the config or pass --models)",
+        models.display()
+    );
+    let [_, aff_path, sub_path] = nets::model_paths(models);
+    let affordance = Affordance::load(&aff_path, 1)?;
+    let subroutine = Subroutine::load(&sub_path, 1, MAX_HIDDEN)?;
+    let settings = AgentSettings {
+        z: config.agent.z.clone(),
+        action: config.agent.action,
+        seed,
+    };
+    Ok(ExploreAgent::new(affordance, subroutine, settings)?)
 }

@@ -10,14 +10,14 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
-use vmsr::create2::emulator::{EmulatorHandle, EmulatorOptions};
-use vmsr::create2::{
+use vmsr_runtime::create2::{
     encode_frame, Create2, DriverSettings, SensorValues, SerialConnector, StreamParser, STREAM_IDS,
 };
-use vmsr::eval::start_pose;
-use vmsr::hal::Base;
-use vmsr::sim::splits;
-use vmsr::Action;
+use vmsr_runtime::hal::Base;
+use vmsr_runtime::Action;
+use vmsr_sim::emulator::{EmulatorHandle, EmulatorOptions};
+use vmsr_sim::eval::start_pose;
+use vmsr_sim::splits;
 
 /// Bytes a second a 115200 8N1 line carries (10 bits a byte).
 const LINE_BYTES_PER_S: f64 = 11_520.0;

@@ -10,9 +10,9 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
-use vmsr::sim::bench::thread_cpu_seconds;
-use vmsr::sim::splits;
-use vmsr::tasks::{GoalEnvConfig, RewardKind, Scoring, Task, VecEnv};
+use vmsr_sim::bench::thread_cpu_seconds;
+use vmsr_sim::splits;
+use vmsr_sim::tasks::{GoalEnvConfig, RewardKind, Scoring, Task, VecEnv};
 
 /// Rounds of resets timed before stepping (each resets every environment).
 const RESET_ROUNDS: usize = 8;

@@ -3,9 +3,9 @@
 use anyhow::Context;
 use std::sync::Arc;
 use std::time::Duration;
-use vmsr::sim::bench::{bench_poses, bench_render};
-use vmsr::sim::render::{CameraModel, Renderer};
-use vmsr::sim::splits;
+use vmsr_sim::bench::{bench_poses, bench_render};
+use vmsr_sim::render::{CameraModel, Renderer};
+use vmsr_sim::splits;
 
 /// habitat-sim's reported RGB rate at 128x128 on a GPU, for comparison.
 const HABITAT_SIM_GPU_FPS_128: f64 = 4093.0;

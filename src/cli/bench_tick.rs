@@ -4,8 +4,8 @@
 
 use std::path::PathBuf;
 use std::time::Instant;
-use vmsr::control::Preprocessor;
-use vmsr::nets::{self, Affordance, Subroutine};
+use vmsr_runtime::control::Preprocessor;
+use vmsr_runtime::nets::{self, Affordance, Subroutine};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -37,7 +37,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     );
     let [_, aff_path, sub_path] = nets::model_paths(&args.models);
     let mut affordance = Affordance::load(&aff_path, 1)?;
-    let mut subroutine = Subroutine::load(&sub_path, 1, vmsr::agent::MAX_HIDDEN)?;
+    let mut subroutine = Subroutine::load(&sub_path, 1, vmsr_runtime::executor::MAX_HIDDEN)?;
     nets::check_agree(affordance.model(), subroutine.model())?;
     let preprocessor = Preprocessor::new(subroutine.model().contract().input);
     let frame = image::RgbImage::from_fn(args.width, args.height, |x, y| {
@@ -62,9 +62,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let t1 = Instant::now();
         affordance.obs_mut()?.copy_from_slice(subroutine.obs_mut()?);
         let logits = affordance.run()?;
-        let z = vmsr::agent::argmax(logits);
+        let z = vmsr_runtime::executor::argmax(logits);
         let t2 = Instant::now();
-        subroutine.set_z_and_prev_action(z, vmsr::Action::Forward)?;
+        subroutine.set_z_and_prev_action(z, vmsr_runtime::Action::Forward)?;
         subroutine.h_mut()?.copy_from_slice(&h);
         let (_, h_next) = subroutine.run()?;
         h.copy_from_slice(h_next);

@@ -8,7 +8,7 @@
 use anyhow::Context;
 use std::path::PathBuf;
 use std::time::Instant;
-use vmsr::nets::{self, Affordance, Inverse, Meta, Subroutine};
+use vmsr_runtime::nets::{self, Affordance, Inverse, Meta, Subroutine};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -53,9 +53,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         checked += 2;
     }
 
-    let mut subroutine = Subroutine::load(&sub_path, 1, vmsr::agent::MAX_HIDDEN)?;
+    let mut subroutine = Subroutine::load(&sub_path, 1, vmsr_runtime::executor::MAX_HIDDEN)?;
     fill(subroutine.obs_mut()?);
-    subroutine.set_z_and_prev_action(0, vmsr::Action::Stay)?;
+    subroutine.set_z_and_prev_action(0, vmsr_runtime::Action::Stay)?;
     print_contract(&sub_path, subroutine.model().contract());
     let ms = median_ms(runs, || subroutine.run().map(|_| ()))?;
     println!("latency (1 thread, batch 1): p50 {ms:.3} ms\n");

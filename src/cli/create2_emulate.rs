@@ -9,11 +9,11 @@ use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
-use vmsr::create2::emulator::{EmulatorHandle, EmulatorOptions};
-use vmsr::pose::Pose;
-use vmsr::sim::building::Building;
-use vmsr::sim::robot::{random_free_pose, read_pose};
-use vmsr::sim::splits;
+use vmsr_runtime::pose::Pose;
+use vmsr_sim::emulator::{EmulatorHandle, EmulatorOptions};
+use vmsr_sim::robot::{random_free_pose, read_pose};
+use vmsr_sim::splits;
+use vmsr_sim::Building;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -92,7 +92,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "t {:.1} s  mode {:?}  wheels {:.0}/{:.0} mm/s  pose ({:.2}, {:.2}, {:.0}°)  \
              in {} B  out {} B  commands {}  frames {}  hang-ups {}  pty {}",
             s.emulated_s,
-            s.mode.unwrap_or(vmsr::create2::OiMode::Off),
+            s.mode.unwrap_or(vmsr_runtime::create2::OiMode::Off),
             s.wheel_speeds_mm_s.0,
             s.wheel_speeds_mm_s.1,
             p.x,
@@ -121,7 +121,7 @@ fn stop_on_signals() -> anyhow::Result<()> {
 
 fn load_building(args: &Args) -> anyhow::Result<Building> {
     if let Some(map) = &args.map {
-        return vmsr::sim::rosmap::load(map)
+        return vmsr_runtime::map::rosmap::load(map)
             .with_context(|| format!("cannot load map {}", map.display()));
     }
     let name = args.building.as_deref().unwrap_or("test");

@@ -7,7 +7,7 @@
 use anyhow::Context;
 use std::io::Write;
 use std::time::{Duration, Instant};
-use vmsr::create2::{Create2, DriverSettings, SerialConnector};
+use vmsr_runtime::create2::{Create2, DriverSettings, SerialConnector};
 
 #[derive(clap::Args)]
 pub struct Args {

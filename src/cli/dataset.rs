@@ -1,9 +1,9 @@
-//! `vmsr dataset interact|walks|index`: make the training datasets (see `vmsr::sim::dataset`
+//! `vmsr dataset interact|walks|index`: make the training datasets (see `vmsr_sim::dataset`
 //! for the format, sharding and crash safety).
 
 use anyhow::Context;
 use std::path::PathBuf;
-use vmsr::sim::dataset::{self, DatasetKind, DatasetSpec, RunOptions, ShardSelection};
+use vmsr_sim::dataset::{self, DatasetKind, DatasetSpec, RunOptions, ShardSelection};
 
 /// Walk clips in the paper's video dataset (217K clips), for the time estimate.
 const PAPER_WALK_CLIPS: f64 = 217_000.0;

@@ -8,12 +8,14 @@ use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
-use vmsr::config::{Backend, Config};
-use vmsr::eval::consistency;
-use vmsr::eval::explore::{run_protocol, BatchedAgent, Method, ProtocolSettings, STARTS_PER_UNIT};
-use vmsr::eval::pictures;
-use vmsr::eval::table;
-use vmsr::sim::splits;
+use vmsr_runtime::config::{Backend, Config};
+use vmsr_sim::eval::consistency;
+use vmsr_sim::eval::explore::{
+    run_protocol, BatchedAgent, Method, ProtocolSettings, STARTS_PER_UNIT,
+};
+use vmsr_sim::eval::pictures;
+use vmsr_sim::eval::table;
+use vmsr_sim::splits;
 
 #[derive(clap::Subcommand)]
 pub enum Command {
@@ -103,7 +105,7 @@ fn explore(args: ExploreArgs) -> anyhow::Result<()> {
         args.config.display()
     );
     let building = Arc::new(match &args.map {
-        Some(map) => vmsr::sim::rosmap::load(map)
+        Some(map) => vmsr_runtime::map::rosmap::load(map)
             .with_context(|| format!("cannot load map {}", map.display()))?,
         None => splits::building(&args.building)
             .with_context(|| format!("cannot make building `{}`", args.building))?,
@@ -179,7 +181,7 @@ fn explore(args: ExploreArgs) -> anyhow::Result<()> {
 
     let pictures_started = Instant::now();
     for (m, per_start) in Method::ALL.iter().zip(&results.results) {
-        let tracks: Vec<&[vmsr::Pose]> = per_start
+        let tracks: Vec<&[vmsr_runtime::Pose]> = per_start
             .iter()
             .flatten()
             .map(|r| r.poses.as_slice())

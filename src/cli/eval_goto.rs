@@ -10,8 +10,8 @@ use anyhow::Context;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
-use vmsr::eval::goto::{markdown, run_pointgoal, summarise, GotoEvalSettings};
-use vmsr::sim::splits;
+use vmsr_sim::eval::goto::{markdown, run_pointgoal, summarise, GotoEvalSettings};
+use vmsr_sim::splits;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -45,9 +45,9 @@ pub struct Args {
 pub fn run(args: Args) -> anyhow::Result<()> {
     anyhow::ensure!(args.episodes >= 1, "--episodes must be at least 1, found 0");
     anyhow::ensure!(
-        (1..=vmsr::tasks::vec_env::MAX_ENVS).contains(&args.envs),
+        (1..=vmsr_sim::tasks::vec_env::MAX_ENVS).contains(&args.envs),
         "--envs must be 1..={}, found {}",
-        vmsr::tasks::vec_env::MAX_ENVS,
+        vmsr_sim::tasks::vec_env::MAX_ENVS,
         args.envs
     );
     anyhow::ensure!(
@@ -55,9 +55,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "--budget must be at least 1 step, found 0"
     );
     let agent = load_goal_agent(&args.models, args.action.into(), args.seed)?;
-    let option_length = agent.policy().option_length();
-    let producer = agent.policy().meta().model().contract().producer.clone();
-    let mut policy = agent.into_policy();
+    let option_length = agent.subroutine_length();
+    let producer = agent
+        .executor()
+        .chooser()
+        .net()
+        .model()
+        .contract()
+        .producer
+        .clone();
+    let (mut policy, mut rng) = agent.into_parts();
     let building = Arc::new(
         splits::building(&args.building)
             .with_context(|| format!("cannot make building `{}`", args.building))?,
@@ -69,7 +76,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         budget: args.budget,
     };
     let started = Instant::now();
-    let episodes = run_pointgoal(&mut policy, Arc::clone(&building), &settings)
+    let episodes = run_pointgoal(&mut policy, &mut rng, Arc::clone(&building), &settings)
         .with_context(|| format!("evaluating PointGoal in {}", building.name))?;
     let wall_s = started.elapsed().as_secs_f64();
     let summary = summarise(&episodes, args.seed);
@@ -89,7 +96,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "episodes": args.episodes,
             "envs": args.envs.min(args.episodes),
             "seed": args.seed,
-            "budget": args.budget.unwrap_or(vmsr::tasks::Task::PointGoal.default_budget()),
+            "budget": args.budget.unwrap_or(vmsr_sim::tasks::Task::PointGoal.default_budget()),
             "action": format!("{:?}", args.action).to_lowercase(),
             "models": args.models,
             "producer": producer,

@@ -3,17 +3,16 @@
 //! start, ADT) and writes `run.jsonl`, `trajectory.png` and `summary.json` into an output
 //! folder whose path it prints. Defaults come from the config (`firmware_config/sim.toml`).
 
+use super::backend::{load_agent, load_map};
 use anyhow::{bail, Context};
 use std::io::BufWriter;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
-use vmsr::agent::{Agent, AgentSettings};
-use vmsr::config::{Backend, Config};
-use vmsr::control::RunLog;
-use vmsr::eval::{run_sim_episode, start_pose};
-use vmsr::nets::{self, Affordance, Subroutine};
-use vmsr::sim::{splits, topdown, Building};
+use vmsr_runtime::config::{Backend, Config};
+use vmsr_runtime::control::RunLog;
+use vmsr_sim::eval::{run_sim_episode, start_pose};
+use vmsr_sim::{splits, topdown, Building};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -124,25 +123,4 @@ fn load_building(args: &Args, config: &Config) -> anyhow::Result<Building> {
     }
     let name = args.building.as_deref().unwrap_or(&config.sim.building);
     splits::building(name).with_context(|| format!("cannot make building `{name}`"))
-}
-
-pub(crate) fn load_map(path: &Path) -> anyhow::Result<Building> {
-    vmsr::sim::rosmap::load(path).with_context(|| format!("cannot load map {}", path.display()))
-}
-
-pub(crate) fn load_agent(models: &Path, config: &Config, seed: u64) -> anyhow::Result<Agent> {
-    anyhow::ensure!(
-        models.is_dir(),
-        "model folder {} does not exist (set [agent] models in the config or pass --models)",
-        models.display()
-    );
-    let [_, aff_path, sub_path] = nets::model_paths(models);
-    let affordance = Affordance::load(&aff_path, 1)?;
-    let subroutine = Subroutine::load(&sub_path, 1, vmsr::agent::MAX_HIDDEN)?;
-    let settings = AgentSettings {
-        z: config.agent.z.clone(),
-        action: config.agent.action,
-        seed,
-    };
-    Ok(Agent::new(affordance, subroutine, settings)?)
 }

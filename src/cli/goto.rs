@@ -12,15 +12,13 @@ use std::io::{BufWriter, Write};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
-use vmsr::config::{ActionMode, Config};
-use vmsr::control::{ControlLoop, GoalReport, PointGoal, RunLog};
-use vmsr::eval::start_pose;
-use vmsr::goal_agent::{GoalAgent, GoalSettings};
-use vmsr::hal::{Base, Camera};
-use vmsr::nets::{self, GoalTask};
-use vmsr::pose::Pose;
-use vmsr::sim::Building;
-use vmsr::tasks::Task;
+use vmsr_runtime::config::{ActionMode, Config};
+use vmsr_runtime::control::{ControlLoop, GoalReport, PointGoal, RunLog};
+use vmsr_runtime::executor::{GoalAgent, GoalSettings};
+use vmsr_runtime::hal::{Base, Camera};
+use vmsr_runtime::map::Building;
+use vmsr_runtime::nets::{self, GoalTask};
+use vmsr_runtime::pose::Pose;
 
 /// Exit status when the budget ran out before the goal was reached (0: reached; 1: an error;
 /// 2: bad command-line usage, clap's own).
@@ -96,7 +94,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         );
     }
     let config = Config::load(&args.config)?;
-    let budget = args.budget.unwrap_or(Task::PointGoal.default_budget());
+    let budget = args.budget.unwrap_or(GoalTask::PointGoal.default_budget());
     anyhow::ensure!(budget >= 1, "--budget must be at least 1 step, found 0");
     let radius = args.radius.unwrap_or(config.robot.step_m);
     anyhow::ensure!(
@@ -136,21 +134,21 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         let summary = serde_json::json!({
             "backend": label,
             "success": report.success,
-            "steps": report.steps,
+            "steps": report.episode.steps,
             "budget": budget,
             "final_distance_m": report.final_distance_m,
-            "collisions": report.collisions,
-            "forwards": report.forwards,
+            "collisions": report.episode.collisions,
+            "forwards": report.episode.forwards,
             "goal_relative": { "x": args.x, "y": args.y },
             "goal": { "x": goal.x, "y": goal.y },
             "radius_m": radius,
             "start": report.start,
-            "end": report.poses.last(),
+            "end": report.episode.poses.last(),
             "seed": seed,
             "action": format!("{:?}", args.action).to_lowercase(),
             "models": args.models,
             "config": args.config,
-            "option_length": agent.policy().option_length(),
+            "option_length": agent.subroutine_length(),
             "wall_s": wall_s,
             "software": format!("vmsr {}", env!("CARGO_PKG_VERSION")),
         });
@@ -163,12 +161,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         println!(
             "success: {}, steps {} of {budget}, final distance to the goal {:.2} m (pose estimate)",
             if report.success { "yes" } else { "no" },
-            report.steps,
+            report.episode.steps,
             report.final_distance_m
         );
         println!(
             "collisions {}, forward moves {}, {:.1} s",
-            report.collisions, report.forwards, wall_s
+            report.episode.collisions, report.episode.forwards, wall_s
         );
     }
     Ok(if report.success {
@@ -192,7 +190,7 @@ pub(crate) fn load_goal_agent(
         nets::SUBROUTINE_FILE
     );
     let agent = GoalAgent::load(models, GoalSettings { action, seed })?;
-    let task = agent.policy().task();
+    let task = agent.task();
     if task != GoalTask::PointGoal {
         bail!(
             "{}: `vmsr.task` is \"{task}\", but goto drives to a point and needs a meta-controller \
@@ -206,7 +204,13 @@ pub(crate) fn load_goal_agent(
 /// The simulated start: `--start-x/--start-y/--start-heading` if given (and free), else the
 /// seed's random free pose, as `vmsr explore` and `vmsr run` pick it.
 fn start(args: &Args, building: &Building, config: &Config, seed: u64) -> anyhow::Result<Pose> {
-    let mut pose = start_pose(building, config.robot.radius_m, seed);
+    #[cfg(feature = "lab")]
+    let mut pose = vmsr_sim::eval::start_pose(building, config.robot.radius_m, seed);
+    #[cfg(not(feature = "lab"))]
+    let mut pose = {
+        let _ = seed;
+        Pose::default()
+    };
     if let (Some(x), Some(y)) = (args.start_x, args.start_y) {
         anyhow::ensure!(
             x.is_finite() && y.is_finite(),

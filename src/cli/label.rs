@@ -10,10 +10,10 @@ use serde::Deserialize;
 use std::io::{BufReader, BufWriter};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
-use vmsr::agent::{argmax, softmax};
-use vmsr::control::Preprocessor;
-use vmsr::nets::{self, Inverse};
-use vmsr::Action;
+use vmsr_runtime::control::Preprocessor;
+use vmsr_runtime::executor::{argmax, softmax};
+use vmsr_runtime::nets::{self, Inverse};
+use vmsr_runtime::Action;
 
 #[derive(clap::Args)]
 pub struct Args {

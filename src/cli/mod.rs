@@ -1,18 +1,30 @@
-//! One file per subcommand: argument struct and `run`.
+//! One file per subcommand: argument struct and `run`. The robot's commands are always built;
+//! the laboratory's only with the `lab` feature (the default).
 
 pub(crate) mod backend;
-pub mod bench_create2;
-pub mod bench_env;
-pub mod bench_sim;
 pub mod bench_tick;
 pub mod check_models;
-pub mod create2_emulate;
 pub mod create2_probe;
-pub mod dataset;
-pub mod eval;
-pub mod eval_goto;
-pub mod explore;
 pub mod goto;
-pub mod label;
 pub mod run;
+
+#[cfg(feature = "lab")]
+pub mod bench_create2;
+#[cfg(feature = "lab")]
+pub mod bench_env;
+#[cfg(feature = "lab")]
+pub mod bench_sim;
+#[cfg(feature = "lab")]
+pub mod create2_emulate;
+#[cfg(feature = "lab")]
+pub mod dataset;
+#[cfg(feature = "lab")]
+pub mod eval;
+#[cfg(feature = "lab")]
+pub mod eval_goto;
+#[cfg(feature = "lab")]
+pub mod explore;
+#[cfg(feature = "lab")]
+pub mod label;
+#[cfg(feature = "lab")]
 pub mod sim;

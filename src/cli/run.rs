@@ -5,18 +5,16 @@
 //! (and `trajectory.png` where the world is known) into an output folder it prints.
 //! Ctrl-C stops the wheels and leaves the robot in Passive.
 
-use super::backend::{self, Job, World, SIM_TICK_S};
-use super::explore::load_agent;
+use super::backend::{self, load_agent, Job, SIM_TICK_S};
 use anyhow::Context;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
-use vmsr::agent::Agent;
-use vmsr::config::Config;
-use vmsr::control::{ControlLoop, EpisodeReport, RunLog};
-use vmsr::eval::{start_pose, Rollout};
-use vmsr::hal::{Base, Camera};
-use vmsr::sim::{topdown, Building};
+use vmsr_runtime::config::Config;
+use vmsr_runtime::control::{ControlLoop, EpisodeReport, RunLog};
+use vmsr_runtime::executor::ExploreAgent;
+use vmsr_runtime::hal::{Base, Camera};
+use vmsr_runtime::map::Building;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -57,10 +55,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         steps,
         out: &out,
     };
-    let start = |b: &Building| Ok(start_pose(b, config.robot.radius_m, seed));
+    #[cfg(feature = "lab")]
+    let start = |b: &Building| Ok(vmsr_sim::eval::start_pose(b, config.robot.radius_m, seed));
+    #[cfg(not(feature = "lab"))]
+    let start = |_: &Building| Ok(vmsr_runtime::Pose::default());
     let (report, world) = backend::run_on(&config, &args.config, seed, start, &mut explore)?;
     let wall_s = started.elapsed().as_secs_f64();
 
+    #[cfg_attr(not(feature = "lab"), allow(unused_mut))]
     let mut summary = serde_json::json!({
         "backend": label,
         "config": args.config,
@@ -81,13 +83,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         summary["collision_rate"].as_f64().unwrap_or(0.0) * 100.0,
         wall_s
     );
-    if let Some(World {
+    #[cfg(not(feature = "lab"))]
+    let _ = world;
+    #[cfg(feature = "lab")]
+    if let Some(backend::World {
         building,
         start,
         truth,
     }) = world
     {
-        let rollout = Rollout { start, report };
+        let rollout = vmsr_sim::eval::Rollout { start, report };
         let m = rollout.metrics(&building);
         println!(
             "max geodesic distance from start {:.2} m, ADT {:.2} m",
@@ -100,7 +105,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             summary["odometry_drift_m"] = drift.into();
         }
         let png = out.join("trajectory.png");
-        topdown::draw(&building, &[&rollout.report.poses])
+        vmsr_sim::topdown::draw(&building, &[&rollout.report.poses])
             .save(&png)
             .with_context(|| format!("cannot write {}", png.display()))?;
     }
@@ -113,7 +118,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
 /// One exploration episode, logged to `run.jsonl` in the output folder.
 struct Explore<'a> {
-    agent: Agent,
+    agent: ExploreAgent,
     frame: (u32, u32),
     steps: u32,
     out: &'a Path,

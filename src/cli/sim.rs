@@ -6,11 +6,11 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::path::PathBuf;
 use std::sync::Arc;
-use vmsr::config::Config;
-use vmsr::pose::Pose;
-use vmsr::sim::render::{CameraModel, Renderer};
-use vmsr::sim::robot::random_free_pose;
-use vmsr::sim::{splits, topdown, RegionKind};
+use vmsr_runtime::config::Config;
+use vmsr_runtime::pose::Pose;
+use vmsr_sim::render::{CameraModel, Renderer};
+use vmsr_sim::robot::random_free_pose;
+use vmsr_sim::{splits, topdown, RegionKind};
 
 #[derive(clap::Subcommand)]
 pub enum Command {
@@ -63,7 +63,7 @@ pub fn run(cmd: Command) -> anyhow::Result<()> {
 fn view(args: ViewArgs) -> anyhow::Result<()> {
     let config = Config::load(&args.config)?;
     let building = Arc::new(match &args.map {
-        Some(map) => vmsr::sim::rosmap::load(map)
+        Some(map) => vmsr_runtime::map::rosmap::load(map)
             .with_context(|| format!("cannot load map {}", map.display()))?,
         None => splits::building(&args.building)
             .with_context(|| format!("cannot make building `{}`", args.building))?,
@@ -124,8 +124,7 @@ fn view(args: ViewArgs) -> anyhow::Result<()> {
     }
     let around = save("first-person-quarter-turns.png", &strip)?;
     // The pose on the map: a dot at the camera, a short line along the view.
-    let (dx, dy) = pose.direction();
-    let ray = [pose, Pose::new(pose.x + dx, pose.y + dy, pose.heading)];
+    let ray = [pose, pose.moved_to(pose.ahead(1.0))];
     let map = save("topdown.png", &topdown::draw(&building, &[&ray]))?;
     println!(
         "building `{}`, camera at x {:.2} m, y {:.2} m, heading {:.0}°, height {} m, pitch {}°",

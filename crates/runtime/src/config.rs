@@ -1,0 +1,518 @@
+//! Typed configuration from `firmware_config/*.toml`.
+//!
+//! Unknown keys are refused by serde (`deny_unknown_fields`, the message names the key), and
+//! every number is range-checked in [`Config::validate`], which names the key that is wrong.
+//! The `backend` key chooses the simulator or the real robot without touching code.
+
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// Why a config file was refused.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("cannot read config {path}: {source}")]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("config {path}: {message}")]
+    Parse { path: PathBuf, message: String },
+    #[error("config {path}: key `{key}` = {value}: {expected}")]
+    Range {
+        path: PathBuf,
+        key: &'static str,
+        value: String,
+        expected: &'static str,
+    },
+}
+
+/// Which world the control loop runs against.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Backend {
+    /// The built-in simulator, stepped directly.
+    Sim,
+    /// An iRobot Create 2 over a serial port (a real robot or the emulator's pty).
+    Create2,
+}
+
+/// The whole config file.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    pub backend: Backend,
+    pub robot: RobotConfig,
+    pub camera: CameraConfig,
+    #[serde(default)]
+    pub sim: SimConfig,
+    #[serde(default)]
+    pub agent: AgentConfig,
+    /// Needed when `backend = "create2"`.
+    pub create2: Option<Create2Config>,
+}
+
+/// The Create 2 driver (`backend = "create2"`): the port and how moves are executed. Every
+/// key but `port` may be left out.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Create2Config {
+    /// Serial port of the robot (`/dev/ttyUSB0`), or `"emulator"` to start the built-in
+    /// emulator on a pseudo-terminal over the `[sim]` world (hardware in the loop).
+    pub port: String,
+    pub baud: u32,
+    /// Cruise wheel speed of forward steps, mm/s (the OI's limit is 500).
+    pub speed_mm_s: f64,
+    /// Cruise wheel speed of turns, mm/s.
+    pub turn_speed_mm_s: f64,
+    /// Wheel speed at the start and end of every move, mm/s.
+    pub min_speed_mm_s: f64,
+    /// Ramp acceleration, mm/s².
+    pub accel_mm_s2: f64,
+    /// Distance backed off after a bump or cliff, metres.
+    pub backoff_m: f64,
+    /// No valid sensor frame for this long stops the wheels and reconnects.
+    pub frame_timeout_ms: u64,
+    /// How long the robot has to answer Start / Safe / Stream.
+    pub connect_timeout_ms: u64,
+    /// Reconnect attempts after a hang-up or silence (backoff doubles from
+    /// `reconnect_backoff_ms`).
+    pub reconnect_attempts: u32,
+    pub reconnect_backoff_ms: u64,
+    /// A move taking longer than this stops the run (wheels stuck).
+    pub action_timeout_s: f64,
+    /// Emulated time per real second when `port = "emulator"` (faster-than-real-time tests).
+    pub time_scale: f64,
+}
+
+impl Default for Create2Config {
+    /// The driver's own defaults, so they are written down once (`DriverSettings::default`).
+    fn default() -> Self {
+        let d = crate::create2::DriverSettings::default();
+        Create2Config {
+            port: String::new(),
+            baud: 115_200,
+            speed_mm_s: d.speed_mm_s,
+            turn_speed_mm_s: d.turn_speed_mm_s,
+            min_speed_mm_s: d.min_speed_mm_s,
+            accel_mm_s2: d.accel_mm_s2,
+            backoff_m: d.backoff_mm / 1000.0,
+            frame_timeout_ms: d.frame_timeout.as_millis() as u64,
+            connect_timeout_ms: d.connect_timeout.as_millis() as u64,
+            reconnect_attempts: d.reconnect_attempts,
+            reconnect_backoff_ms: d.reconnect_backoff.as_millis() as u64,
+            action_timeout_s: d.action_timeout.as_secs_f64(),
+            time_scale: 1.0,
+        }
+    }
+}
+
+impl Create2Config {
+    /// True when the port is the built-in emulator.
+    pub fn is_emulator(&self) -> bool {
+        self.port == "emulator"
+    }
+
+    /// Driver settings for a robot config's step and turn.
+    pub fn driver_settings(&self, robot: &RobotConfig) -> crate::create2::DriverSettings {
+        use std::time::Duration;
+        crate::create2::DriverSettings {
+            step_mm: robot.step_m as f64 * 1000.0,
+            turn_rad: (robot.turn_deg as f64).to_radians(),
+            speed_mm_s: self.speed_mm_s,
+            turn_speed_mm_s: self.turn_speed_mm_s,
+            min_speed_mm_s: self.min_speed_mm_s,
+            accel_mm_s2: self.accel_mm_s2,
+            backoff_mm: self.backoff_m * 1000.0,
+            frame_timeout: Duration::from_millis(self.frame_timeout_ms),
+            connect_timeout: Duration::from_millis(self.connect_timeout_ms),
+            reconnect_attempts: self.reconnect_attempts,
+            reconnect_backoff: Duration::from_millis(self.reconnect_backoff_ms),
+            action_timeout: Duration::from_secs_f64(self.action_timeout_s),
+            geometry: crate::create2::Geometry::default(),
+        }
+    }
+}
+
+/// The robot body and its discrete moves (paper: θ = 30°, x = 40 cm).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotConfig {
+    /// Radius of the robot's disc, metres.
+    pub radius_m: f32,
+    /// Length of one forward step, metres.
+    pub step_m: f32,
+    /// Rotation of one left or right turn, degrees.
+    pub turn_deg: f32,
+    /// Actuation noise: standard deviation as a fraction of the step and turn, truncated at ±2σ
+    /// (0 disables; the paper's code used up to 0.2 of the move).
+    #[serde(default)]
+    pub noise: f32,
+}
+
+/// The RGB camera on the robot.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraConfig {
+    /// Height of the optical centre above the floor, metres.
+    pub height_m: f32,
+    /// Elevation from the horizontal, degrees (negative looks down).
+    pub pitch_deg: f32,
+    /// Horizontal field of view, degrees.
+    pub hfov_deg: f32,
+    /// Frame width in pixels delivered by the camera (resized to the models' input size).
+    pub width: u32,
+    /// Frame height in pixels.
+    pub height: u32,
+    /// Where frames come from on the robot (`[camera.source]`); the simulator by default.
+    #[serde(default)]
+    pub source: crate::camera::CameraSource,
+}
+
+/// The simulated world.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimConfig {
+    /// A named building (`test`, `val`, `train-video-0`, ...), used unless `map` is set.
+    pub building: String,
+    /// A ROS map_server YAML file to load instead of a named building.
+    pub map: Option<PathBuf>,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        SimConfig {
+            building: "test".into(),
+            map: None,
+        }
+    }
+}
+
+/// How z is chosen each subroutine period.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ZMode {
+    /// Sample z from the affordance model's softmax (the paper's method).
+    Affordance,
+    /// Sample z uniformly (ablation).
+    Uniform,
+    /// Always the given subroutine (ablation, consistency studies).
+    Fixed(usize),
+}
+
+/// How an action is taken from π's logits.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ActionMode {
+    Sample,
+    Argmax,
+}
+
+/// The subroutine executor.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AgentConfig {
+    /// Folder holding `inverse.onnx`, `affordance.onnx`, `subroutine.onnx`.
+    pub models: PathBuf,
+    pub z: ZMode,
+    pub action: ActionMode,
+    /// Steps per episode for `vmsr explore`.
+    pub steps: u32,
+    /// Seed for z and action sampling and the start pose.
+    pub seed: u64,
+}
+
+impl Default for AgentConfig {
+    fn default() -> Self {
+        AgentConfig {
+            models: "models".into(),
+            z: ZMode::Affordance,
+            action: ActionMode::Sample,
+            steps: 408,
+            seed: 0,
+        }
+    }
+}
+
+impl Config {
+    /// Reads, parses and validates a config file.
+    pub fn load(path: &Path) -> Result<Config, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.to_owned(),
+            source,
+        })?;
+        Config::parse(&text, path)
+    }
+
+    /// Parses and validates config text; `path` is only used in messages.
+    pub fn parse(text: &str, path: &Path) -> Result<Config, ConfigError> {
+        let config: Config = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            path: path.to_owned(),
+            message: e.to_string().trim_end().to_string(),
+        })?;
+        config.validate(path)?;
+        Ok(config)
+    }
+
+    /// Range checks; the error names the offending key.
+    pub fn validate(&self, path: &Path) -> Result<(), ConfigError> {
+        let check = |ok: bool, key: &'static str, value: f64, expected: &'static str| {
+            if ok {
+                Ok(())
+            } else {
+                Err(ConfigError::Range {
+                    path: path.to_owned(),
+                    key,
+                    value: value.to_string(),
+                    expected,
+                })
+            }
+        };
+        let r = &self.robot;
+        check(
+            r.radius_m > 0.01 && r.radius_m <= 1.0,
+            "robot.radius_m",
+            r.radius_m.into(),
+            "expected 0.01 < radius <= 1.0 m",
+        )?;
+        check(
+            r.step_m > 0.0 && r.step_m <= 2.0,
+            "robot.step_m",
+            r.step_m.into(),
+            "expected 0 < step <= 2.0 m",
+        )?;
+        check(
+            r.turn_deg > 0.0 && r.turn_deg <= 180.0,
+            "robot.turn_deg",
+            r.turn_deg.into(),
+            "expected 0 < turn <= 180 degrees",
+        )?;
+        check(
+            (0.0..=0.5).contains(&r.noise),
+            "robot.noise",
+            r.noise.into(),
+            "expected a fraction in [0, 0.5]",
+        )?;
+        let c = &self.camera;
+        check(
+            c.height_m > 0.0 && c.height_m <= 3.0,
+            "camera.height_m",
+            c.height_m.into(),
+            "expected 0 < height <= 3 m",
+        )?;
+        check(
+            (-80.0..=80.0).contains(&c.pitch_deg),
+            "camera.pitch_deg",
+            c.pitch_deg.into(),
+            "expected -80 <= pitch <= 80 degrees",
+        )?;
+        check(
+            c.hfov_deg >= 10.0 && c.hfov_deg <= 170.0,
+            "camera.hfov_deg",
+            c.hfov_deg.into(),
+            "expected 10 <= fov <= 170 degrees",
+        )?;
+        check(
+            (8..=4096).contains(&c.width),
+            "camera.width",
+            c.width.into(),
+            "expected 8..=4096 pixels",
+        )?;
+        check(
+            (8..=4096).contains(&c.height),
+            "camera.height",
+            c.height.into(),
+            "expected 8..=4096 pixels",
+        )?;
+        check(
+            self.agent.steps > 0,
+            "agent.steps",
+            self.agent.steps.into(),
+            "expected at least 1 step",
+        )?;
+        if let Err(e) = c.source.validate() {
+            return Err(ConfigError::Parse {
+                path: path.to_owned(),
+                message: e.to_string(),
+            });
+        }
+        if let Some(k) = &self.create2 {
+            if k.port.trim().is_empty() {
+                return Err(ConfigError::Range {
+                    path: path.to_owned(),
+                    key: "create2.port",
+                    value: format!("{:?}", k.port),
+                    expected: "expected a serial port such as /dev/ttyUSB0, or \"emulator\"",
+                });
+            }
+            check(
+                [9600, 19200, 57600, 115200].contains(&k.baud),
+                "create2.baud",
+                k.baud.into(),
+                "expected 115200 (or 19200 after a forced reset)",
+            )?;
+            check(
+                k.speed_mm_s > 0.0 && k.speed_mm_s <= 500.0,
+                "create2.speed_mm_s",
+                k.speed_mm_s,
+                "expected 0 < speed <= 500 mm/s",
+            )?;
+            check(
+                k.turn_speed_mm_s > 0.0 && k.turn_speed_mm_s <= 500.0,
+                "create2.turn_speed_mm_s",
+                k.turn_speed_mm_s,
+                "expected 0 < speed <= 500 mm/s",
+            )?;
+            check(
+                k.min_speed_mm_s > 0.0 && k.min_speed_mm_s <= k.speed_mm_s.min(k.turn_speed_mm_s),
+                "create2.min_speed_mm_s",
+                k.min_speed_mm_s,
+                "expected 0 < min speed <= both cruise speeds",
+            )?;
+            check(
+                k.accel_mm_s2 >= 50.0 && k.accel_mm_s2 <= 5000.0,
+                "create2.accel_mm_s2",
+                k.accel_mm_s2,
+                "expected 50..=5000 mm/s²",
+            )?;
+            check(
+                (0.0..=0.3).contains(&k.backoff_m),
+                "create2.backoff_m",
+                k.backoff_m,
+                "expected 0..=0.3 m",
+            )?;
+            check(
+                (20..=2000).contains(&k.frame_timeout_ms),
+                "create2.frame_timeout_ms",
+                k.frame_timeout_ms as f64,
+                "expected 20..=2000 ms (frames come every 15 ms)",
+            )?;
+            check(
+                (100..=10_000).contains(&k.connect_timeout_ms),
+                "create2.connect_timeout_ms",
+                k.connect_timeout_ms as f64,
+                "expected 100..=10000 ms",
+            )?;
+            check(
+                k.reconnect_attempts <= 100,
+                "create2.reconnect_attempts",
+                k.reconnect_attempts.into(),
+                "expected 0..=100",
+            )?;
+            check(
+                (1..=10_000).contains(&k.reconnect_backoff_ms),
+                "create2.reconnect_backoff_ms",
+                k.reconnect_backoff_ms as f64,
+                "expected 1..=10000 ms",
+            )?;
+            check(
+                k.action_timeout_s > 0.0 && k.action_timeout_s <= 120.0,
+                "create2.action_timeout_s",
+                k.action_timeout_s,
+                "expected 0 < timeout <= 120 s",
+            )?;
+            check(
+                k.time_scale >= 0.1 && k.time_scale <= 100.0,
+                "create2.time_scale",
+                k.time_scale,
+                "expected 0.1..=100",
+            )?;
+        } else if self.backend == Backend::Create2 {
+            return Err(ConfigError::Range {
+                path: path.to_owned(),
+                key: "create2",
+                value: "missing".into(),
+                expected: "backend = \"create2\" needs a [create2] section with at least `port`",
+            });
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const GOOD: &str = r#"
+backend = "sim"
+[robot]
+radius_m = 0.18
+step_m = 0.4
+turn_deg = 30
+[camera]
+height_m = 1.2
+pitch_deg = -15
+hfov_deg = 60
+width = 80
+height = 60
+"#;
+
+    #[test]
+    fn shipped_sim_config_parses() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../firmware_config/sim.toml");
+        Config::load(&path).unwrap();
+    }
+
+    #[test]
+    fn shipped_create2_and_hil_configs_parse() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../firmware_config");
+        let robot = Config::load(&dir.join("create2.toml")).unwrap();
+        assert_eq!(robot.backend, Backend::Create2);
+        let k = robot.create2.as_ref().unwrap();
+        assert!(!k.is_emulator());
+        assert_eq!(robot.camera.source.kind(), "command");
+        let hil = Config::load(&dir.join("hil.toml")).unwrap();
+        assert!(hil.create2.as_ref().unwrap().is_emulator());
+    }
+
+    #[test]
+    fn create2_keys_are_checked_by_name() {
+        let base = format!("{GOOD}\n[create2]\nport = \"/dev/ttyUSB0\"\n");
+        Config::parse(&base, Path::new("x.toml")).unwrap();
+        for (bad, key) in [
+            ("speed_mm_s = 900", "create2.speed_mm_s"),
+            ("frame_timeout_ms = 5", "create2.frame_timeout_ms"),
+            ("baud = 9999", "create2.baud"),
+            ("wheel_base = 3", "wheel_base"),
+        ] {
+            let e = Config::parse(&format!("{base}{bad}\n"), Path::new("x.toml"))
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(key), "{bad}: {e}");
+        }
+        let no_port = format!("{GOOD}\n[create2]\nbaud = 115200\n");
+        let e = Config::parse(&no_port, Path::new("x.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("create2.port"), "{e}");
+        let missing = GOOD.replace("backend = \"sim\"", "backend = \"create2\"");
+        let e = Config::parse(&missing, Path::new("x.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("[create2]"), "{e}");
+    }
+
+    #[test]
+    fn good_config_parses_with_defaults() {
+        let c = Config::parse(GOOD, Path::new("x.toml")).unwrap();
+        assert_eq!(c.agent.steps, 408);
+        assert_eq!(c.sim.building, "test");
+    }
+
+    #[test]
+    fn unknown_key_is_named() {
+        let text = GOOD.replace("turn_deg = 30", "turn_deg = 30\nwheel_size = 3");
+        let e = Config::parse(&text, Path::new("x.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("wheel_size"), "{e}");
+    }
+
+    #[test]
+    fn out_of_range_value_is_named() {
+        let text = GOOD.replace("radius_m = 0.18", "radius_m = -1");
+        let e = Config::parse(&text, Path::new("x.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("robot.radius_m"), "{e}");
+    }
+}

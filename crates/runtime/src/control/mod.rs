@@ -1,0 +1,12 @@
+//! The control loop over a camera, the agent and a base, with preprocessing and the run log.
+//! It knows the agent and the hardware traits, not the nets' internals or any concrete device.
+
+pub mod goal_loop;
+pub mod preprocess;
+pub mod run_log;
+pub mod run_loop;
+
+pub use goal_loop::{GoalReport, PointGoal};
+pub use preprocess::{PreprocessError, Preprocessor};
+pub use run_log::{RunLog, StepEntry, StepRecord};
+pub use run_loop::{ControlLoop, EpisodeReport, LoopError, Tick, CAPTURE_RETRIES};

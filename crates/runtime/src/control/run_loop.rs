@@ -1,0 +1,264 @@
+//! The control loop: capture → preprocess → executor → `Base::execute` → log, generic over the
+//! `Camera` and `Base` traits. On any error the base is told to stop before the error returns.
+//! Buffers (frame, pose track) are allocated when the loop is built, not per tick.
+
+use super::preprocess::{PreprocessError, Preprocessor};
+use super::run_log::{RunLog, StepRecord};
+use crate::action::Action;
+use crate::executor::{Agent, AgentError, Chooser, Decision};
+use crate::hal::{self, Base, Camera, Error as _, ErrorKind, Outcome};
+use crate::pose::Pose;
+use image::RgbImage;
+use std::io::Write;
+
+/// Captures retried after a camera timeout before the run stops.
+pub const CAPTURE_RETRIES: u32 = 2;
+
+/// Why the loop stopped early. The device errors keep their own types (and `kind()`).
+#[derive(Debug, thiserror::Error)]
+pub enum LoopError<CE: std::error::Error + 'static, BE: std::error::Error + 'static> {
+    #[error("camera: {0}")]
+    Camera(#[source] CE),
+    #[error("base: {0}")]
+    Base(#[source] BE),
+    #[error("agent: {0}")]
+    Agent(#[from] AgentError),
+    #[error("preprocess: {0}")]
+    Preprocess(#[from] PreprocessError),
+    #[error("run log: {0}")]
+    Log(#[source] std::io::Error),
+    /// A goal is re-expressed from the pose estimate every tick: no estimate, no goal.
+    #[error("base: no pose estimate, and a goal task needs one (wheels stopped)")]
+    NoPose,
+}
+
+impl<CE: hal::Error, BE: hal::Error> LoopError<CE, BE> {
+    /// How the run ended, for whoever restarts it: a device's own kind, `Safety` for a base
+    /// without a pose estimate, `Other` for the models and the log.
+    pub fn kind(&self) -> ErrorKind {
+        match self {
+            LoopError::Camera(e) => e.kind(),
+            LoopError::Base(e) => e.kind(),
+            LoopError::NoPose => ErrorKind::Safety,
+            _ => ErrorKind::Other,
+        }
+    }
+}
+
+/// What one tick did.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Tick {
+    pub decision: Decision,
+    pub outcome: Outcome,
+    pub pose: Option<Pose>,
+}
+
+impl Tick {
+    /// The run-log line of this tick; `chooser_probs` is the executor's z softmax (α's or
+    /// μ's), logged only where z was drawn.
+    pub fn record<'a>(
+        &self,
+        step: u32,
+        time_s: f64,
+        chooser_probs: Option<&'a [f32]>,
+        goal: Option<[f32; 2]>,
+    ) -> StepRecord<'a> {
+        let d = &self.decision;
+        StepRecord {
+            step,
+            time_s,
+            z: d.z,
+            new_subroutine: d.new_subroutine,
+            affordance_probs: chooser_probs.filter(|_| d.new_subroutine),
+            action_probs: d.action_probs,
+            action: d.action,
+            outcome: self.outcome,
+            pose: self.pose,
+            goal,
+        }
+    }
+}
+
+/// Counts and the pose track of one episode: the one episode accounting of every loop (the
+/// control loop, the goal loop, the batched evaluations).
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+pub struct EpisodeReport {
+    pub steps: u32,
+    pub forwards: u32,
+    /// Steps whose outcome was a collision: a blocked forward step in the simulator (the only
+    /// move that can collide there), a bumper or a cliff on a robot, whatever the move.
+    pub collisions: u32,
+    /// Start pose then the pose after every step, where the base knows it.
+    pub poses: Vec<Pose>,
+}
+
+impl EpisodeReport {
+    /// An episode from `start`, with room for `steps` poses more.
+    pub fn starting_at(start: Option<Pose>, steps: u32) -> EpisodeReport {
+        let mut poses = Vec::with_capacity(steps as usize + 1);
+        poses.extend(start);
+        EpisodeReport {
+            poses,
+            ..EpisodeReport::default()
+        }
+    }
+
+    /// Counts one step and the pose after it.
+    pub fn record(&mut self, action: Action, outcome: Outcome, pose: Option<Pose>) {
+        self.steps += 1;
+        if action == Action::Forward {
+            self.forwards += 1;
+        }
+        if outcome.is_collision() {
+            self.collisions += 1;
+        }
+        self.poses.extend(pose);
+    }
+}
+
+/// The loop over one camera and one base.
+pub struct ControlLoop<C: Camera, B: Base> {
+    camera: C,
+    base: B,
+    frame: RgbImage,
+    preprocessor: Preprocessor,
+    /// Seconds per tick, for the log's nominal time.
+    tick_s: f64,
+    /// Log wall-clock time instead (a real robot); nominal time keeps simulated logs
+    /// byte-identical between runs.
+    wall_clock: bool,
+}
+
+impl<C: Camera, B: Base> ControlLoop<C, B> {
+    /// A loop for `agent`'s input size; `frame_size` is the camera's (width, height).
+    pub fn new<Ch: Chooser>(
+        camera: C,
+        base: B,
+        agent: &Agent<Ch>,
+        frame_size: (u32, u32),
+        tick_s: f64,
+    ) -> Self {
+        ControlLoop {
+            camera,
+            base,
+            frame: RgbImage::new(frame_size.0, frame_size.1),
+            preprocessor: Preprocessor::new(agent.input_spec()),
+            tick_s,
+            wall_clock: false,
+        }
+    }
+
+    /// Logs seconds since the episode began instead of `step × tick_s`.
+    pub fn with_wall_clock(mut self) -> Self {
+        self.wall_clock = true;
+        self
+    }
+
+    pub fn base(&self) -> &B {
+        &self.base
+    }
+
+    /// Tells the base to stop now (best effort is the caller's choice).
+    pub fn stop(&mut self) -> Result<(), B::Error> {
+        self.base.stop()
+    }
+
+    /// The run log's time for `step`: nominal, or wall-clock seconds since `started`.
+    pub(crate) fn log_time(&self, step: u32, started: std::time::Instant) -> f64 {
+        if self.wall_clock {
+            started.elapsed().as_secs_f64()
+        } else {
+            step as f64 * self.tick_s
+        }
+    }
+
+    pub fn camera(&self) -> &C {
+        &self.camera
+    }
+
+    /// The last captured frame.
+    pub fn frame(&self) -> &RgbImage {
+        &self.frame
+    }
+
+    pub fn into_parts(self) -> (C, B) {
+        (self.camera, self.base)
+    }
+
+    /// One tick: capture, preprocess, decide, act.
+    pub fn tick<Ch: Chooser>(
+        &mut self,
+        agent: &mut Agent<Ch>,
+    ) -> Result<Tick, LoopError<C::Error, B::Error>> {
+        let result = self.tick_inner(agent);
+        if result.is_err() {
+            // Best effort: the original error matters more than a failing stop.
+            let _ = self.base.stop();
+        }
+        result
+    }
+
+    /// A frame, asking again (wheels stopped) after a camera that timed out, up to
+    /// [`CAPTURE_RETRIES`] times: a late frame is worth a wait, every other kind of camera
+    /// error ends the run.
+    fn capture(&mut self) -> Result<(), LoopError<C::Error, B::Error>> {
+        let mut retries = 0;
+        loop {
+            match self.camera.capture(&mut self.frame) {
+                Ok(()) => return Ok(()),
+                Err(e) if e.kind() == ErrorKind::Timeout && retries < CAPTURE_RETRIES => {
+                    retries += 1;
+                    self.base.stop().map_err(LoopError::Base)?;
+                }
+                Err(e) => return Err(LoopError::Camera(e)),
+            }
+        }
+    }
+
+    fn tick_inner<Ch: Chooser>(
+        &mut self,
+        agent: &mut Agent<Ch>,
+    ) -> Result<Tick, LoopError<C::Error, B::Error>> {
+        self.capture()?;
+        self.preprocessor.write(&self.frame, agent.frame_mut()?)?;
+        let decision = agent.step()?;
+        let outcome = self
+            .base
+            .execute(decision.action)
+            .map_err(LoopError::Base)?;
+        Ok(Tick {
+            decision,
+            outcome,
+            pose: self.base.pose(),
+        })
+    }
+
+    /// Runs an episode of `steps` ticks from the agent's reset state, logging every tick.
+    pub fn run_episode<Ch: Chooser, W: Write>(
+        &mut self,
+        agent: &mut Agent<Ch>,
+        steps: u32,
+        log: &mut RunLog<W>,
+    ) -> Result<EpisodeReport, LoopError<C::Error, B::Error>> {
+        agent.reset();
+        let mut report = EpisodeReport::starting_at(self.base.pose(), steps);
+        let started = std::time::Instant::now();
+        for step in 0..steps {
+            let tick = self.tick(agent)?;
+            let d = tick.decision;
+            let record = tick.record(
+                step,
+                self.log_time(step, started),
+                agent.chooser_probs(),
+                None,
+            );
+            if let Err(e) = log.record(&record) {
+                let _ = self.base.stop();
+                return Err(LoopError::Log(e));
+            }
+            report.record(d.action, tick.outcome, tick.pose);
+        }
+        log.flush().map_err(LoopError::Log)?;
+        Ok(report)
+    }
+}

@@ -1,0 +1,684 @@
+//! The Create 2 driver: Start, Safe, a sensor stream, Drive Direct, and the four discrete
+//! actions executed closed-loop on encoder odometry.
+//!
+//! Synchronous by design: the driver reads the stream only while it acts, and drains what
+//! queued up in between, so there is no thread to share state with. Safety rules (from
+//! DESIGN.md and create2-oi.md): a bump, cliff or wheel drop stops the wheels and backs off;
+//! no valid frame for `frame_timeout` stops the wheels and reconnects; a drop to Passive
+//! re-enters Safe; dropping the driver leaves the robot stopped and in Passive.
+
+use super::error::{DriverError, StatsLine};
+use super::link::{Connector, Link};
+use super::motion;
+use super::odometry::{Geometry, Odometry};
+use super::opcode::Command;
+use super::packet::{OiMode, SensorValues};
+use super::parser::{ParserStats, StreamParser};
+use crate::action::Action;
+use crate::hal::{Base, Clock, ErrorType, Outcome, SystemClock};
+use crate::pose::Pose;
+use std::io::{ErrorKind as IoKind, Read, Write};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+/// The packets the driver streams: bumps and drops, cliffs, charging state, voltage, current,
+/// charge, capacity, OI mode, encoders, light bumper. 19 data bytes + 13 ids + 3 = 35 bytes a
+/// frame, far under the 172 a 15 ms frame allows at 115200 baud.
+pub const STREAM_IDS: [u8; 13] = [7, 9, 10, 11, 12, 21, 22, 23, 25, 26, 35, 43, 44];
+
+/// How the driver moves and when it gives up (from `[create2]` in the config).
+#[derive(Clone, Debug)]
+pub struct DriverSettings {
+    /// One forward step, mm.
+    pub step_mm: f64,
+    /// One turn, radians.
+    pub turn_rad: f64,
+    /// Cruise wheel speed of forward steps, mm/s.
+    pub speed_mm_s: f64,
+    /// Cruise wheel speed of turns, mm/s.
+    pub turn_speed_mm_s: f64,
+    /// Speed at the start and end of every move, mm/s.
+    pub min_speed_mm_s: f64,
+    /// Acceleration and deceleration, mm/s².
+    pub accel_mm_s2: f64,
+    /// Distance backed off after a bump or cliff, mm.
+    pub backoff_mm: f64,
+    /// No valid frame for this long stops the wheels and starts a recovery.
+    pub frame_timeout: Duration,
+    /// How long the robot has to answer after Start / Safe / Stream.
+    pub connect_timeout: Duration,
+    /// Reconnect attempts after a hang-up or silence, with doubling backoff from `backoff`.
+    pub reconnect_attempts: u32,
+    pub reconnect_backoff: Duration,
+    /// A move taking longer than this is stopped and reported (wheels stuck).
+    pub action_timeout: Duration,
+    pub geometry: Geometry,
+}
+
+impl Default for DriverSettings {
+    fn default() -> Self {
+        DriverSettings {
+            step_mm: 400.0,
+            turn_rad: 30f64.to_radians(),
+            speed_mm_s: 250.0,
+            turn_speed_mm_s: 150.0,
+            min_speed_mm_s: 40.0,
+            accel_mm_s2: 500.0,
+            backoff_mm: 50.0,
+            frame_timeout: Duration::from_millis(100),
+            connect_timeout: Duration::from_secs(1),
+            reconnect_attempts: 5,
+            reconnect_backoff: Duration::from_millis(100),
+            action_timeout: Duration::from_secs(10),
+            geometry: Geometry::default(),
+        }
+    }
+}
+
+/// Counters for diagnosis and the soak benchmark.
+#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
+pub struct DriverStats {
+    pub parser: ParserStats,
+    /// Times the wheels were stopped because frames stopped coming.
+    pub watchdog_stops: u64,
+    /// Watchdog stops after which frames came back on the same link (no reconnect needed).
+    pub stalls_recovered: u64,
+    pub reconnects: u64,
+    /// Times a drop to Passive was answered with Safe.
+    pub safe_reentries: u64,
+    pub bumps: u64,
+    pub cliffs: u64,
+    /// Encoder samples dropped as glitches (a damaged frame that passed its checksum).
+    pub odometry_glitches: u64,
+}
+
+/// Safety events seen in the frames since the current move began.
+#[derive(Clone, Copy, Debug, Default)]
+struct Events {
+    bump: bool,
+    cliff: bool,
+    wheel_drop: bool,
+    passive: bool,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Move {
+    Forward(f64),
+    Back(f64),
+    Turn(f64),
+}
+
+impl Move {
+    fn name(self) -> &'static str {
+        match self {
+            Move::Forward(_) => "forward step",
+            Move::Back(_) => "back-off",
+            Move::Turn(_) => "turn",
+        }
+    }
+}
+
+/// A Create 2 on a link.
+pub struct Create2<C: Connector, K: Clock = SystemClock> {
+    connector: C,
+    clock: K,
+    port: String,
+    link: Option<C::Link>,
+    parser: StreamParser,
+    odometry: Odometry,
+    latest: SensorValues,
+    /// Clock time of the last valid frame.
+    last_frame: Duration,
+    /// Some firmware reports the OI mode one too high; measured after Start (Passive).
+    mode_offset: i32,
+    settings: DriverSettings,
+    stats: DriverStats,
+    events: Events,
+    interrupt: Arc<AtomicBool>,
+    buf: [u8; 1024],
+}
+
+impl<C: Connector> Create2<C> {
+    /// Opens the link, sends Start, streams the driver's packets and enters Safe mode.
+    /// Odometry starts at `start` (the world pose, where known; else the origin).
+    pub fn connect(
+        connector: C,
+        settings: DriverSettings,
+        start: Pose,
+    ) -> Result<Create2<C>, DriverError> {
+        Create2::connect_with_clock(connector, settings, start, SystemClock::default())
+    }
+
+    /// Like [`Create2::connect`] but stays in Passive: sensors only, the wheels never move
+    /// (`vmsr create2 probe`).
+    pub fn connect_passive(
+        connector: C,
+        settings: DriverSettings,
+    ) -> Result<Create2<C>, DriverError> {
+        let mut driver =
+            Create2::open(connector, settings, Pose::default(), SystemClock::default())?;
+        driver.handshake(false)?;
+        Ok(driver)
+    }
+}
+
+impl<C: Connector, K: Clock> Create2<C, K> {
+    /// [`Create2::connect`] on the given clock: every timeout, watchdog, backoff and pause of
+    /// the driver is measured on it.
+    pub fn connect_with_clock(
+        connector: C,
+        settings: DriverSettings,
+        start: Pose,
+        clock: K,
+    ) -> Result<Create2<C, K>, DriverError> {
+        let mut driver = Create2::open(connector, settings, start, clock)?;
+        driver.handshake(true)?;
+        Ok(driver)
+    }
+
+    fn open(
+        mut connector: C,
+        settings: DriverSettings,
+        start: Pose,
+        clock: K,
+    ) -> Result<Create2<C, K>, DriverError> {
+        let port = connector.name();
+        let link = connector.connect().map_err(|source| DriverError::Open {
+            port: port.clone(),
+            source,
+        })?;
+        Ok(Create2 {
+            connector,
+            port,
+            link: Some(link),
+            parser: StreamParser::expecting(&STREAM_IDS),
+            odometry: Odometry::new(settings.geometry, start),
+            latest: SensorValues::default(),
+            last_frame: clock.now(),
+            clock,
+            mode_offset: 0,
+            settings,
+            stats: DriverStats::default(),
+            events: Events::default(),
+            interrupt: Arc::new(AtomicBool::new(false)),
+            buf: [0; 1024],
+        })
+    }
+
+    /// Set it (from a Ctrl-C handler) to make the current move stop and return
+    /// [`DriverError::Interrupted`].
+    pub fn interrupt_flag(&self) -> Arc<AtomicBool> {
+        Arc::clone(&self.interrupt)
+    }
+
+    pub fn stats(&self) -> DriverStats {
+        DriverStats {
+            parser: self.parser.stats(),
+            odometry_glitches: self.odometry.glitches(),
+            ..self.stats
+        }
+    }
+
+    /// The newest value of every streamed packet.
+    pub fn sensors(&self) -> &SensorValues {
+        &self.latest
+    }
+
+    /// The OI mode, corrected for firmware that reports it one too high.
+    pub fn mode(&self) -> Option<OiMode> {
+        self.latest
+            .get(35)
+            .and_then(|m| OiMode::from_raw(m - self.mode_offset))
+    }
+
+    /// Time since the last valid frame.
+    pub fn frame_age(&self) -> Duration {
+        self.clock.now().saturating_sub(self.last_frame)
+    }
+
+    /// The clock the driver measures time on.
+    pub fn clock(&self) -> &K {
+        &self.clock
+    }
+
+    pub fn port(&self) -> &str {
+        &self.port
+    }
+
+    /// Waits up to `wait` for at least one valid frame; returns how many arrived. Does not
+    /// apply the watchdog (see [`Create2::fresh_frame`]).
+    pub fn poll(&mut self, wait: Duration) -> Result<usize, DriverError> {
+        self.pump(wait, "reading sensors")
+    }
+
+    /// Start (→ Passive), stream, then Safe if `safe`. Frames already in flight from before
+    /// Start are thrown away so the mode read afterwards is the new one.
+    fn handshake(&mut self, safe: bool) -> Result<(), DriverError> {
+        self.parser.reset();
+        self.odometry.rebase();
+        self.latest = SensorValues::default();
+        self.send(&Command::Start, "sending Start")?;
+        self.send(&Command::stream(&STREAM_IDS)?, "requesting the stream")?;
+        self.clock.sleep(Duration::from_millis(30));
+        if let Some(link) = self.link.as_mut() {
+            let _ = link.clear_input();
+        }
+        self.parser.reset();
+        self.latest = SensorValues::default();
+        self.wait_for(
+            |d| d.latest.get(35).is_some(),
+            "waiting for the first frame",
+        )?;
+        // After Start the robot is in Passive (1); a 2 means the firmware counts one too high.
+        self.mode_offset = (self.latest.get(35).unwrap_or(1) - 1).clamp(0, 1);
+        if safe {
+            self.send(&Command::Safe, "sending Safe")?;
+            // Frames that never show Safe come back as NotSafe, naming the mode they show.
+            self.wait_for(|d| d.mode() == Some(OiMode::Safe), "entering Safe mode")?;
+        }
+        self.events = Events::default();
+        self.last_frame = self.clock.now();
+        Ok(())
+    }
+
+    /// Pumps frames until `done` holds or `connect_timeout` passes.
+    fn wait_for(
+        &mut self,
+        done: impl Fn(&Self) -> bool,
+        during: &'static str,
+    ) -> Result<(), DriverError> {
+        let start = self.clock.now();
+        let mut any = false;
+        while self.clock.now().saturating_sub(start) < self.settings.connect_timeout {
+            any |= self.pump(Duration::from_millis(15), during)? > 0;
+            if any && done(self) {
+                return Ok(());
+            }
+        }
+        if any {
+            return Err(DriverError::NotSafe {
+                port: self.port.clone(),
+                mode: format!("{:?}", self.mode()),
+            });
+        }
+        Err(DriverError::NoFrames {
+            port: self.port.clone(),
+            during,
+            waited_ms: self.clock.now().saturating_sub(start).as_millis() as u64,
+            stats: StatsLine(self.parser.stats()),
+        })
+    }
+
+    fn send(&mut self, cmd: &Command, during: &'static str) -> Result<(), DriverError> {
+        let bytes = cmd.encode()?;
+        let link = self.link.as_mut().ok_or_else(|| DriverError::Io {
+            port: self.port.clone(),
+            during,
+            source: std::io::Error::new(IoKind::NotConnected, "no link"),
+        })?;
+        link.write_all(&bytes)
+            .and_then(|_| link.flush())
+            .map_err(|source| DriverError::Io {
+                port: self.port.clone(),
+                during,
+                source,
+            })
+    }
+
+    fn drive(&mut self, (left, right): (i16, i16)) -> Result<(), DriverError> {
+        self.send(&Command::drive_direct(left, right)?, "sending Drive Direct")
+    }
+
+    /// Reads for up to `wait` and parses; returns the number of valid frames.
+    fn pump(&mut self, wait: Duration, during: &'static str) -> Result<usize, DriverError> {
+        let port = &self.port;
+        let link = self.link.as_mut().ok_or_else(|| DriverError::Io {
+            port: port.clone(),
+            during,
+            source: std::io::Error::new(IoKind::NotConnected, "no link"),
+        })?;
+        let io = |source| DriverError::Io {
+            port: port.clone(),
+            during,
+            source,
+        };
+        link.set_read_timeout(wait.max(Duration::from_millis(1)))
+            .map_err(io)?;
+        let n = match link.read(&mut self.buf) {
+            Ok(0) => {
+                return Err(io(std::io::Error::new(
+                    IoKind::UnexpectedEof,
+                    "the port hung up",
+                )))
+            }
+            Ok(n) => n,
+            Err(e) if matches!(e.kind(), IoKind::TimedOut | IoKind::WouldBlock) => 0,
+            Err(e) if e.kind() == IoKind::Interrupted => 0,
+            Err(e) => return Err(io(e)),
+        };
+        let mut frames = 0;
+        let (parser, latest, odometry, events) = (
+            &mut self.parser,
+            &mut self.latest,
+            &mut self.odometry,
+            &mut self.events,
+        );
+        let offset = self.mode_offset;
+        parser.feed(&self.buf[..n], |values| {
+            frames += 1;
+            latest.merge(values);
+            if let (Some(l), Some(r)) = (values.left_encoder(), values.right_encoder()) {
+                odometry.update(l, r);
+            }
+            events.bump |= values.bumped().unwrap_or(false);
+            events.wheel_drop |= values.wheel_dropped().unwrap_or(false);
+            events.cliff |= values.any_cliff().unwrap_or(false);
+            if let Some(m) = values.get(35) {
+                events.passive |= OiMode::from_raw(m - offset) == Some(OiMode::Passive);
+            }
+        });
+        if frames > 0 {
+            self.last_frame = self.clock.now();
+        }
+        Ok(frames)
+    }
+
+    /// Reads everything that queued up since the last move, without waiting.
+    fn drain(&mut self) -> Result<(), DriverError> {
+        for _ in 0..64 {
+            let before = self.parser.stats();
+            self.pump(Duration::from_millis(1), "draining the stream")?;
+            let after = self.parser.stats();
+            if after == before {
+                break;
+            }
+        }
+        Ok(())
+    }
+
+    /// Waits for one new valid frame. No frame for `frame_timeout` (or a hang-up) stops the
+    /// wheels and reconnects; the caller's move then goes on from the rebased odometry.
+    fn fresh_frame(&mut self, during: &'static str) -> Result<(), DriverError> {
+        loop {
+            if self.interrupt.load(Ordering::Relaxed) {
+                let _ = self.drive((0, 0));
+                return Err(DriverError::Interrupted);
+            }
+            let left = self.settings.frame_timeout.saturating_sub(self.frame_age());
+            match self.pump(left.min(Duration::from_millis(20)), during) {
+                Ok(n) if n > 0 => return Ok(()),
+                Ok(_) if self.frame_age() < self.settings.frame_timeout => continue,
+                Ok(_) => {
+                    self.stats.watchdog_stops += 1;
+                    let _ = self.drive((0, 0));
+                    // A short stall (the robot or the host busy) ends by itself: wait one
+                    // more timeout on the same link, wheels stopped, before reconnecting
+                    // (which throws away what is queued).
+                    if matches!(self.pump(self.settings.frame_timeout, during), Ok(n) if n > 0) {
+                        self.stats.stalls_recovered += 1;
+                        continue;
+                    }
+                    self.recover()?;
+                }
+                Err(_) => {
+                    let _ = self.drive((0, 0));
+                    self.recover()?;
+                }
+            }
+        }
+    }
+
+    /// Closes the link, reopens it with doubling backoff, and redoes the handshake.
+    fn recover(&mut self) -> Result<(), DriverError> {
+        let mut backoff = self.settings.reconnect_backoff;
+        let mut last = None;
+        for _ in 0..self.settings.reconnect_attempts {
+            if self.interrupt.load(Ordering::Relaxed) {
+                return Err(DriverError::Interrupted);
+            }
+            self.link = None;
+            self.clock.sleep(backoff);
+            backoff = (backoff * 2).min(Duration::from_secs(2));
+            match self.connector.connect() {
+                Ok(link) => {
+                    self.link = Some(link);
+                    match self.handshake(true) {
+                        Ok(()) => {
+                            self.stats.reconnects += 1;
+                            return Ok(());
+                        }
+                        Err(e) => last = Some(e),
+                    }
+                }
+                Err(source) => {
+                    last = Some(DriverError::Open {
+                        port: self.port.clone(),
+                        source,
+                    })
+                }
+            }
+        }
+        Err(DriverError::ReconnectFailed {
+            port: self.port.clone(),
+            attempts: self.settings.reconnect_attempts,
+            last: Box::new(last.unwrap_or(DriverError::Interrupted)),
+        })
+    }
+
+    /// Sends Safe after a drop to Passive and waits for it to take.
+    fn reenter_safe(&mut self) -> Result<(), DriverError> {
+        self.stats.safe_reentries += 1;
+        self.send(&Command::Safe, "re-entering Safe")?;
+        let start = self.clock.now();
+        while self.clock.now().saturating_sub(start) < self.settings.connect_timeout {
+            self.fresh_frame("re-entering Safe")?;
+            if self.mode() == Some(OiMode::Safe) {
+                self.events.passive = false;
+                return Ok(());
+            }
+        }
+        Err(DriverError::NotSafe {
+            port: self.port.clone(),
+            mode: format!("{:?}", self.mode()),
+        })
+    }
+
+    /// Gets ready for a move: drains the queue, needs a fresh frame, Safe mode and no wheel
+    /// drop, then clears the events so only this move's frames count.
+    fn prepare(&mut self) -> Result<(), DriverError> {
+        self.drain()
+            .or_else(|_| self.recover())
+            .and_then(|_| self.fresh_frame("preparing a move"))?;
+        if self.latest.wheel_dropped() == Some(true) {
+            return Err(DriverError::WheelDrop {
+                port: self.port.clone(),
+            });
+        }
+        if self.mode() != Some(OiMode::Safe) {
+            self.reenter_safe()?;
+        }
+        self.events = Events::default();
+        Ok(())
+    }
+
+    /// Runs one move closed-loop on the encoders. Returns the outcome and leaves the wheels
+    /// stopped.
+    fn run_move(&mut self, mv: Move) -> Result<Outcome, DriverError> {
+        let (l0, r0) = self.odometry.travel_mm();
+        let h0 = self.odometry.heading_unwrapped();
+        let s = &self.settings;
+        let (target, cruise) = match mv {
+            Move::Forward(mm) | Move::Back(mm) => (mm, s.speed_mm_s),
+            Move::Turn(rad) => (
+                rad.abs() * s.geometry.wheel_base_mm / 2.0,
+                s.turn_speed_mm_s,
+            ),
+        };
+        let (min, accel, limit) = (s.min_speed_mm_s, s.accel_mm_s2, s.action_timeout);
+        let half_base = s.geometry.wheel_base_mm / 2.0;
+        let started = self.clock.now();
+        loop {
+            self.fresh_frame(mv.name())?;
+            let (l, r) = self.odometry.travel_mm();
+            let (dl, dr) = (l - l0, r - r0);
+            let done = match mv {
+                Move::Forward(_) => (dl + dr) / 2.0,
+                Move::Back(_) => -(dl + dr) / 2.0,
+                Move::Turn(rad) => {
+                    (self.odometry.heading_unwrapped() - h0) * rad.signum() * half_base
+                }
+            };
+            let ev = self.events;
+            // Backing straight off a cliff is what recovers from one, so a back-off ignores it.
+            if ev.wheel_drop || (ev.cliff && !matches!(mv, Move::Back(_))) {
+                self.drive((0, 0))?;
+                self.stats.cliffs += 1;
+                return Ok(Outcome::Cliff);
+            }
+            if ev.passive && self.mode() == Some(OiMode::Passive) {
+                // Dropped to Passive for another reason (charger, a command from elsewhere).
+                self.drive((0, 0))?;
+                self.reenter_safe()?;
+                continue;
+            }
+            if ev.bump && matches!(mv, Move::Forward(_)) {
+                self.drive((0, 0))?;
+                self.stats.bumps += 1;
+                return Ok(Outcome::Bumper);
+            }
+            let remaining = target - done;
+            if remaining <= 2.0 {
+                self.drive((0, 0))?;
+                return Ok(match mv {
+                    Move::Turn(_) => Outcome::Turned,
+                    _ => Outcome::Moved,
+                });
+            }
+            if self.clock.now().saturating_sub(started) > limit {
+                self.drive((0, 0))?;
+                return Err(DriverError::Stuck {
+                    port: self.port.clone(),
+                    action: mv.name(),
+                    limit_s: limit.as_secs_f64(),
+                    progress: format!("{done:.0} of {target:.0} mm of wheel travel"),
+                });
+            }
+            let v = motion::ramp_speed(done, remaining, cruise, min, accel);
+            let wheels = match mv {
+                Move::Forward(_) => motion::straight(v, dr - dl, 2.0),
+                Move::Back(_) => motion::straight(-v, -(dr - dl), 2.0),
+                Move::Turn(rad) => motion::spin(v * rad.signum()),
+            };
+            self.drive(wheels)?;
+        }
+    }
+
+    /// After a bump or cliff: back off a little (re-entering Safe first if the robot dropped
+    /// to Passive), best effort.
+    fn back_off(&mut self) -> Result<(), DriverError> {
+        if self.latest.wheel_dropped() == Some(true) {
+            return Ok(());
+        }
+        if self.mode() != Some(OiMode::Safe) {
+            self.reenter_safe()?;
+        }
+        self.events = Events::default();
+        let mm = self.settings.backoff_mm;
+        match self.run_move(Move::Back(mm))? {
+            // Backing into a cliff: stop there.
+            Outcome::Cliff => self.drive((0, 0)),
+            _ => Ok(()),
+        }
+    }
+
+    /// Stops the wheels, pauses the stream and reads until it has been quiet for 50 ms, so
+    /// that every frame the robot sent has been counted (the soak benchmark's frame audit).
+    /// [`Create2::resume_stream`] undoes it.
+    pub fn quiesce(&mut self) -> Result<(), DriverError> {
+        self.drive((0, 0))?;
+        self.send(&Command::PauseStream(false), "pausing the stream")?;
+        let mut quiet_since = self.clock.now();
+        while self.clock.now().saturating_sub(quiet_since) < Duration::from_millis(50) {
+            if self.pump(Duration::from_millis(10), "draining the stream")? > 0 {
+                quiet_since = self.clock.now();
+            }
+        }
+        Ok(())
+    }
+
+    /// Resumes the stream after [`Create2::quiesce`].
+    pub fn resume_stream(&mut self) -> Result<(), DriverError> {
+        self.send(&Command::PauseStream(true), "resuming the stream")?;
+        self.last_frame = self.clock.now();
+        Ok(())
+    }
+
+    /// Stops, then leaves the robot in Passive (Start). Also done on drop, best effort.
+    pub fn close(mut self) -> Result<(), DriverError> {
+        self.park()
+    }
+
+    fn park(&mut self) -> Result<(), DriverError> {
+        if self.link.is_none() {
+            return Ok(());
+        }
+        self.drive((0, 0))?;
+        self.send(&Command::PauseStream(false), "pausing the stream")?;
+        self.send(&Command::Start, "returning to Passive")?;
+        self.link = None;
+        Ok(())
+    }
+}
+
+impl<C: Connector, K: Clock> Drop for Create2<C, K> {
+    fn drop(&mut self) {
+        let _ = self.park();
+    }
+}
+
+impl<C: Connector, K: Clock> ErrorType for Create2<C, K> {
+    type Error = DriverError;
+}
+
+impl<C: Connector, K: Clock> Base for Create2<C, K> {
+    fn execute(&mut self, action: Action) -> Result<Outcome, DriverError> {
+        self.prepare()?;
+        let outcome = match action {
+            Action::Stay => {
+                self.drive((0, 0))?;
+                Outcome::Stayed
+            }
+            Action::Left => self.run_move(Move::Turn(self.settings.turn_rad))?,
+            Action::Right => self.run_move(Move::Turn(-self.settings.turn_rad))?,
+            Action::Forward => self.run_move(Move::Forward(self.settings.step_mm))?,
+        };
+        if outcome.is_collision() {
+            self.back_off()?;
+        }
+        Ok(outcome)
+    }
+
+    fn pose(&self) -> Option<Pose> {
+        Some(self.odometry.pose())
+    }
+
+    fn stop(&mut self) -> Result<(), DriverError> {
+        self.drive((0, 0))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::create2::packet::data_len;
+
+    #[test]
+    fn the_stream_fits_a_15_ms_frame_at_115200_baud() {
+        // create2-oi.md: too many packets for the baud rate corrupts the stream; keep a frame
+        // under 172 bytes.
+        let body: usize = STREAM_IDS.iter().map(|&id| 1 + data_len(id).unwrap()).sum();
+        assert!(body + 3 < 172, "{} bytes", body + 3);
+        assert_eq!(body + 3, 35);
+    }
+}

@@ -1,0 +1,674 @@
+//! Loads a ROS `map_server` map (a YAML file naming a PGM or PNG image) as a [`Building`].
+//!
+//! Keys read, as map_server does: `image` (relative to the YAML file), `resolution` (m/pixel),
+//! `origin` `[x, y, yaw]` (the lower-left pixel; yaw is ignored, as most of ROS does), `negate`,
+//! `occupied_thresh`, `free_thresh` and `mode` (`trinary`, `scale` or `raw`). Other keys are
+//! ignored. A cell is free only when the map says it is free: unknown and in-between cells are
+//! obstacles. The map is resampled conservatively to the simulator's 5 cm cells (a cell is free
+//! only if every pixel under it is), slivers too thin for anything to pass (laser rays through
+//! windows) are opened away, and only the largest connected free component is kept.
+//!
+//! A loaded map has no room labels, so regions are derived: free space is cut at narrow passages
+//! (doors), each wide part becomes an `Area` region, walls take the region of the space they
+//! face, and walls beside the cuts are marked as door frames, so rooms still look different.
+
+use super::building::Building;
+use super::error::MapError;
+use super::geodesic::clearance;
+use super::grid::{OccupancyGrid, Region, RegionKind, CELL_M};
+use std::collections::VecDeque;
+use std::path::{Path, PathBuf};
+
+/// How pixel values become occupancy (map_server's `mode`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MapMode {
+    Trinary,
+    Scale,
+    Raw,
+}
+
+/// The parsed YAML of a map.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MapSpec {
+    pub image: PathBuf,
+    pub resolution: f64,
+    pub origin: (f64, f64, f64),
+    pub negate: bool,
+    pub occupied_thresh: f64,
+    pub free_thresh: f64,
+    pub mode: MapMode,
+}
+
+/// Largest grid a map may become, cells per side (a 1 km floor at 5 cm).
+const MAX_SIDE_CELLS: usize = 20_000;
+/// Free slivers narrower than about twice this are removed (morphological opening), metres.
+const OPENING_RADIUS_M: f32 = 0.1;
+/// Free space where the clearance is at least this is a room's core; narrower parts (doors,
+/// passages under about twice this wide) separate regions, metres.
+const CORE_CLEARANCE_M: f32 = 0.5;
+/// Cores smaller than this do not get a region of their own, square metres.
+const MIN_CORE_AREA_M2: f32 = 1.0;
+/// Wall cells within this many cells of a cut between two regions are door frames.
+const DOOR_FRAME_CELLS: i64 = 2;
+
+/// Loads a map_server map as a building named after the YAML file's stem.
+pub fn load(yaml: &Path) -> Result<Building, MapError> {
+    let text = std::fs::read_to_string(yaml).map_err(|source| MapError::Read {
+        path: yaml.to_owned(),
+        source,
+    })?;
+    let spec = parse_yaml(&text, yaml)?;
+    let image_path = if spec.image.is_absolute() {
+        spec.image.clone()
+    } else {
+        yaml.parent().unwrap_or(Path::new(".")).join(&spec.image)
+    };
+    let pixels = read_image(&image_path)?;
+    let name = yaml
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "map".into());
+    let name = match (name.as_str(), yaml.parent().and_then(|p| p.file_name())) {
+        // `map.yaml` says nothing; its folder usually names the place.
+        ("map", Some(dir)) => dir.to_string_lossy().into_owned(),
+        _ => name,
+    };
+    let grid = build_grid(&spec, &pixels, yaml)?;
+    let palette_seed = super::name_seed(&name) ^ 0x0000_00A9_5E0F_0A95;
+    Ok(Building::new(name, grid, palette_seed))
+}
+
+/// Pixel values (0..=255, row 0 at the top) and alpha (255 where the image has none).
+#[derive(Clone, Debug)]
+pub struct MapPixels {
+    pub width: usize,
+    pub height: usize,
+    pub value: Vec<u8>,
+    pub alpha: Vec<u8>,
+}
+
+/// Parses the flat `key: value` YAML that map_server reads (comments, quotes and one-line
+/// `[a, b, c]` lists). `path` is only used in messages.
+pub fn parse_yaml(text: &str, path: &Path) -> Result<MapSpec, MapError> {
+    let mut entries: Vec<(String, String, usize)> = Vec::new();
+    for (n, raw) in text.lines().enumerate() {
+        let line_no = n + 1;
+        let line = strip_comment(raw).trim_end();
+        let trimmed = line.trim();
+        if trimmed.is_empty() || trimmed == "---" || trimmed == "..." {
+            continue;
+        }
+        let yaml_error = |message: String| MapError::MapYaml {
+            path: path.to_owned(),
+            line: line_no,
+            message,
+        };
+        if line.starts_with([' ', '\t']) {
+            return Err(yaml_error(format!(
+                "unexpected indented line `{trimmed}` (a map YAML is a flat list of `key: value` lines)"
+            )));
+        }
+        let Some((key, value)) = trimmed.split_once(':') else {
+            return Err(yaml_error(format!(
+                "expected `key: value`, found `{trimmed}`"
+            )));
+        };
+        let key = key.trim();
+        if key.is_empty() {
+            return Err(yaml_error("empty key before `:`".into()));
+        }
+        if entries.iter().any(|(k, _, _)| k == key) {
+            return Err(yaml_error(format!("key `{key}` appears twice")));
+        }
+        entries.push((key.to_string(), value.trim().to_string(), line_no));
+    }
+    let get = |key: &str| {
+        entries
+            .iter()
+            .find(|(k, _, _)| k == key)
+            .map(|(_, v, l)| (v.as_str(), *l))
+    };
+    let key_error = |key: &'static str, message: String| MapError::MapKey {
+        path: path.to_owned(),
+        key,
+        message,
+    };
+    let required = |key: &'static str| {
+        get(key).ok_or_else(|| key_error(key, "missing (map_server requires it)".into()))
+    };
+    let number = |key: &'static str, value: &str| -> Result<f64, MapError> {
+        unquote(value)
+            .parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite())
+            .ok_or_else(|| key_error(key, format!("expected a number, found `{value}`")))
+    };
+
+    let (image, _) = required("image")?;
+    let image = unquote(image);
+    if image.is_empty() {
+        return Err(key_error("image", "empty file name".into()));
+    }
+    let (resolution, _) = required("resolution")?;
+    let resolution = number("resolution", resolution)?;
+    if resolution <= 0.0 || resolution > 10.0 {
+        return Err(key_error(
+            "resolution",
+            format!("expected 0 < metres per pixel <= 10, found {resolution}"),
+        ));
+    }
+    let (origin_text, _) = required("origin")?;
+    let origin = parse_list(origin_text).ok_or_else(|| {
+        key_error(
+            "origin",
+            format!("expected a list `[x, y, yaw]`, found `{origin_text}`"),
+        )
+    })?;
+    if origin.len() != 3 {
+        return Err(key_error(
+            "origin",
+            format!(
+                "expected 3 numbers [x, y, yaw], found {} in `{origin_text}`",
+                origin.len()
+            ),
+        ));
+    }
+    let origin: Vec<f64> = origin
+        .iter()
+        .map(|v| number("origin", v))
+        .collect::<Result<_, _>>()?;
+    let negate = match get("negate").map(|(v, _)| unquote(v)) {
+        None | Some("0") | Some("false") | Some("False") => false,
+        Some("1") | Some("true") | Some("True") => true,
+        Some(other) => {
+            return Err(key_error(
+                "negate",
+                format!("expected 0 or 1, found `{other}`"),
+            ))
+        }
+    };
+    let threshold = |key: &'static str, default: f64| -> Result<f64, MapError> {
+        let v = get(key).map_or(Ok(default), |(v, _)| number(key, v))?;
+        if (0.0..=1.0).contains(&v) {
+            Ok(v)
+        } else {
+            Err(key_error(
+                key,
+                format!("expected a fraction in [0, 1], found {v}"),
+            ))
+        }
+    };
+    let occupied_thresh = threshold("occupied_thresh", 0.65)?;
+    let free_thresh = threshold("free_thresh", 0.196)?;
+    if free_thresh >= occupied_thresh {
+        return Err(key_error(
+            "free_thresh",
+            format!("must be below occupied_thresh ({occupied_thresh}), found {free_thresh}"),
+        ));
+    }
+    let mode = match get("mode").map(|(v, _)| unquote(v)) {
+        None | Some("trinary") => MapMode::Trinary,
+        Some("scale") => MapMode::Scale,
+        Some("raw") => MapMode::Raw,
+        Some(other) => {
+            return Err(key_error(
+                "mode",
+                format!("expected trinary, scale or raw, found `{other}`"),
+            ))
+        }
+    };
+    Ok(MapSpec {
+        image: PathBuf::from(image),
+        resolution,
+        origin: (origin[0], origin[1], origin[2]),
+        negate,
+        occupied_thresh,
+        free_thresh,
+        mode,
+    })
+}
+
+/// The line up to a `#` that is not inside quotes.
+fn strip_comment(line: &str) -> &str {
+    let mut quote: Option<char> = None;
+    for (k, ch) in line.char_indices() {
+        match (quote, ch) {
+            (None, '\'' | '"') => quote = Some(ch),
+            (Some(q), c) if c == q => quote = None,
+            // YAML: `#` starts a comment at the line start or after white space only.
+            (None, '#') if k == 0 || line[..k].ends_with([' ', '\t']) => return &line[..k],
+            _ => {}
+        }
+    }
+    line
+}
+
+fn unquote(v: &str) -> &str {
+    let v = v.trim();
+    for q in ['"', '\''] {
+        if v.len() >= 2 && v.starts_with(q) && v.ends_with(q) {
+            return &v[1..v.len() - 1];
+        }
+    }
+    v
+}
+
+/// The items of a one-line `[a, b, c]` list.
+fn parse_list(v: &str) -> Option<Vec<&str>> {
+    let inner = v.trim().strip_prefix('[')?.strip_suffix(']')?;
+    if inner.trim().is_empty() {
+        return Some(Vec::new());
+    }
+    Some(inner.split(',').map(str::trim).collect())
+}
+
+/// Reads a PGM (P5 binary or P2 text, 8 or 16 bit) or, through the image crate, a PNG or JPEG.
+pub fn read_image(path: &Path) -> Result<MapPixels, MapError> {
+    let bytes = std::fs::read(path).map_err(|source| MapError::Read {
+        path: path.to_owned(),
+        source,
+    })?;
+    if bytes.starts_with(b"P5") || bytes.starts_with(b"P2") {
+        return parse_pgm(&bytes, path);
+    }
+    let image = image::load_from_memory(&bytes).map_err(|e| MapError::MapImage {
+        path: path.to_owned(),
+        offset: 0,
+        message: format!("not a PGM (P5/P2) and not an image the image crate reads: {e}"),
+    })?;
+    let has_alpha = image.color().has_alpha();
+    let rgba = image.to_rgba8();
+    let (width, height) = (rgba.width() as usize, rgba.height() as usize);
+    if width == 0 || height == 0 {
+        return Err(MapError::MapImage {
+            path: path.to_owned(),
+            offset: 0,
+            message: format!("image is {width} x {height} pixels; expected at least 1 x 1"),
+        });
+    }
+    let mut value = Vec::with_capacity(width * height);
+    let mut alpha = Vec::with_capacity(width * height);
+    for p in rgba.pixels() {
+        // map_server averages the colour channels.
+        value.push(((u16::from(p[0]) + u16::from(p[1]) + u16::from(p[2])) / 3) as u8);
+        alpha.push(if has_alpha { p[3] } else { 255 });
+    }
+    Ok(MapPixels {
+        width,
+        height,
+        value,
+        alpha,
+    })
+}
+
+/// Parses a binary (P5) or plain (P2) PGM; errors name the byte offset where it went wrong.
+pub fn parse_pgm(bytes: &[u8], path: &Path) -> Result<MapPixels, MapError> {
+    let error = |offset: usize, message: String| MapError::MapImage {
+        path: path.to_owned(),
+        offset,
+        message,
+    };
+    let plain = bytes.starts_with(b"P2");
+    if !(plain || bytes.starts_with(b"P5")) {
+        return Err(error(0, "expected the PGM magic `P5` or `P2`".into()));
+    }
+    let mut pos = 2;
+    // Header tokens: whitespace and `#` comments between them.
+    let token = |pos: &mut usize, what: &str| -> Result<u64, MapError> {
+        loop {
+            match bytes.get(*pos) {
+                Some(b) if b.is_ascii_whitespace() => *pos += 1,
+                Some(b'#') => {
+                    while bytes.get(*pos).is_some_and(|b| *b != b'\n') {
+                        *pos += 1;
+                    }
+                }
+                _ => break,
+            }
+        }
+        let start = *pos;
+        while bytes.get(*pos).is_some_and(u8::is_ascii_digit) {
+            *pos += 1;
+        }
+        if start == *pos {
+            let found = bytes
+                .get(start)
+                .map_or("end of file".to_string(), |b| format!("byte 0x{b:02x}"));
+            return Err(error(
+                start,
+                format!("expected {what} (a decimal number), found {found}"),
+            ));
+        }
+        std::str::from_utf8(&bytes[start..*pos])
+            .ok()
+            .and_then(|s| s.parse::<u64>().ok())
+            .ok_or_else(|| error(start, format!("{what} is too large")))
+    };
+    let width = token(&mut pos, "the width")? as usize;
+    let height = token(&mut pos, "the height")? as usize;
+    let maxval_at = pos;
+    let maxval = token(&mut pos, "the maximum grey value")?;
+    if width == 0 || height == 0 {
+        return Err(error(
+            3,
+            format!("image is {width} x {height} pixels; expected at least 1 x 1"),
+        ));
+    }
+    if width > 100_000 || height > 100_000 {
+        return Err(error(
+            3,
+            format!("image is {width} x {height} pixels; at most 100000 per side"),
+        ));
+    }
+    if maxval == 0 || maxval > 65_535 {
+        return Err(error(
+            maxval_at,
+            format!("maximum grey value {maxval}; expected 1..=65535"),
+        ));
+    }
+    let n = width * height;
+    let scale = |v: u64| ((v.min(maxval) * 255 + maxval / 2) / maxval) as u8;
+    let mut value = Vec::with_capacity(n);
+    if plain {
+        for k in 0..n {
+            let v = token(&mut pos, &format!("pixel {k} of {n}"))?;
+            if v > maxval {
+                return Err(error(
+                    pos,
+                    format!("pixel {k} is {v}, above the maximum {maxval}"),
+                ));
+            }
+            value.push(scale(v));
+        }
+    } else {
+        // Exactly one whitespace byte separates the header from the raster.
+        if !bytes.get(pos).is_some_and(u8::is_ascii_whitespace) {
+            return Err(error(
+                pos,
+                "expected one whitespace byte after the header".into(),
+            ));
+        }
+        pos += 1;
+        let depth = if maxval > 255 { 2 } else { 1 };
+        let needed = n * depth;
+        let data = &bytes[pos.min(bytes.len())..];
+        if data.len() < needed {
+            return Err(error(
+                bytes.len(),
+                format!(
+                    "raster ends early: {width} x {height} pixels at {depth} byte(s) need {needed} bytes after the header (byte {pos}), found {}",
+                    data.len()
+                ),
+            ));
+        }
+        for k in 0..n {
+            let v = if depth == 2 {
+                u64::from(u16::from_be_bytes([data[2 * k], data[2 * k + 1]]))
+            } else {
+                u64::from(data[k])
+            };
+            value.push(scale(v));
+        }
+    }
+    Ok(MapPixels {
+        width,
+        height,
+        value,
+        alpha: vec![255; n],
+    })
+}
+
+/// True where the map says a pixel is surely free (map_server's rules; see the module doc).
+pub fn pixel_is_free(spec: &MapSpec, value: u8, alpha: u8) -> bool {
+    let v = if spec.negate { 255 - value } else { value };
+    match spec.mode {
+        // Raw values are occupancy percentages; above 100 is unknown.
+        MapMode::Raw => v <= 100 && f64::from(v) / 100.0 < spec.free_thresh,
+        MapMode::Trinary | MapMode::Scale => {
+            alpha == 255 && (255.0 - f64::from(v)) / 255.0 < spec.free_thresh
+        }
+    }
+}
+
+/// The occupancy grid of a map: classified, resampled to [`CELL_M`], opened, one component,
+/// with derived regions.
+pub fn build_grid(
+    spec: &MapSpec,
+    pixels: &MapPixels,
+    yaml: &Path,
+) -> Result<OccupancyGrid, MapError> {
+    let (pw, ph) = (pixels.width, pixels.height);
+    let n = pw * ph;
+    if n == 0 || pixels.value.len() != n || pixels.alpha.len() != n {
+        return Err(MapError::MapImage {
+            path: yaml.with_file_name(&spec.image),
+            offset: 0,
+            message: format!(
+                "{pw} x {ph} pixels need {n} values and alphas, found {} and {}",
+                pixels.value.len(),
+                pixels.alpha.len()
+            ),
+        });
+    }
+    let free_px: Vec<bool> = pixels
+        .value
+        .iter()
+        .zip(&pixels.alpha)
+        .map(|(&v, &a)| pixel_is_free(spec, v, a))
+        .collect();
+    let res = spec.resolution;
+    let c = f64::from(CELL_M);
+    let w = ((pw as f64 * res / c) - 1e-6).ceil().max(1.0) as usize;
+    let h = ((ph as f64 * res / c) - 1e-6).ceil().max(1.0) as usize;
+    if w > MAX_SIDE_CELLS || h > MAX_SIDE_CELLS {
+        return Err(MapError::MapKey {
+            path: yaml.to_owned(),
+            key: "resolution",
+            message: format!(
+                "{pw} x {ph} pixels at {res} m/pixel make a {w} x {h} grid of 5 cm cells; at most {MAX_SIDE_CELLS} per side"
+            ),
+        });
+    }
+    let origin = (spec.origin.0 as f32, spec.origin.1 as f32);
+    let mut grid = OccupancyGrid::new(w, h, CELL_M, origin, vec![area_region(0)]);
+    // Pixel column range under cell column i (rows likewise, counted from the bottom).
+    let span = |i: usize, n: usize| -> (usize, usize) {
+        let lo = ((i as f64 * c / res) + 1e-6).floor() as usize;
+        let hi = ((((i + 1) as f64 * c / res) - 1e-6).ceil() as usize).max(lo + 1);
+        (lo.min(n - 1), hi.min(n))
+    };
+    for j in 0..h {
+        let (r0, r1) = span(j, ph);
+        for i in 0..w {
+            let (c0, c1) = span(i, pw);
+            let free = (r0..r1.max(r0 + 1)).all(|rb| {
+                let row = ph - 1 - rb;
+                (c0..c1.max(c0 + 1)).all(|col| free_px[row * pw + col])
+            });
+            grid.set_free(i, j, free);
+        }
+    }
+    open_slivers(&mut grid);
+    if grid.keep_largest_component() == 0 {
+        return Err(MapError::NoFreeSpace {
+            source_name: yaml.display().to_string(),
+        });
+    }
+    let mut grid = crop_to_free(&grid);
+    derive_regions(&mut grid);
+    Ok(grid)
+}
+
+/// Cells of wall kept around the free space when cropping.
+const CROP_MARGIN_CELLS: usize = 10;
+
+/// The grid cut down to its free space plus a margin (SLAM maps are mostly unknown border),
+/// with the origin moved so world coordinates are unchanged.
+fn crop_to_free(grid: &OccupancyGrid) -> OccupancyGrid {
+    let (w, h) = (grid.width(), grid.height());
+    let (mut i0, mut j0, mut i1, mut j1) = (w, h, 0, 0);
+    for (k, occupied) in grid.occupied().iter().enumerate() {
+        if !occupied {
+            let (i, j) = (k % w, k / w);
+            (i0, j0, i1, j1) = (i0.min(i), j0.min(j), i1.max(i), j1.max(j));
+        }
+    }
+    let i0 = i0.saturating_sub(CROP_MARGIN_CELLS);
+    let j0 = j0.saturating_sub(CROP_MARGIN_CELLS);
+    let i1 = (i1 + CROP_MARGIN_CELLS + 1).min(w);
+    let j1 = (j1 + CROP_MARGIN_CELLS + 1).min(h);
+    let (ox, oy) = grid.origin();
+    let c = grid.cell_m();
+    let origin = (ox + i0 as f32 * c, oy + j0 as f32 * c);
+    let mut out = OccupancyGrid::new(i1 - i0, j1 - j0, c, origin, grid.regions().to_vec());
+    for j in j0..j1 {
+        for i in i0..i1 {
+            out.set_free(i - i0, j - j0, grid.is_free(i as i64, j as i64));
+        }
+    }
+    out
+}
+
+fn area_region(id: u16) -> Region {
+    Region {
+        id,
+        kind: RegionKind::Area,
+        name: format!("area-{id}"),
+    }
+}
+
+/// Morphological opening: keeps the free cells covered by some disc of [`OPENING_RADIUS_M`]
+/// that lies in free space, which removes single-pixel rays and specks.
+fn open_slivers(grid: &mut OccupancyGrid) {
+    let (w, h) = (grid.width(), grid.height());
+    let room = clearance(grid);
+    let centre = |i: i64, j: i64| {
+        grid.contains(i, j) && room[j as usize * w + i as usize] > OPENING_RADIUS_M
+    };
+    let reach = (OPENING_RADIUS_M / grid.cell_m()).ceil() as i64;
+    let limit = (OPENING_RADIUS_M / grid.cell_m()).powi(2) + 1e-3;
+    let mut keep = vec![false; w * h];
+    for j in 0..h as i64 {
+        for i in 0..w as i64 {
+            keep[j as usize * w + i as usize] = grid.is_free(i, j)
+                && (-reach..=reach).any(|dj| {
+                    (-reach..=reach)
+                        .any(|di| ((di * di + dj * dj) as f32) <= limit && centre(i + di, j + dj))
+                });
+        }
+    }
+    for (k, keep) in keep.iter().enumerate() {
+        if !keep {
+            grid.set_free(k % w, k / w, false);
+        }
+    }
+}
+
+/// Cuts free space at narrow passages into `Area` regions, gives walls the region of the
+/// space they face and marks walls beside the cuts as door frames.
+fn derive_regions(grid: &mut OccupancyGrid) {
+    let (w, h) = (grid.width(), grid.height());
+    let room = clearance(grid);
+    let min_cells = (MIN_CORE_AREA_M2 / (CELL_M * CELL_M)) as usize;
+    // Cores: 4-connected components of wide free space, big enough to count as a place.
+    let mut label = vec![u16::MAX; w * h];
+    let mut regions = Vec::new();
+    let mut stack = Vec::new();
+    for start in 0..w * h {
+        if label[start] != u16::MAX
+            || room[start] < CORE_CLEARANCE_M
+            || regions.len() >= usize::from(u16::MAX - 2)
+        {
+            continue;
+        }
+        let id = regions.len() as u16;
+        let mut members = vec![start];
+        label[start] = id;
+        stack.push(start);
+        while let Some(k) = stack.pop() {
+            for n in neighbours4(k, w, h) {
+                if label[n] == u16::MAX && room[n] >= CORE_CLEARANCE_M {
+                    label[n] = id;
+                    members.push(n);
+                    stack.push(n);
+                }
+            }
+        }
+        if members.len() < min_cells {
+            for k in members {
+                label[k] = u16::MAX - 1; // too small: not a seed, filled in below
+            }
+        } else {
+            regions.push(area_region(id));
+        }
+    }
+    if regions.is_empty() {
+        regions.push(area_region(0));
+    }
+    // Every other cell takes the label of the nearest seed: free cells through free space first,
+    // then walls from the free space they face.
+    let mut queue: VecDeque<usize> = VecDeque::new();
+    for (k, l) in label.iter_mut().enumerate() {
+        if *l == u16::MAX - 1 {
+            *l = u16::MAX;
+        }
+        if *l != u16::MAX {
+            queue.push_back(k);
+        }
+    }
+    let occupied = grid.occupied().to_vec();
+    for pass_walls in [false, true] {
+        if pass_walls {
+            queue = (0..w * h).filter(|&k| label[k] != u16::MAX).collect();
+        }
+        while let Some(k) = queue.pop_front() {
+            for n in neighbours4(k, w, h) {
+                if label[n] == u16::MAX && (pass_walls || !occupied[n]) {
+                    label[n] = label[k];
+                    queue.push_back(n);
+                }
+            }
+        }
+    }
+    let door = regions.len() as u16;
+    regions.push(Region {
+        id: door,
+        kind: RegionKind::Door,
+        name: "door frames".into(),
+    });
+    for (k, l) in label.iter().enumerate() {
+        grid.set_region(k % w, k / w, if *l == u16::MAX { 0 } else { *l });
+    }
+    // Door frames: wall cells near a place where two areas meet in free space.
+    for k in 0..w * h {
+        if occupied[k] {
+            continue;
+        }
+        let cut = neighbours4(k, w, h).any(|n| !occupied[n] && label[n] != label[k]);
+        if !cut {
+            continue;
+        }
+        let (i, j) = ((k % w) as i64, (k / w) as i64);
+        for dj in -DOOR_FRAME_CELLS..=DOOR_FRAME_CELLS {
+            for di in -DOOR_FRAME_CELLS..=DOOR_FRAME_CELLS {
+                let (ii, jj) = (i + di, j + dj);
+                if grid.contains(ii, jj) && !grid.is_free(ii, jj) {
+                    grid.set_region(ii as usize, jj as usize, door);
+                }
+            }
+        }
+    }
+    *grid.regions_mut() = regions;
+}
+
+fn neighbours4(k: usize, w: usize, h: usize) -> impl Iterator<Item = usize> {
+    let (i, j) = (k % w, k / w);
+    [
+        (i > 0).then(|| k - 1),
+        (i + 1 < w).then(|| k + 1),
+        (j > 0).then(|| k - w),
+        (j + 1 < h).then(|| k + w),
+    ]
+    .into_iter()
+    .flatten()
+}

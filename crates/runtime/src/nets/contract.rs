@@ -1,0 +1,386 @@
+//! The model contract: what a vmsr ONNX file says about itself in `metadata_props`, and the
+//! tensors each role must have.
+//!
+//! The metadata is read from the ONNX proto before tract parses the graph, so a wrong file is
+//! refused with the key that is wrong rather than a deep graph error.
+
+use super::error::NetError;
+use crate::action::Action;
+use std::path::Path;
+
+/// The contract version this runtime implements (`vmsr.contract`).
+pub const CONTRACT_VERSION: &str = "1";
+
+/// Which net a file is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Role {
+    /// ψ(o_t, o_t+1) → action logits.
+    Inverse,
+    /// α(o) → subroutine logits.
+    Affordance,
+    /// π(o, z, a_prev, h) → (action logits, h_next).
+    Subroutine,
+    /// μ(o, goal) → subroutine logits: the meta-controller of a goal task (paper §5.2).
+    Meta,
+}
+
+/// The goal task a meta-controller was trained for (`vmsr.task`). It decides what the goal
+/// input means: PointGoal's (distance, angle) to the goal, or AreaGoal's zeros.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GoalTask {
+    PointGoal,
+    AreaGoal,
+}
+
+impl GoalTask {
+    /// Default step budget: about three times the longest shortest path, so a sensible policy
+    /// has room for detours, and a random one rarely gets lucky.
+    pub fn default_budget(self) -> u32 {
+        match self {
+            GoalTask::PointGoal => 50,
+            GoalTask::AreaGoal => 100,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            GoalTask::PointGoal => "pointgoal",
+            GoalTask::AreaGoal => "areagoal",
+        }
+    }
+
+    fn from_name(s: &str) -> Option<GoalTask> {
+        match s {
+            "pointgoal" => Some(GoalTask::PointGoal),
+            "areagoal" => Some(GoalTask::AreaGoal),
+            _ => None,
+        }
+    }
+}
+
+impl std::fmt::Display for GoalTask {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// One dimension of a contract tensor.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Dim {
+    /// The batch dimension: dynamic in the file, fixed at load.
+    Batch,
+    /// A fixed size.
+    Fixed(usize),
+}
+
+/// A tensor the contract requires: its name and shape.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct TensorSpec {
+    pub name: &'static str,
+    pub shape: Vec<Dim>,
+}
+
+impl TensorSpec {
+    /// Number of f32 values for a given batch size.
+    pub fn len(&self, batch: usize) -> usize {
+        self.concrete(batch).iter().product()
+    }
+
+    /// The shape with the batch dimension set.
+    pub fn concrete(&self, batch: usize) -> Vec<usize> {
+        self.shape
+            .iter()
+            .map(|d| match d {
+                Dim::Batch => batch,
+                Dim::Fixed(n) => *n,
+            })
+            .collect()
+    }
+}
+
+/// Renders a shape as `[N,3,60,80]` for messages.
+pub fn shape_text(shape: &[Dim]) -> String {
+    let parts: Vec<String> = shape
+        .iter()
+        .map(|d| match d {
+            Dim::Batch => "N".to_string(),
+            Dim::Fixed(n) => n.to_string(),
+        })
+        .collect();
+    format!("[{}]", parts.join(","))
+}
+
+impl Role {
+    pub fn name(self) -> &'static str {
+        match self {
+            Role::Inverse => "inverse",
+            Role::Affordance => "affordance",
+            Role::Subroutine => "subroutine",
+            Role::Meta => "meta",
+        }
+    }
+
+    fn from_name(s: &str) -> Option<Role> {
+        match s {
+            "inverse" => Some(Role::Inverse),
+            "affordance" => Some(Role::Affordance),
+            "subroutine" => Some(Role::Subroutine),
+            "meta" => Some(Role::Meta),
+            _ => None,
+        }
+    }
+}
+
+impl std::fmt::Display for Role {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Image size and pixel normalisation a model expects: `(pixel/255 - mean[c]) / std[c]`, NCHW.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct InputSpec {
+    pub height: usize,
+    pub width: usize,
+    pub mean: [f32; 3],
+    pub std: [f32; 3],
+}
+
+/// Everything a model file declares about itself.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Contract {
+    pub role: Role,
+    pub input: InputSpec,
+    /// K: number of subroutines (affordance, subroutine, meta).
+    pub num_subroutines: Option<usize>,
+    /// Hd: recurrent state width (subroutine).
+    pub hidden_size: Option<usize>,
+    /// T: steps per subroutine (affordance, subroutine). For meta it is L, the steps each
+    /// chosen subroutine runs before μ chooses again, which need not be π's T.
+    pub subroutine_length: Option<usize>,
+    /// The goal task a meta-controller was trained for (meta only).
+    pub task: Option<GoalTask>,
+    /// Free text: how the model was made.
+    pub producer: Option<String>,
+}
+
+impl Contract {
+    /// Reads and checks the metadata of a model loaded as `expected` role.
+    pub fn from_metadata(
+        path: &Path,
+        expected: Role,
+        props: &[(String, String)],
+    ) -> Result<Contract, NetError> {
+        let role_name = expected.name();
+        let err = |key: &'static str, exp: String, found: String| NetError::Metadata {
+            path: path.to_owned(),
+            role: role_name,
+            key,
+            expected: exp,
+            found,
+        };
+        let get = |key: &'static str| {
+            props
+                .iter()
+                .find(|(k, _)| k == key)
+                .map(|(_, v)| v.as_str())
+        };
+        let require = |key: &'static str, what: &str| {
+            get(key).ok_or_else(|| err(key, what.to_string(), "no such key".to_string()))
+        };
+
+        let role_text = require("vmsr.role", "inverse | affordance | subroutine | meta")?;
+        match Role::from_name(role_text) {
+            Some(r) if r == expected => {}
+            _ => {
+                return Err(err(
+                    "vmsr.role",
+                    format!("\"{role_name}\""),
+                    format!("\"{role_text}\""),
+                ))
+            }
+        }
+        let version = require("vmsr.contract", "\"1\"")?;
+        if version != CONTRACT_VERSION {
+            return Err(err(
+                "vmsr.contract",
+                format!("\"{CONTRACT_VERSION}\""),
+                format!("\"{version}\""),
+            ));
+        }
+        let positive = |key: &'static str| -> Result<usize, NetError> {
+            let text = require(key, "a positive integer")?;
+            match text.trim().parse::<usize>() {
+                Ok(n) if n > 0 => Ok(n),
+                _ => Err(err(key, "a positive integer".into(), format!("\"{text}\""))),
+            }
+        };
+        let triple = |key: &'static str, must_be_positive: bool| -> Result<[f32; 3], NetError> {
+            let text = require(key, "three comma-separated floats")?;
+            let bad = || {
+                err(
+                    key,
+                    "three comma-separated finite floats".into(),
+                    format!("\"{text}\""),
+                )
+            };
+            let mut out = [0f32; 3];
+            let mut parts = text.split(',');
+            for slot in out.iter_mut() {
+                let v: f32 = parts
+                    .next()
+                    .and_then(|p| p.trim().parse().ok())
+                    .ok_or_else(bad)?;
+                if !v.is_finite() || (must_be_positive && v <= 0.0) {
+                    return Err(bad());
+                }
+                *slot = v;
+            }
+            if parts.next().is_some() {
+                return Err(bad());
+            }
+            Ok(out)
+        };
+        let input = InputSpec {
+            height: positive("vmsr.image_height")?,
+            width: positive("vmsr.image_width")?,
+            mean: triple("vmsr.pixel_mean", false)?,
+            std: triple("vmsr.pixel_std", true)?,
+        };
+        let actions = require("vmsr.actions", "\"stay,left,right,forward\"")?;
+        let expected_actions = Action::NAMES.join(",");
+        if actions
+            .split(',')
+            .map(str::trim)
+            .ne(Action::NAMES.iter().copied())
+        {
+            return Err(err(
+                "vmsr.actions",
+                format!("\"{expected_actions}\""),
+                format!("\"{actions}\""),
+            ));
+        }
+        let (num_subroutines, hidden_size, subroutine_length) = match expected {
+            Role::Inverse => (None, None, None),
+            Role::Affordance => (
+                Some(positive("vmsr.num_subroutines")?),
+                None,
+                Some(positive("vmsr.subroutine_length")?),
+            ),
+            Role::Subroutine => (
+                Some(positive("vmsr.num_subroutines")?),
+                Some(positive("vmsr.hidden_size")?),
+                Some(positive("vmsr.subroutine_length")?),
+            ),
+            Role::Meta => (
+                Some(positive("vmsr.num_subroutines")?),
+                None,
+                Some(positive("vmsr.subroutine_length")?),
+            ),
+        };
+        let task = match expected {
+            Role::Meta => {
+                let text = require("vmsr.task", "\"pointgoal\" | \"areagoal\"")?;
+                Some(GoalTask::from_name(text.trim()).ok_or_else(|| {
+                    err(
+                        "vmsr.task",
+                        "\"pointgoal\" | \"areagoal\"".into(),
+                        format!("\"{text}\""),
+                    )
+                })?)
+            }
+            _ => None,
+        };
+        Ok(Contract {
+            role: expected,
+            input,
+            num_subroutines,
+            hidden_size,
+            subroutine_length,
+            task,
+            producer: get("vmsr.producer").map(str::to_string),
+        })
+    }
+
+    /// The input tensors this contract requires, in order.
+    pub fn inputs(&self) -> Vec<TensorSpec> {
+        let image = vec![
+            Dim::Batch,
+            Dim::Fixed(3),
+            Dim::Fixed(self.input.height),
+            Dim::Fixed(self.input.width),
+        ];
+        let k = self.num_subroutines.unwrap_or(0);
+        let hd = self.hidden_size.unwrap_or(0);
+        let spec = |name, shape| TensorSpec { name, shape };
+        match self.role {
+            Role::Inverse => vec![spec("obs_t", image.clone()), spec("obs_next", image)],
+            Role::Affordance => vec![spec("obs", image)],
+            Role::Meta => vec![
+                spec("obs", image),
+                spec("goal", vec![Dim::Batch, Dim::Fixed(2)]),
+            ],
+            Role::Subroutine => vec![
+                spec("obs", image),
+                spec("z", vec![Dim::Batch, Dim::Fixed(k)]),
+                spec("prev_action", vec![Dim::Batch, Dim::Fixed(Action::COUNT)]),
+                spec("h", vec![Dim::Batch, Dim::Fixed(hd)]),
+            ],
+        }
+    }
+
+    /// The output tensors this contract requires, in order.
+    pub fn outputs(&self) -> Vec<TensorSpec> {
+        let spec = |name, shape| TensorSpec { name, shape };
+        let actions = vec![Dim::Batch, Dim::Fixed(Action::COUNT)];
+        match self.role {
+            Role::Inverse => vec![spec("action_logits", actions)],
+            Role::Affordance | Role::Meta => vec![spec(
+                "subroutine_logits",
+                vec![Dim::Batch, Dim::Fixed(self.num_subroutines.unwrap_or(0))],
+            )],
+            Role::Subroutine => vec![
+                spec("action_logits", actions),
+                spec(
+                    "h_next",
+                    vec![Dim::Batch, Dim::Fixed(self.hidden_size.unwrap_or(0))],
+                ),
+            ],
+        }
+    }
+}
+
+impl std::fmt::Display for Contract {
+    /// One line per field, as `vmsr check-models` prints it.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let i = &self.input;
+        writeln!(f, "role: {} (contract {CONTRACT_VERSION})", self.role)?;
+        writeln!(f, "image: {}x{} (w x h)", i.width, i.height)?;
+        writeln!(f, "pixel mean {:?} std {:?}", i.mean, i.std)?;
+        if let Some(k) = self.num_subroutines {
+            writeln!(f, "subroutines K: {k}")?;
+        }
+        match (self.role, self.subroutine_length) {
+            (Role::Meta, Some(l)) => writeln!(f, "steps per chosen subroutine L: {l}")?,
+            (_, Some(t)) => writeln!(f, "subroutine length T: {t}")?,
+            _ => {}
+        }
+        if let Some(task) = self.task {
+            writeln!(f, "task: {task}")?;
+        }
+        if let Some(h) = self.hidden_size {
+            writeln!(f, "hidden size: {h}")?;
+        }
+        for s in self.inputs() {
+            writeln!(f, "input  {} {}", s.name, shape_text(&s.shape))?;
+        }
+        for s in self.outputs() {
+            writeln!(f, "output {} {}", s.name, shape_text(&s.shape))?;
+        }
+        write!(
+            f,
+            "producer: {}",
+            self.producer.as_deref().unwrap_or("(not given)")
+        )
+    }
+}

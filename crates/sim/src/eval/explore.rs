@@ -1,0 +1,507 @@
+//! The exploration protocol of Table 1: `starts` start locations drawn without replacement
+//! from the free cells where the robot fits, `rollouts` rollouts from each with a random
+//! heading, `steps` steps, for every method; then the metrics of every rollout.
+//!
+//! Work is cut into units of [`STARTS_PER_UNIT`] starts (all methods, all their rollouts), run
+//! on `jobs` threads, each with its own nets loaded at batch `STARTS_PER_UNIT x rollouts`, so
+//! the subroutine rollouts of a unit step through α and π together. A unit's results depend only
+//! on its seeds and its batch composition, never on the thread that ran it, so the same seed
+//! gives the same numbers whatever `jobs` is. Every draw has its own ChaCha stream: the start
+//! cells, each (start, rollout) heading, and each (method, start, rollout) policy.
+
+use super::baselines::{BaselineKind, BaselinePolicy};
+use super::metrics::{ExplorationMetrics, GeodesicSolver};
+use crate::render::{CameraModel, RenderError, Renderer};
+use crate::{Building, SimRobot};
+use image::RgbImage;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex, PoisonError};
+use vmsr_runtime::config::{ActionMode, Config};
+use vmsr_runtime::control::preprocess::{PreprocessError, Preprocessor};
+use vmsr_runtime::control::EpisodeReport;
+use vmsr_runtime::executor::{AgentError, Decision, Executor, ExploreChooser, ZRule, MAX_HIDDEN};
+use vmsr_runtime::hal::Base;
+use vmsr_runtime::nets::{self, Affordance, NetError, Subroutine};
+use vmsr_runtime::pose::Pose;
+
+/// Starts per work unit (fixed, so results do not depend on the thread count).
+pub const STARTS_PER_UNIT: usize = 5;
+
+/// The five methods of Table 1, in the table's order.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Method {
+    Random,
+    ForwardBias,
+    AlwaysForward,
+    SubroutinesUniform,
+    SubroutinesOurs,
+}
+
+impl Method {
+    pub const ALL: [Method; 5] = [
+        Method::Random,
+        Method::ForwardBias,
+        Method::AlwaysForward,
+        Method::SubroutinesUniform,
+        Method::SubroutinesOurs,
+    ];
+
+    /// The name in the table and the JSON.
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Random => "random",
+            Method::ForwardBias => "forward-bias",
+            Method::AlwaysForward => "always-forward",
+            Method::SubroutinesUniform => "subroutines (uniform z)",
+            Method::SubroutinesOurs => "subroutines (ours)",
+        }
+    }
+
+    /// A file-name form of the name (`subroutines-ours`).
+    pub fn slug(self) -> String {
+        self.name().replace(['(', ')'], "").replace(' ', "-")
+    }
+
+    fn baseline(self) -> Option<BaselineKind> {
+        match self {
+            Method::Random => Some(BaselineKind::Random),
+            Method::ForwardBias => Some(BaselineKind::ForwardBias),
+            Method::AlwaysForward => Some(BaselineKind::AlwaysForward),
+            _ => None,
+        }
+    }
+}
+
+/// Why the protocol could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum ExploreError {
+    #[error("{field} must be at least 1, found 0")]
+    Zero { field: &'static str },
+    #[error(
+        "building `{building}` has {found} free cells where a robot of radius {radius_m} m fits, \
+         fewer than the {requested} distinct start locations requested"
+    )]
+    TooFewStarts {
+        building: String,
+        requested: usize,
+        found: usize,
+        radius_m: f32,
+    },
+    #[error("model folder {0} does not exist")]
+    NoModels(PathBuf),
+    #[error(transparent)]
+    Net(#[from] NetError),
+    #[error(transparent)]
+    Agent(#[from] AgentError),
+    #[error("renderer: {0}")]
+    Render(#[from] RenderError),
+    #[error("preprocess: {0}")]
+    Preprocess(#[from] PreprocessError),
+    #[error("worker thread panicked")]
+    Worker,
+}
+
+/// What to run.
+#[derive(Clone, Debug)]
+pub struct ProtocolSettings {
+    pub starts: usize,
+    pub rollouts: usize,
+    pub steps: u32,
+    pub seed: u64,
+    /// Threads (at least 1).
+    pub jobs: usize,
+    pub models: PathBuf,
+}
+
+/// One rollout's outcome.
+#[derive(Clone, Debug)]
+pub struct RolloutResult {
+    pub metrics: ExplorationMetrics,
+    /// Start pose, then the pose after every step.
+    pub poses: Vec<Pose>,
+}
+
+/// Every rollout of every method: `results[method][start][rollout]`, methods as in
+/// [`Method::ALL`].
+#[derive(Clone, Debug)]
+pub struct ProtocolResults {
+    pub starts: Vec<Pose>,
+    pub results: Vec<Vec<Vec<RolloutResult>>>,
+    /// K and T of the models that ran.
+    pub num_subroutines: usize,
+    pub subroutine_length: usize,
+    pub producer: Option<String>,
+}
+
+/// ChaCha streams, one per kind of draw.
+const STREAM_STARTS: u64 = 11;
+const STREAM_HEADING: u64 = 12;
+const STREAM_POLICY: u64 = 13;
+const STREAM_ROBOT: u64 = 14;
+
+/// A generator for one draw of kind `stream`, keyed by `key` (start, rollout, method, ...).
+pub fn keyed_rng(seed: u64, stream: u64, key: &[u64]) -> ChaCha8Rng {
+    // FNV-1a over the key, so different keys give unrelated seeds.
+    let mixed = key
+        .iter()
+        .flat_map(|k| k.to_le_bytes())
+        .fold(0xcbf2_9ce4_8422_2325u64 ^ seed, |h, b| {
+            (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
+        });
+    let mut rng = ChaCha8Rng::seed_from_u64(mixed ^ seed.rotate_left(17));
+    rng.set_stream(stream);
+    rng
+}
+
+/// `count` distinct start positions (cell centres where the robot's disc fits), heading 0.
+pub fn choose_starts(
+    building: &Building,
+    radius_m: f32,
+    count: usize,
+    seed: u64,
+) -> Result<Vec<Pose>, ExploreError> {
+    let g = &building.grid;
+    let fits: Vec<(f32, f32)> = building
+        .free_cells()
+        .into_iter()
+        .map(|(i, j)| g.centre_of(i, j))
+        .filter(|&(x, y)| building.disc_is_free(x, y, radius_m))
+        .collect();
+    if fits.len() < count {
+        return Err(ExploreError::TooFewStarts {
+            building: building.name.clone(),
+            requested: count,
+            found: fits.len(),
+            radius_m,
+        });
+    }
+    let mut rng = keyed_rng(seed, STREAM_STARTS, &[]);
+    let picked = rand::seq::index::sample(&mut rng, fits.len(), count);
+    Ok(picked
+        .into_iter()
+        .map(|k| Pose::new(fits[k].0, fits[k].1, 0.0))
+        .collect())
+}
+
+/// The pose rollout `rollout` from start `start` begins at: the start with its own uniform
+/// heading, the same for every method.
+pub fn rollout_start(seed: u64, starts: &[Pose], start: usize, rollout: usize) -> Pose {
+    let p = starts[start];
+    let mut rng = keyed_rng(seed, STREAM_HEADING, &[start as u64, rollout as u64]);
+    Pose::new(
+        p.x,
+        p.y,
+        rng.random_range(-std::f32::consts::PI..std::f32::consts::PI),
+    )
+}
+
+fn robot_seed(seed: u64, start: usize, rollout: usize) -> u64 {
+    keyed_rng(seed, STREAM_ROBOT, &[start as u64, rollout as u64]).random()
+}
+
+fn policy_rng(seed: u64, method: Method, start: usize, rollout: usize) -> ChaCha8Rng {
+    let m = Method::ALL.iter().position(|&x| x == method).unwrap_or(0) as u64;
+    keyed_rng(seed, STREAM_POLICY, &[m, start as u64, rollout as u64])
+}
+
+/// Runs a baseline for `steps` steps on `robot`.
+pub fn run_baseline(
+    kind: BaselineKind,
+    robot: &mut SimRobot,
+    turn_rad: f32,
+    steps: u32,
+    rng: &mut ChaCha8Rng,
+) -> EpisodeReport {
+    let mut policy = BaselinePolicy::new(kind, turn_rad);
+    let mut track = EpisodeReport::starting_at(Some(robot.current_pose()), steps);
+    let mut last = None;
+    for _ in 0..steps {
+        let action = policy.act(last, rng);
+        let outcome = match robot.execute(action) {
+            Ok(o) => o,
+            Err(never) => match never {},
+        };
+        track.record(action, outcome, Some(robot.current_pose()));
+        last = Some(outcome);
+    }
+    track
+}
+
+/// α and π at one batch size (the runtime's executor), with the frame machinery to feed them.
+pub struct BatchedAgent {
+    executor: Executor<ExploreChooser>,
+    preprocessor: Preprocessor,
+    renderer: Renderer,
+    frame: RgbImage,
+    producer: Option<String>,
+}
+
+impl BatchedAgent {
+    /// Loads α and π from `models` at batch `batch`, and a renderer of `building` through the
+    /// config's camera. Actions are sampled from π, as the paper's protocol does.
+    pub fn load(
+        models: &Path,
+        batch: usize,
+        building: &Arc<Building>,
+        config: &Config,
+    ) -> Result<BatchedAgent, ExploreError> {
+        if !models.is_dir() {
+            return Err(ExploreError::NoModels(models.to_owned()));
+        }
+        let [_, aff, sub] = nets::model_paths(models);
+        let affordance = Affordance::load(&aff, batch)?;
+        let subroutine = Subroutine::load(&sub, batch, MAX_HIDDEN)?;
+        let renderer = Renderer::new(Arc::clone(building), CameraModel::from(&config.camera))?;
+        let preprocessor = Preprocessor::new(subroutine.model().contract().input);
+        let producer = subroutine.model().contract().producer.clone();
+        let chooser = ExploreChooser::new(affordance, ZRule::Affordance)?;
+        Ok(BatchedAgent {
+            executor: Executor::new(subroutine, chooser, ActionMode::Sample)?,
+            preprocessor,
+            renderer,
+            frame: RgbImage::new(config.camera.width, config.camera.height),
+            producer,
+        })
+    }
+
+    pub fn batch(&self) -> usize {
+        self.executor.batch()
+    }
+    pub fn num_subroutines(&self) -> usize {
+        self.executor.num_subroutines()
+    }
+    pub fn subroutine_length(&self) -> usize {
+        self.executor.period()
+    }
+    pub fn producer(&self) -> Option<String> {
+        self.producer.clone()
+    }
+
+    /// Renders each pose into row `b` of the frames; rows past `poses.len()` keep whatever
+    /// they held.
+    fn render(&mut self, poses: impl Iterator<Item = Pose>) -> Result<(), ExploreError> {
+        let spec = *self.preprocessor.spec();
+        let plane = 3 * spec.width * spec.height;
+        let frames = self.executor.frames_mut()?;
+        for (b, pose) in poses.enumerate() {
+            self.renderer.render(&pose, &mut self.frame);
+            self.preprocessor
+                .write(&self.frame, &mut frames[b * plane..(b + 1) * plane])?;
+        }
+        Ok(())
+    }
+
+    /// α's softmax [N,K] at each pose (at most the batch).
+    pub fn affordance_probs(&mut self, poses: &[Pose]) -> Result<Vec<f32>, ExploreError> {
+        let batch = self.batch();
+        self.render(poses.iter().copied().take(batch))?;
+        let (frames, chooser) = self.executor.frames_and_chooser()?;
+        Ok(chooser.affordance_mut().softmax(frames)?.to_vec())
+    }
+
+    /// Runs `robots.len()` (≤ batch) episodes of `steps` steps together, row `b` drawing from
+    /// `rngs[b]`: z every T steps by `rule` (h reset to zeros), actions sampled from π.
+    pub fn run(
+        &mut self,
+        robots: &mut [SimRobot],
+        rngs: &mut [ChaCha8Rng],
+        rule: ZRule,
+        steps: u32,
+    ) -> Result<Vec<EpisodeReport>, ExploreError> {
+        let rows = robots.len().min(self.batch()).min(rngs.len());
+        let (robots, rngs) = (&mut robots[..rows], &mut rngs[..rows]);
+        self.executor.chooser_mut().set_rule(rule)?;
+        let mut tracks: Vec<EpisodeReport> = robots
+            .iter()
+            .map(|r| EpisodeReport::starting_at(Some(r.current_pose()), steps))
+            .collect();
+        let mut episodes = (0..rows)
+            .map(|_| self.executor.new_episode())
+            .collect::<Result<Vec<_>, _>>()?;
+        let mut decisions = vec![Decision::NONE; rows];
+        for _ in 0..steps {
+            self.render(robots.iter().map(|r| r.current_pose()))?;
+            self.executor.step(&mut episodes, rngs, &mut decisions)?;
+            for ((robot, track), d) in robots.iter_mut().zip(&mut tracks).zip(&decisions) {
+                let outcome = match robot.execute(d.action) {
+                    Ok(o) => o,
+                    Err(never) => match never {},
+                };
+                track.record(d.action, outcome, Some(robot.current_pose()));
+            }
+        }
+        Ok(tracks)
+    }
+}
+
+/// Runs the whole protocol. `progress` is called with the number of rollouts just finished.
+pub fn run_protocol(
+    building: &Arc<Building>,
+    config: &Config,
+    settings: &ProtocolSettings,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<ProtocolResults, ExploreError> {
+    for (field, v) in [
+        ("--starts", settings.starts),
+        ("--rollouts", settings.rollouts),
+        ("--steps", settings.steps as usize),
+    ] {
+        if v == 0 {
+            return Err(ExploreError::Zero { field });
+        }
+    }
+    if !settings.models.is_dir() {
+        return Err(ExploreError::NoModels(settings.models.clone()));
+    }
+    let starts = choose_starts(
+        building,
+        config.robot.radius_m,
+        settings.starts,
+        settings.seed,
+    )?;
+    let units = settings.starts.div_ceil(STARTS_PER_UNIT);
+    let batch = STARTS_PER_UNIT.min(settings.starts) * settings.rollouts;
+    let next = AtomicUsize::new(0);
+    type UnitOut = Vec<Vec<Vec<RolloutResult>>>;
+    let slots: Mutex<Vec<Option<UnitOut>>> = Mutex::new(vec![None; units]);
+    let model_info: Mutex<Option<(usize, usize, Option<String>)>> = Mutex::new(None);
+    let jobs = settings.jobs.clamp(1, units.max(1));
+    let worker = || -> Result<(), ExploreError> {
+        let mut agent = BatchedAgent::load(&settings.models, batch, building, config)?;
+        *model_info.lock().unwrap_or_else(PoisonError::into_inner) = Some((
+            agent.num_subroutines(),
+            agent.subroutine_length(),
+            agent.producer(),
+        ));
+        let mut solver = GeodesicSolver::new(&building.grid);
+        loop {
+            let u = next.fetch_add(1, Ordering::SeqCst);
+            if u >= units {
+                return Ok(());
+            }
+            let out = run_unit(
+                u,
+                &starts,
+                building,
+                config,
+                settings,
+                &mut agent,
+                &mut solver,
+                progress,
+            )?;
+            slots.lock().unwrap_or_else(PoisonError::into_inner)[u] = Some(out);
+        }
+    };
+    let outcomes: Vec<Result<(), ExploreError>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..jobs).map(|_| scope.spawn(worker)).collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().unwrap_or(Err(ExploreError::Worker)))
+            .collect()
+    });
+    for o in outcomes {
+        o?;
+    }
+    let mut results: Vec<Vec<Vec<RolloutResult>>> = vec![Vec::new(); Method::ALL.len()];
+    for unit in slots.into_inner().unwrap_or_else(PoisonError::into_inner) {
+        let unit = unit.ok_or(ExploreError::Worker)?;
+        for (m, per_start) in unit.into_iter().enumerate() {
+            results[m].extend(per_start);
+        }
+    }
+    let (k, t, producer) = model_info
+        .into_inner()
+        .unwrap_or_else(PoisonError::into_inner)
+        .unwrap_or((0, 0, None));
+    Ok(ProtocolResults {
+        starts,
+        results,
+        num_subroutines: k,
+        subroutine_length: t,
+        producer,
+    })
+}
+
+/// One unit: every method's rollouts from starts `u * STARTS_PER_UNIT ..`, scored.
+#[allow(clippy::too_many_arguments)]
+fn run_unit(
+    u: usize,
+    starts: &[Pose],
+    building: &Arc<Building>,
+    config: &Config,
+    settings: &ProtocolSettings,
+    agent: &mut BatchedAgent,
+    solver: &mut GeodesicSolver,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<Vec<Vec<Vec<RolloutResult>>>, ExploreError> {
+    let seed = settings.seed;
+    let first = u * STARTS_PER_UNIT;
+    let last = (first + STARTS_PER_UNIT).min(starts.len());
+    let keys: Vec<(usize, usize)> = (first..last)
+        .flat_map(|s| (0..settings.rollouts).map(move |r| (s, r)))
+        .collect();
+    let make_robots = || -> Vec<SimRobot> {
+        keys.iter()
+            .map(|&(s, r)| {
+                SimRobot::new(
+                    Arc::clone(building),
+                    &config.robot,
+                    rollout_start(seed, starts, s, r),
+                    robot_seed(seed, s, r),
+                )
+            })
+            .collect()
+    };
+    let turn_rad = config.robot.turn_deg.to_radians();
+    let mut tracks_per_method: Vec<Vec<EpisodeReport>> = Vec::with_capacity(Method::ALL.len());
+    for method in Method::ALL {
+        let mut robots = make_robots();
+        let mut rngs: Vec<ChaCha8Rng> = keys
+            .iter()
+            .map(|&(s, r)| policy_rng(seed, method, s, r))
+            .collect();
+        let tracks = match method.baseline() {
+            Some(kind) => robots
+                .iter_mut()
+                .zip(rngs.iter_mut())
+                .map(|(robot, rng)| run_baseline(kind, robot, turn_rad, settings.steps, rng))
+                .collect(),
+            None => {
+                let rule = if method == Method::SubroutinesOurs {
+                    ZRule::Affordance
+                } else {
+                    ZRule::Uniform
+                };
+                agent.run(&mut robots, &mut rngs, rule, settings.steps)?
+            }
+        };
+        progress(keys.len() as u64);
+        tracks_per_method.push(tracks);
+    }
+    let mut out: Vec<Vec<Vec<RolloutResult>>> = vec![Vec::new(); Method::ALL.len()];
+    for (s, start) in starts.iter().enumerate().take(last).skip(first) {
+        let field = solver.start_field(start);
+        for (m, tracks) in tracks_per_method.iter().enumerate() {
+            let per_rollout = keys
+                .iter()
+                .zip(tracks)
+                .filter(|((ks, _), _)| *ks == s)
+                .map(|(_, t)| RolloutResult {
+                    metrics: solver.metrics(
+                        &field,
+                        &t.poses,
+                        settings.steps,
+                        t.forwards,
+                        t.collisions,
+                    ),
+                    poses: t.poses.clone(),
+                })
+                .collect();
+            out[m].push(per_rollout);
+        }
+    }
+    Ok(out)
+}

@@ -1,0 +1,838 @@
+//! First-person RGB rendering of a building on the CPU: a column raycaster over the occupancy
+//! grid, with floor and ceiling cast per pixel.
+//!
+//! Geometry. One ray per image column, traced through the grid with a DDA that skips open
+//! space using a chessboard distance field (so long corridors cost a few steps, not hundreds).
+//! Occupied cells are walls from the floor to the building's ceiling height. A wall at
+//! perpendicular distance `d` spans rows `horizon + f (h_cam - z) / d` for `z` in
+//! `[0, ceiling]`; floor and ceiling pixels are inverse-projected (row → distance, column ray →
+//! world point) so they are textured by the region of the cell they show and the camera height
+//! changes what is seen. Pitch is a vertical image shift (y-shear, `horizon = cy + f tan(pitch)`):
+//! exact for the horizon and for vertical edges, an approximation of a true tilted pinhole that
+//! stays close at the paper's -35..5° and keeps walls vertical, which is what a raycaster can do
+//! cheaply.
+//!
+//! Appearance. Colours come from a palette seeded by the building's `palette_seed`, one look per
+//! region (walls, floor, panel seams, dado rail), so rooms differ from each other and buildings
+//! differ from each other; door frames (walls next to a `Door` region) get the building's frame
+//! colour; a skirting band runs along the floor; everything fades with distance. The same
+//! building, camera and pose always give the same bytes.
+
+use image::RgbImage;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::sync::{Arc, Mutex};
+use vmsr_runtime::config::CameraConfig;
+use vmsr_runtime::map::grid::{OccupancyGrid, RegionKind};
+use vmsr_runtime::pose::Pose;
+
+/// Height of the skirting band along the floor, metres.
+const SKIRTING_M: f32 = 0.12;
+/// Dado rail (a horizontal band on some walls): from, to, metres above the floor.
+const DADO_M: (f32, f32) = (0.90, 0.96);
+/// Width of a vertical panel seam on a wall, metres.
+const SEAM_M: f32 = 0.05;
+/// How far from a door region a wall cell still counts as the door frame, in cells.
+const DOOR_FRAME_CELLS: i64 = 3;
+/// Light falls off as `1 / (1 + FOG_PER_M * d)`.
+const FOG_PER_M: f32 = 0.09;
+/// Fixed-point fraction bits for floor and ceiling coordinates (in cells).
+const FIX: u32 = 16;
+
+/// Why a camera model was refused.
+#[derive(Debug, thiserror::Error)]
+pub enum RenderError {
+    #[error("camera {what} = {value}: expected {expected}")]
+    Camera {
+        what: &'static str,
+        value: String,
+        expected: &'static str,
+    },
+    #[error("frame buffer of {len} bytes: expected width x height x 3 = {expected}")]
+    Buffer { len: usize, expected: usize },
+}
+
+/// The pinhole the renderer draws through (paper defaults: 1.2 m, -15°, 60°).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CameraModel {
+    /// Optical centre above the floor, metres.
+    pub height_m: f32,
+    /// Elevation from horizontal, degrees (negative looks down).
+    pub pitch_deg: f32,
+    /// Horizontal field of view, degrees.
+    pub hfov_deg: f32,
+    pub width: u32,
+    pub height: u32,
+}
+
+impl CameraModel {
+    /// Checks the numbers a renderer needs; the message names the field.
+    pub fn validate(&self) -> Result<(), RenderError> {
+        let bad = |what, value: f64, expected| {
+            Err(RenderError::Camera {
+                what,
+                value: value.to_string(),
+                expected,
+            })
+        };
+        if !(self.height_m > 0.0 && self.height_m < 10.0) {
+            return bad("height_m", self.height_m.into(), "0 < height < 10 m");
+        }
+        if !(-80.0..=80.0).contains(&self.pitch_deg) {
+            return bad("pitch_deg", self.pitch_deg.into(), "-80..=80 degrees");
+        }
+        if !(self.hfov_deg >= 10.0 && self.hfov_deg <= 170.0) {
+            return bad("hfov_deg", self.hfov_deg.into(), "10..=170 degrees");
+        }
+        if !(1..=8192).contains(&self.width) {
+            return bad("width", self.width.into(), "1..=8192 pixels");
+        }
+        if !(1..=8192).contains(&self.height) {
+            return bad("height", self.height.into(), "1..=8192 pixels");
+        }
+        Ok(())
+    }
+
+    /// Focal length in pixels (square pixels, from the horizontal field of view).
+    pub fn focal_px(&self) -> f32 {
+        self.width as f32 / 2.0 / (self.hfov_deg.to_radians() / 2.0).tan()
+    }
+
+    /// Image row (continuous, 0 at the top edge) where the horizon falls: above the centre
+    /// when the camera looks down (negative pitch).
+    pub fn horizon_row(&self) -> f32 {
+        self.height as f32 / 2.0 + self.focal_px() * self.pitch_deg.to_radians().tan()
+    }
+}
+
+impl From<&CameraConfig> for CameraModel {
+    fn from(c: &CameraConfig) -> CameraModel {
+        CameraModel {
+            height_m: c.height_m,
+            pitch_deg: c.pitch_deg,
+            hfov_deg: c.hfov_deg,
+            width: c.width,
+            height: c.height,
+        }
+    }
+}
+
+/// How one region looks.
+#[derive(Clone, Copy, Debug)]
+struct RegionLook {
+    wall: [u8; 3],
+    floor: [u8; 3],
+    floor_alt: [u8; 3],
+    seam: [u8; 3],
+    /// Distance between vertical panel seams, metres.
+    seam_period_m: f32,
+    dado: Option<[u8; 3]>,
+}
+
+/// Everything about a building the renderer needs, precomputed once and shared by every
+/// camera (datasets jitter the camera per episode and reuse the scene).
+#[derive(Debug)]
+struct Scene {
+    width: usize,
+    height: usize,
+    cell_m: f32,
+    origin: (f32, f32),
+    /// Chessboard distance (cells) from each cell to the nearest occupied cell or the grid's
+    /// edge; 0 for occupied cells. Drives both the wall test and open-space skipping.
+    clearance: Vec<u8>,
+    region: Vec<u16>,
+    /// True for occupied cells drawn as a door frame.
+    door_frame: Vec<bool>,
+    looks: Vec<RegionLook>,
+    door_frame_colour: [u8; 3],
+    skirting: [u8; 3],
+    ceiling: [u8; 3],
+    ceiling_line: [u8; 3],
+    ceiling_lamp: [u8; 3],
+    ceiling_m: f32,
+}
+
+/// Per-column result of the raycast for the current frame.
+#[derive(Clone, Copy, Debug, Default)]
+struct ColumnSpan {
+    /// First wall row; rows above are ceiling.
+    wall_start: u32,
+    /// Rows from here (inclusive) to `skirt_start` are the dado rail, if any.
+    dado_start: u32,
+    dado_end: u32,
+    skirt_start: u32,
+    /// First floor row.
+    wall_end: u32,
+    wall: [u8; 3],
+    dado: [u8; 3],
+    skirt: [u8; 3],
+}
+
+/// Per-row constants of the current camera.
+#[derive(Clone, Copy, Debug, Default)]
+struct RowCast {
+    /// Forward distance (metres) of the floor or ceiling point at this row; 0 on the horizon.
+    distance_m: f32,
+    /// Brightness at that distance, 0..=256.
+    shade: u32,
+    floor: bool,
+}
+
+/// Scratch reused across frames so rendering allocates nothing.
+#[derive(Debug, Default)]
+struct Scratch {
+    columns: Vec<ColumnSpan>,
+}
+
+/// Renders first-person frames of one building through one camera model.
+///
+/// Cheap to re-target: [`Renderer::with_camera`] shares the building's precomputed scene.
+/// `render` takes `&self`; its per-frame scratch sits behind a mutex that is only contended if
+/// one renderer is shared by threads (then a thread renders with a temporary scratch instead of
+/// waiting; give each thread its own clone to avoid that allocation).
+#[derive(Debug)]
+pub struct Renderer {
+    scene: Arc<Scene>,
+    camera: CameraModel,
+    focal: f32,
+    horizon: f32,
+    /// Lateral offset (left positive) of each column's ray per metre forward.
+    column_tan: Vec<f32>,
+    rows: Vec<RowCast>,
+    scratch: Mutex<Scratch>,
+}
+
+impl Clone for Renderer {
+    fn clone(&self) -> Renderer {
+        Renderer {
+            scene: Arc::clone(&self.scene),
+            camera: self.camera,
+            focal: self.focal,
+            horizon: self.horizon,
+            column_tan: self.column_tan.clone(),
+            rows: self.rows.clone(),
+            scratch: Mutex::new(Scratch::default()),
+        }
+    }
+}
+
+impl Renderer {
+    /// A renderer for a building, whose look comes from its palette seed.
+    pub fn new(
+        building: Arc<vmsr_runtime::map::Building>,
+        camera: CameraModel,
+    ) -> Result<Renderer, RenderError> {
+        Renderer::from_grid(&building.grid, building.palette_seed, camera)
+    }
+
+    /// A renderer for a bare grid (tests, loaded maps before they become buildings).
+    pub fn from_grid(
+        grid: &OccupancyGrid,
+        palette_seed: u64,
+        camera: CameraModel,
+    ) -> Result<Renderer, RenderError> {
+        camera.validate()?;
+        let scene = Arc::new(Scene::new(grid, palette_seed));
+        Ok(Renderer::with_scene(scene, camera))
+    }
+
+    /// The same building through another camera (per-episode jitter); shares the scene.
+    pub fn with_camera(&self, camera: CameraModel) -> Result<Renderer, RenderError> {
+        camera.validate()?;
+        Ok(Renderer::with_scene(Arc::clone(&self.scene), camera))
+    }
+
+    pub fn camera(&self) -> &CameraModel {
+        &self.camera
+    }
+
+    fn with_scene(scene: Arc<Scene>, camera: CameraModel) -> Renderer {
+        let focal = camera.focal_px();
+        let horizon = camera.horizon_row();
+        let half_w = camera.width as f32 / 2.0;
+        let column_tan = (0..camera.width)
+            .map(|c| (half_w - (c as f32 + 0.5)) / focal)
+            .collect();
+        let rows = (0..camera.height)
+            .map(|r| {
+                let below = r as f32 + 0.5 - horizon;
+                let (distance_m, floor) = if below > 0.0 {
+                    (focal * camera.height_m / below, true)
+                } else if below < 0.0 {
+                    (
+                        focal * (scene.ceiling_m - camera.height_m).max(0.05) / -below,
+                        false,
+                    )
+                } else {
+                    (0.0, true)
+                };
+                RowCast {
+                    distance_m,
+                    shade: shade(distance_m),
+                    floor,
+                }
+            })
+            .collect();
+        Renderer {
+            scene,
+            camera,
+            focal,
+            horizon,
+            column_tan,
+            rows,
+            scratch: Mutex::new(Scratch::default()),
+        }
+    }
+
+    /// Draws what the camera sees from `pose` into `out`, resizing `out` if its size differs
+    /// from the camera's (the only allocation, and only then).
+    pub fn render(&self, pose: &Pose, out: &mut RgbImage) {
+        if out.dimensions() != (self.camera.width, self.camera.height) {
+            *out = RgbImage::new(self.camera.width, self.camera.height);
+        }
+        self.render_scratch(pose, out.as_mut());
+    }
+
+    /// Draws what the camera sees from `pose` into a caller's row-major RGB buffer (a slot of
+    /// a vector environment's frame batch, a numpy array), so frames need no copy. `out` must
+    /// hold exactly `width * height * 3` bytes; anything else is refused and left untouched.
+    pub fn render_into(&self, pose: &Pose, out: &mut [u8]) -> Result<(), RenderError> {
+        let expected = self.camera.width as usize * self.camera.height as usize * 3;
+        if out.len() != expected {
+            return Err(RenderError::Buffer {
+                len: out.len(),
+                expected,
+            });
+        }
+        self.render_scratch(pose, out);
+        Ok(())
+    }
+
+    fn render_scratch(&self, pose: &Pose, out: &mut [u8]) {
+        match self.scratch.try_lock() {
+            Ok(mut scratch) => self.render_with(pose, out, &mut scratch),
+            Err(_) => self.render_with(pose, out, &mut Scratch::default()),
+        }
+    }
+
+    /// For each image column, the rows that show wall from `pose` (rows above are ceiling,
+    /// rows below floor). For tests and for people debugging a view; allocates.
+    pub fn wall_rows(&self, pose: &Pose) -> Vec<std::ops::Range<u32>> {
+        let mut scratch = Scratch::default();
+        let mut frame = RgbImage::new(self.camera.width, self.camera.height);
+        self.render_with(pose, frame.as_mut(), &mut scratch);
+        scratch
+            .columns
+            .iter()
+            .map(|c| c.wall_start..c.wall_end)
+            .collect()
+    }
+
+    fn render_with(&self, pose: &Pose, out: &mut [u8], scratch: &mut Scratch) {
+        let s = &*self.scene;
+        let w = self.camera.width as usize;
+        scratch.columns.resize(w, ColumnSpan::default());
+        let (cos_h, sin_h) = (pose.heading.cos(), pose.heading.sin());
+        // Camera position in cell units.
+        let ox = (pose.x - s.origin.0) / s.cell_m;
+        let oy = (pose.y - s.origin.1) / s.cell_m;
+        let hc = self.camera.height_m;
+        let mut farthest_m = 0.0f32;
+        for (col, &t) in scratch.columns.iter_mut().zip(&self.column_tan) {
+            // Forward (cos, sin) plus t times left (-sin, cos): forward component exactly 1,
+            // so the ray parameter is the perpendicular distance.
+            let rdx = cos_h - t * sin_h;
+            let rdy = sin_h + t * cos_h;
+            let hit = s.cast(ox, oy, rdx, rdy);
+            let d_m = (hit.distance_cells * s.cell_m).max(0.01);
+            farthest_m = farthest_m.max(d_m);
+            *col = self.column_span(&hit, d_m, hc);
+        }
+        self.fill(out, scratch, ox, oy, cos_h, sin_h, farthest_m);
+    }
+
+    /// Rows and colours of one column's wall.
+    fn column_span(&self, hit: &Hit, d_m: f32, hc: f32) -> ColumnSpan {
+        let s = &*self.scene;
+        let h = self.camera.height as f32;
+        let k = self.focal / d_m;
+        let row_of = |z: f32| -> u32 {
+            let r = self.horizon + k * (hc - z);
+            // A pixel belongs to the band if its centre is inside: first row with r0 + 0.5 >= r.
+            (r - 0.5).ceil().clamp(0.0, h) as u32
+        };
+        let wall_start = row_of(s.ceiling_m);
+        let wall_end = row_of(0.0);
+        let skirt_start = row_of(SKIRTING_M).max(wall_start);
+        let brightness = shade(d_m) * if hit.x_side { 256 } else { 210 } / 256;
+        let (wall, dado) = if hit.door_frame {
+            (s.door_frame_colour, None)
+        } else {
+            let look = &s.looks[(hit.region as usize).min(s.looks.len() - 1)];
+            let u = hit.along_m / look.seam_period_m;
+            let seam = (u - u.floor()) * look.seam_period_m < SEAM_M;
+            (if seam { look.seam } else { look.wall }, look.dado)
+        };
+        let (dado_start, dado_end) = match dado {
+            Some(_) => (
+                row_of(DADO_M.1).max(wall_start),
+                row_of(DADO_M.0).max(wall_start),
+            ),
+            None => (wall_start, wall_start),
+        };
+        ColumnSpan {
+            wall_start,
+            dado_start,
+            dado_end,
+            skirt_start,
+            wall_end,
+            wall: scale(wall, brightness),
+            dado: scale(dado.unwrap_or(wall), brightness),
+            skirt: scale(s.skirting, brightness),
+        }
+    }
+
+    /// Writes every pixel row by row: ceiling above each column's wall, the wall, the floor.
+    #[allow(clippy::too_many_arguments)]
+    fn fill(
+        &self,
+        out: &mut [u8],
+        scratch: &Scratch,
+        ox: f32,
+        oy: f32,
+        cos_h: f32,
+        sin_h: f32,
+        farthest_m: f32,
+    ) {
+        let s = &*self.scene;
+        let w = self.camera.width as usize;
+        let t0 = self.column_tan.first().copied().unwrap_or(0.0);
+        let dt = -1.0 / self.focal;
+        let one = (1i64 << FIX) as f32;
+        let (gw, gh) = (s.width as u32, s.height as u32);
+        for ((r, row), cast) in out.chunks_exact_mut(w * 3).enumerate().zip(&self.rows) {
+            let r = r as u32;
+            // The world point under column 0 and its step per column, in fixed-point cells.
+            // Distances beyond the farthest wall are never visible; clamping keeps the fixed
+            // point in range.
+            let d_cells = cast.distance_m.min(farthest_m + 1.0) / s.cell_m;
+            let px = ox + d_cells * (cos_h - t0 * sin_h);
+            let py = oy + d_cells * (sin_h + t0 * cos_h);
+            let mut fx = (px * one) as i32;
+            let mut fy = (py * one) as i32;
+            let sx = (d_cells * dt * -sin_h * one) as i32;
+            let sy = (d_cells * dt * cos_h * one) as i32;
+            let shade_row = cast.shade;
+            let ceiling = scale(s.ceiling, shade_row);
+            let ceiling_line = scale(s.ceiling_line, shade_row);
+            let lamp = scale(s.ceiling_lamp, shade_row.max(200));
+            for (px, col) in row.chunks_exact_mut(3).zip(&scratch.columns) {
+                let ci = (fx >> FIX) as u32;
+                let cj = (fy >> FIX) as u32;
+                fx = fx.wrapping_add(sx);
+                fy = fy.wrapping_add(sy);
+                let rgb = if r < col.wall_start {
+                    // Ceiling tiles of 16 cells (0.8 m) with a lamp in some, grid lines between.
+                    if ci & 15 == 0 || cj & 15 == 0 {
+                        ceiling_line
+                    } else if (ci >> 4).wrapping_add(cj >> 4).is_multiple_of(3)
+                        && (ci & 15) > 3
+                        && (ci & 15) < 13
+                        && (cj & 15) > 5
+                        && (cj & 15) < 11
+                    {
+                        lamp
+                    } else {
+                        ceiling
+                    }
+                } else if r < col.wall_end {
+                    if r >= col.skirt_start {
+                        col.skirt
+                    } else if r >= col.dado_start && r < col.dado_end {
+                        col.dado
+                    } else {
+                        col.wall
+                    }
+                } else if cast.floor && ci < gw && cj < gh {
+                    let region = s.region[cj as usize * s.width + ci as usize] as usize;
+                    let look = &s.looks[region.min(s.looks.len() - 1)];
+                    // Floor tiles of 8 cells (0.4 m) in two shades.
+                    let base = if ((ci >> 3) ^ (cj >> 3)) & 1 == 0 {
+                        look.floor
+                    } else {
+                        look.floor_alt
+                    };
+                    scale(base, shade_row)
+                } else {
+                    [0, 0, 0]
+                };
+                px.copy_from_slice(&rgb);
+            }
+        }
+    }
+}
+
+/// Where a ray met a wall.
+#[derive(Clone, Copy, Debug)]
+struct Hit {
+    /// Ray parameter at the hit, in cells; equals the perpendicular distance.
+    distance_cells: f32,
+    /// True if the ray crossed a cell boundary of constant x (an east- or west-facing wall).
+    x_side: bool,
+    /// Region of the free cell the ray left.
+    region: u16,
+    door_frame: bool,
+    /// Position along the wall face, metres (texture coordinate).
+    along_m: f32,
+}
+
+impl Scene {
+    fn new(grid: &OccupancyGrid, palette_seed: u64) -> Scene {
+        let (w, h) = (grid.width(), grid.height());
+        let clearance = chessboard_clearance(grid);
+        let door_ids: Vec<bool> = grid
+            .regions()
+            .iter()
+            .map(|r| r.kind == RegionKind::Door)
+            .collect();
+        let region = grid.region_ids().to_vec();
+        let is_door_cell = |i: i64, j: i64| {
+            grid.is_free(i, j)
+                && door_ids
+                    .get(grid.region_at(i, j) as usize)
+                    .copied()
+                    .unwrap_or(false)
+        };
+        let mut door_frame = vec![false; w * h];
+        if door_ids.iter().any(|d| *d) {
+            for j in 0..h as i64 {
+                for i in 0..w as i64 {
+                    if !is_door_cell(i, j) {
+                        continue;
+                    }
+                    for dj in -DOOR_FRAME_CELLS..=DOOR_FRAME_CELLS {
+                        for di in -DOOR_FRAME_CELLS..=DOOR_FRAME_CELLS {
+                            let (a, b) = (i + di, j + dj);
+                            if grid.contains(a, b) && !grid.is_free(a, b) {
+                                door_frame[grid.index(a as usize, b as usize)] = true;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(palette_seed);
+        // Building-wide choices first so adding a region does not change them.
+        let ceiling_m = rng.random_range(2.4..3.0);
+        let ceiling = hsv(
+            rng.random_range(0.0..360.0),
+            rng.random_range(0.0..0.12),
+            0.90,
+        );
+        let ceiling_line = scale(ceiling, 180);
+        let ceiling_lamp = [255, 252, 235];
+        let door_frame_colour = hsv(
+            rng.random_range(0.0..360.0),
+            rng.random_range(0.5..0.9),
+            rng.random_range(0.25..0.55),
+        );
+        let skirting = hsv(
+            rng.random_range(0.0..360.0),
+            rng.random_range(0.1..0.5),
+            rng.random_range(0.15..0.4),
+        );
+        let corridor_hue = rng.random_range(0.0..360.0);
+        let looks = grid
+            .regions()
+            .iter()
+            .map(|r| region_look(r.kind, corridor_hue, &mut rng))
+            .collect::<Vec<_>>();
+        let looks = if looks.is_empty() {
+            vec![region_look(RegionKind::Room, corridor_hue, &mut rng)]
+        } else {
+            looks
+        };
+        Scene {
+            width: w,
+            height: h,
+            cell_m: grid.cell_m(),
+            origin: grid.origin(),
+            clearance,
+            region,
+            door_frame,
+            looks,
+            door_frame_colour,
+            skirting,
+            ceiling,
+            ceiling_line,
+            ceiling_lamp,
+            ceiling_m,
+        }
+    }
+
+    /// Traces a ray from `(ox, oy)` (cells) along `(rdx, rdy)` (cells per unit parameter) to
+    /// the first occupied cell; the grid's outside counts as a wall.
+    fn cast(&self, ox: f32, oy: f32, rdx: f32, rdy: f32) -> Hit {
+        let (w, h) = (self.width as i64, self.height as i64);
+        let step_i: i64 = if rdx < 0.0 { -1 } else { 1 };
+        let step_j: i64 = if rdy < 0.0 { -1 } else { 1 };
+        let delta_x = if rdx == 0.0 {
+            f32::INFINITY
+        } else {
+            1.0 / rdx.abs()
+        };
+        let delta_y = if rdy == 0.0 {
+            f32::INFINITY
+        } else {
+            1.0 / rdy.abs()
+        };
+        let max_component = rdx.abs().max(rdy.abs()).max(1e-6);
+        let mut s = 0.0f32;
+        let mut prev: Option<usize> = None;
+        let mut x_side = true;
+        // (Re)starts the DDA at parameter s.
+        let start = |s: f32| {
+            let (px, py) = (ox + s * rdx, oy + s * rdy);
+            let (i, j) = (px.floor() as i64, py.floor() as i64);
+            let side_x = s + if rdx < 0.0 {
+                (px - i as f32) * delta_x
+            } else {
+                (i as f32 + 1.0 - px) * delta_x
+            };
+            let side_y = s + if rdy < 0.0 {
+                (py - j as f32) * delta_y
+            } else {
+                (j as f32 + 1.0 - py) * delta_y
+            };
+            (i, j, side_x, side_y)
+        };
+        let (mut i, mut j, mut side_x, mut side_y) = start(0.0);
+        // Every step enters a new cell or jumps ahead, and the grid is finite.
+        let budget = 4 * (w + h) as usize + 16;
+        for _ in 0..budget {
+            let inside = i >= 0 && j >= 0 && i < w && j < h;
+            let k = (j * w + i) as usize;
+            let clearance = if inside { self.clearance[k] } else { 0 };
+            if clearance == 0 {
+                let region = prev.map(|p| self.region[p]).unwrap_or(0);
+                let door_frame = inside && self.door_frame[k];
+                let along = if x_side { oy + s * rdy } else { ox + s * rdx };
+                return Hit {
+                    distance_cells: s,
+                    x_side,
+                    region,
+                    door_frame,
+                    along_m: along * self.cell_m,
+                };
+            }
+            if clearance >= 3 {
+                // Every cell within clearance-1 (chessboard) is free; allow one cell of slack
+                // for where the restart point rounds to. The new cell is free: the loop's top
+                // records it as the last free cell.
+                s += (clearance - 2) as f32 / max_component;
+                (i, j, side_x, side_y) = start(s);
+                continue;
+            }
+            prev = Some(k);
+            if side_x < side_y {
+                s = side_x;
+                side_x += delta_x;
+                i += step_i;
+                x_side = true;
+            } else {
+                s = side_y;
+                side_y += delta_y;
+                j += step_j;
+                x_side = false;
+            }
+        }
+        Hit {
+            distance_cells: s,
+            x_side,
+            region: prev.map(|p| self.region[p]).unwrap_or(0),
+            door_frame: false,
+            along_m: 0.0,
+        }
+    }
+}
+
+/// Chessboard distance (in cells, capped at 255) from each cell to the nearest occupied cell
+/// or outside the grid; 0 on occupied cells. Two-pass chamfer, exact for this metric.
+fn chessboard_clearance(grid: &OccupancyGrid) -> Vec<u8> {
+    let (w, h) = (grid.width(), grid.height());
+    let mut d: Vec<u16> = grid
+        .occupied()
+        .iter()
+        .map(|&o| if o { 0 } else { u16::MAX })
+        .collect();
+    // Outside the grid is occupied: a free border cell has distance 1.
+    let get = |d: &[u16], i: i64, j: i64| -> u16 {
+        if i < 0 || j < 0 || i >= w as i64 || j >= h as i64 {
+            0
+        } else {
+            d[j as usize * w + i as usize]
+        }
+    };
+    for j in 0..h as i64 {
+        for i in 0..w as i64 {
+            let k = j as usize * w + i as usize;
+            if d[k] == 0 {
+                continue;
+            }
+            let m = [(-1, 0), (-1, -1), (0, -1), (1, -1)]
+                .iter()
+                .map(|&(di, dj)| get(&d, i + di, j + dj))
+                .min()
+                .unwrap_or(0);
+            d[k] = d[k].min(m.saturating_add(1));
+        }
+    }
+    for j in (0..h as i64).rev() {
+        for i in (0..w as i64).rev() {
+            let k = j as usize * w + i as usize;
+            if d[k] == 0 {
+                continue;
+            }
+            let m = [(1, 0), (1, 1), (0, 1), (-1, 1)]
+                .iter()
+                .map(|&(di, dj)| get(&d, i + di, j + dj))
+                .min()
+                .unwrap_or(0);
+            d[k] = d[k].min(m.saturating_add(1));
+        }
+    }
+    d.into_iter().map(|v| v.min(255) as u8).collect()
+}
+
+/// A region's colours, drawn from the building's palette stream. Corridors share a hue family
+/// (they read as one corridor system); rooms and washrooms each get their own.
+fn region_look(kind: RegionKind, corridor_hue: f32, rng: &mut ChaCha8Rng) -> RegionLook {
+    let hue_jitter: f32 = rng.random_range(-20.0..20.0);
+    let (hue, sat, val) = match kind {
+        RegionKind::Corridor | RegionKind::Door => (
+            corridor_hue + hue_jitter,
+            rng.random_range(0.05..0.30),
+            rng.random_range(0.65..0.90),
+        ),
+        RegionKind::Washroom => (
+            rng.random_range(160.0..240.0),
+            rng.random_range(0.05..0.25),
+            rng.random_range(0.80..0.97),
+        ),
+        RegionKind::Room | RegionKind::Open | RegionKind::Area => (
+            rng.random_range(0.0..360.0),
+            rng.random_range(0.15..0.65),
+            rng.random_range(0.50..0.90),
+        ),
+    };
+    let wall = hsv(hue, sat, val);
+    let floor_hue = rng.random_range(0.0..360.0);
+    let floor_sat = rng.random_range(0.1..0.6);
+    let floor_val = rng.random_range(0.25..0.65);
+    let floor = hsv(floor_hue, floor_sat, floor_val);
+    let floor_alt = hsv(floor_hue, floor_sat, (floor_val * 0.8).max(0.1));
+    let seam_period_m = [0.4, 0.8, 1.2, 2.0][rng.random_range(0..4)];
+    let dado = if rng.random_bool(0.5) {
+        Some(hsv(hue + 180.0, sat.max(0.3), val * 0.6))
+    } else {
+        None
+    };
+    let seam_shade = if kind == RegionKind::Washroom {
+        200
+    } else {
+        170
+    };
+    RegionLook {
+        wall,
+        floor,
+        floor_alt,
+        seam: scale(wall, seam_shade),
+        seam_period_m,
+        dado,
+    }
+}
+
+/// Brightness (0..=256) of a surface at `d` metres.
+fn shade(d_m: f32) -> u32 {
+    (256.0 / (1.0 + FOG_PER_M * d_m)).clamp(0.0, 256.0) as u32
+}
+
+/// Scales a colour by `k / 256`.
+#[inline]
+fn scale(c: [u8; 3], k: u32) -> [u8; 3] {
+    [
+        ((c[0] as u32 * k) >> 8).min(255) as u8,
+        ((c[1] as u32 * k) >> 8).min(255) as u8,
+        ((c[2] as u32 * k) >> 8).min(255) as u8,
+    ]
+}
+
+/// HSV (hue in degrees, any range) to RGB.
+fn hsv(hue: f32, sat: f32, val: f32) -> [u8; 3] {
+    let h = hue.rem_euclid(360.0) / 60.0;
+    let c = val * sat;
+    let x = c * (1.0 - ((h % 2.0) - 1.0).abs());
+    let (r, g, b) = match h as u32 {
+        0 => (c, x, 0.0),
+        1 => (x, c, 0.0),
+        2 => (0.0, c, x),
+        3 => (0.0, x, c),
+        4 => (x, 0.0, c),
+        _ => (c, 0.0, x),
+    };
+    let m = val - c;
+    let to_u8 = |v: f32| ((v + m) * 255.0).round().clamp(0.0, 255.0) as u8;
+    [to_u8(r), to_u8(g), to_u8(b)]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use vmsr_runtime::map::grid::Region;
+
+    fn room(w: usize, h: usize) -> OccupancyGrid {
+        let regions = vec![Region {
+            id: 0,
+            kind: RegionKind::Room,
+            name: "room".into(),
+        }];
+        let mut g = OccupancyGrid::new(w, h, 0.05, (0.0, 0.0), regions);
+        for j in 1..h - 1 {
+            for i in 1..w - 1 {
+                g.set_free(i, j, true);
+            }
+        }
+        g
+    }
+
+    #[test]
+    fn clearance_is_chessboard_distance() {
+        let g = room(9, 9);
+        let c = chessboard_clearance(&g);
+        assert_eq!(c[0], 0);
+        assert_eq!(c[g.index(1, 1)], 1);
+        assert_eq!(c[g.index(4, 4)], 4);
+        assert_eq!(c[g.index(2, 4)], 2);
+    }
+
+    #[test]
+    fn cast_finds_the_wall_ahead_with_and_without_skipping() {
+        // 200 cells wide: the ray skips open space; the answer must match plain geometry.
+        let g = room(200, 60);
+        let scene = Scene::new(&g, 1);
+        let hit = scene.cast(10.5, 30.5, 1.0, 0.0);
+        assert!((hit.distance_cells - 188.5).abs() < 1e-3, "{hit:?}");
+        assert!(hit.x_side);
+        let hit = scene.cast(10.5, 30.5, 1.0, 0.25);
+        // Hits the top wall (j = 59) at y = 59: s = (59 - 30.5) / 0.25 = 114.
+        assert!((hit.distance_cells - 114.0).abs() < 1e-3, "{hit:?}");
+        assert!(!hit.x_side);
+    }
+
+    #[test]
+    fn hsv_primaries() {
+        assert_eq!(hsv(0.0, 1.0, 1.0), [255, 0, 0]);
+        assert_eq!(hsv(120.0, 1.0, 1.0), [0, 255, 0]);
+        assert_eq!(hsv(240.0, 1.0, 0.5), [0, 0, 128]);
+    }
+}
