@@ -135,3 +135,74 @@ fn the_agent_runs_one_robot() {
         .unwrap();
     assert!(matches!(e, AgentError::Batch(2)), "{e}");
 }
+
+/// The frame of row `b` at step `i`, as `run` writes it for one agent.
+fn pattern(i: usize, b: usize, len: usize) -> impl Iterator<Item = f32> {
+    (0..len).map(move |j| ((((i + 7 * b) * 31 + j * 7) % 97) as f32 / 97.0) * 2.0 - 1.0)
+}
+
+#[test]
+fn a_batch_of_episodes_is_each_row_run_alone() {
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+    use vmsr_runtime::executor::{EpisodeState, Executor, ExploreChooser, ZRule};
+    let dir = fixture_dir();
+    let (batch, steps) = (3, 12);
+    let aff = Affordance::load(&dir.join("affordance.onnx"), batch).unwrap();
+    let sub = Subroutine::load(&dir.join("subroutine.onnx"), batch, 512).unwrap();
+    let chooser = ExploreChooser::new(aff, ZRule::Affordance).unwrap();
+    let mut exec = Executor::new(sub, chooser, ActionMode::Sample).unwrap();
+    let mut episodes: Vec<EpisodeState> = (0..batch).map(|_| exec.new_episode().unwrap()).collect();
+    let mut rngs: Vec<ChaCha8Rng> = (0..batch as u64).map(ChaCha8Rng::seed_from_u64).collect();
+    let mut decisions = vec![Decision::NONE; batch];
+    let mut batched = vec![Vec::new(); batch];
+    let plane = exec.frames_mut().unwrap().len() / batch;
+    for i in 0..steps {
+        let frames = exec.frames_mut().unwrap();
+        for b in 0..batch {
+            for (v, x) in frames[b * plane..(b + 1) * plane]
+                .iter_mut()
+                .zip(pattern(i, b, plane))
+            {
+                *v = x;
+            }
+        }
+        exec.step(&mut episodes, &mut rngs, &mut decisions).unwrap();
+        for b in 0..batch {
+            batched[b].push(decisions[b]);
+        }
+    }
+    for (b, rows) in batched.iter().enumerate() {
+        let mut alone = agent(ZMode::Affordance, ActionMode::Sample, b as u64);
+        for (i, row) in rows.iter().enumerate() {
+            let frame = alone.frame_mut().unwrap();
+            for (v, x) in frame.iter_mut().zip(pattern(i, b, plane)) {
+                *v = x;
+            }
+            let d = alone.step().unwrap();
+            assert_eq!(
+                (d.z, d.action, d.new_subroutine),
+                (row.z, row.action, row.new_subroutine),
+                "row {b} step {i}"
+            );
+            for (p, q) in d.action_probs.iter().zip(&row.action_probs) {
+                assert!((p - q).abs() < 1e-5, "row {b} step {i}: {p} vs {q}");
+            }
+        }
+    }
+    // A step must name one RNG and one decision slot per episode, within the batch.
+    let e = exec
+        .step(&mut episodes, &mut rngs[..2], &mut decisions)
+        .unwrap_err();
+    assert!(
+        matches!(
+            e,
+            AgentError::Rows {
+                rows: 3,
+                rngs: 2,
+                ..
+            }
+        ),
+        "{e}"
+    );
+}

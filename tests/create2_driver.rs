@@ -76,11 +76,7 @@ fn a_silent_robot_trips_the_watchdog_and_a_failed_reconnect_ends_the_move() {
     // one more 100 ms on the same link, then backoffs of 100, 200 and 400 ms before the three
     // refused opens.
     let spent = clock.now() - connected;
-    assert_eq!(
-        spent,
-        Duration::from_millis(100 + 100 + 700),
-        "{spent:?}"
-    );
+    assert_eq!(spent, Duration::from_millis(100 + 100 + 700), "{spent:?}");
     drop(robot);
     link.done();
     assert!(

@@ -483,7 +483,7 @@ fn agent() -> vmsr_runtime::executor::ExploreAgent {
 #[test]
 fn a_camera_that_stops_delivering_stops_the_run_with_the_wheels_stopped() {
     use vmsr_runtime::camera::CommandSource;
-    use vmsr_runtime::control::{ControlLoop, LoopError, RunLog};
+    use vmsr_runtime::control::{ControlLoop, LoopError, RunLog, NOMINAL_TICK_S};
     let r = rig("camera", Pose::new(1.0, 1.5, 0.0));
     let robot = connect(&r);
     // Three 80x60 frames, then nothing.
@@ -496,7 +496,7 @@ fn a_camera_that_stops_delivering_stops_the_run_with_the_wheels_stopped() {
     )
     .unwrap();
     let mut agent = agent();
-    let mut control = ControlLoop::new(camera, robot, &agent, (80, 60), 0.1);
+    let mut control = ControlLoop::new(camera, robot, &agent, (80, 60), NOMINAL_TICK_S);
     let mut log = RunLog::new(Vec::new());
     let e = control.run_episode(&mut agent, 10, &mut log).unwrap_err();
     match &e {

@@ -31,10 +31,7 @@ use {
 };
 
 /// Seconds per tick in the run log of a simulated loop (a robot logs wall-clock time).
-#[cfg(feature = "lab")]
-pub(crate) const SIM_TICK_S: f64 = vmsr_sim::SIM_TICK_S;
-#[cfg(not(feature = "lab"))]
-pub(crate) const SIM_TICK_S: f64 = 1.0;
+pub(crate) const SIM_TICK_S: f64 = vmsr_runtime::control::NOMINAL_TICK_S;
 
 /// The refusal of a laboratory back end by the robot build.
 #[cfg(not(feature = "lab"))]

@@ -71,7 +71,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "steps": report.steps,
         "forwards": report.forwards,
         "collisions": report.collisions,
-        "collision_rate": if report.forwards > 0 { report.collisions as f64 / report.forwards as f64 } else { 0.0 },
+        "forward_collisions": report.forward_collisions,
+        "collision_rate": report.collision_rate(),
         "wall_s": wall_s,
         "software": format!("vmsr {}", env!("CARGO_PKG_VERSION")),
     });
@@ -79,7 +80,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "{label}: {} steps, forward moves {}, collisions {} ({:.1} %), {:.1} s",
         report.steps,
         report.forwards,
-        report.collisions,
+        report.forward_collisions,
         summary["collision_rate"].as_f64().unwrap_or(0.0) * 100.0,
         wall_s
     );

@@ -24,7 +24,8 @@ pub const RING_CAPACITY: usize = 16;
 /// Widest hidden state the runtime accepts.
 pub const MAX_HIDDEN: usize = 512;
 
-/// An episode's hidden-state ring (fixed-size, on the stack of whoever owns it).
+/// An episode's hidden-state ring: fixed-size, no heap of its own (on the robot it lives in
+/// the agent; a batch of episodes keeps one per row).
 pub type AgentRing = HiddenRing<RING_CAPACITY, MAX_HIDDEN>;
 
 /// Why the executor could not act.
@@ -133,12 +134,13 @@ pub trait Chooser {
     fn period(&self, subroutine_length: usize) -> usize {
         subroutine_length
     }
-    /// Checks it agrees with π (image, normalisation, K) beyond K.
+    /// Checks it agrees with π beyond K (α: image, normalisation, T; μ: image, normalisation).
     fn check(&self, _subroutine: &Subroutine) -> Result<(), AgentError> {
         Ok(())
     }
     /// Picks `z[b]` for every row `b` with `due[b]`, from the frames `obs` (π's input,
-    /// [N,3,H,W]), drawing from `rngs[b]`. Rows not due are left alone.
+    /// [N,3,H,W]), drawing from `rngs[b]`. Rows not due are left alone, and so are rows past
+    /// the shortest of `due`, `rngs`, `z` and the batch.
     fn choose(
         &mut self,
         obs: &[f32],
@@ -199,10 +201,12 @@ impl Chooser for AffordanceChooser {
         rngs: &mut [ChaCha8Rng],
         z: &mut [usize],
     ) -> Result<(), AgentError> {
-        let k = self.k;
         self.softmax(obs)?;
-        for (b, _) in due.iter().enumerate().filter(|(_, &d)| d) {
-            z[b] = sample(&self.probs[b * k..(b + 1) * k], rngs[b].random::<f32>());
+        let rows = due.iter().zip(rngs).zip(z).zip(self.probs.chunks(self.k));
+        for (((&due, rng), z), p) in rows {
+            if due {
+                *z = sample(p, rng.random::<f32>());
+            }
         }
         Ok(())
     }
@@ -294,11 +298,18 @@ impl Chooser for ExploreChooser {
         z: &mut [usize],
     ) -> Result<(), AgentError> {
         let k = self.affordance.k;
-        let due_rows = due.iter().enumerate().filter(|(_, &d)| d).map(|(b, _)| b);
-        match &self.rule {
+        let zs = match &self.rule {
             ZRule::Affordance => return self.affordance.choose(obs, due, rngs, z),
-            ZRule::Uniform => due_rows.for_each(|b| z[b] = rngs[b].random_range(0..k)),
-            ZRule::Fixed(zs) => due_rows.for_each(|b| z[b] = zs.get(b).copied().unwrap_or(0)),
+            ZRule::Uniform => None,
+            ZRule::Fixed(zs) => Some(zs),
+        };
+        for (b, ((&due, rng), z)) in due.iter().zip(rngs).zip(z).enumerate() {
+            if due {
+                *z = match zs {
+                    None => rng.random_range(0..k),
+                    Some(zs) => zs.get(b).copied().unwrap_or(0),
+                };
+            }
         }
         Ok(())
     }
@@ -335,12 +346,15 @@ impl MetaChooser {
 
     /// Row `row`'s goal for the next step: (distance m, angle rad counter-clockwise from the
     /// heading); zeros for AreaGoal.
+    /// (A row past the batch has no goal to set.)
     pub fn set_goal(&mut self, row: usize, goal: [f32; 2]) {
-        self.goals[row] = goal;
+        if let Some(g) = self.goals.get_mut(row) {
+            *g = goal;
+        }
     }
 
     pub fn goal(&self, row: usize) -> [f32; 2] {
-        self.goals[row]
+        self.goals.get(row).copied().unwrap_or_default()
     }
 
     pub fn net(&self) -> &Meta {
@@ -385,8 +399,11 @@ impl Chooser for MetaChooser {
         for (l, p) in logits.chunks(k).zip(self.probs.chunks_mut(k)) {
             softmax(l, p);
         }
-        for (b, _) in due.iter().enumerate().filter(|(_, &d)| d) {
-            z[b] = choose(&self.probs[b * k..(b + 1) * k], self.mode, &mut rngs[b]);
+        let rows = due.iter().zip(rngs).zip(z).zip(self.probs.chunks(k));
+        for (((&due, rng), z), p) in rows {
+            if due {
+                *z = choose(p, self.mode, rng);
+            }
         }
         Ok(())
     }
@@ -711,7 +728,6 @@ impl ExploreAgent {
                 return Err(AgentError::Batch(batch));
             }
         }
-        nets::check_agree(affordance.model(), subroutine.model())?;
         let chooser = ExploreChooser::new(affordance, ZRule::from(&settings.z))?;
         Agent::from_executor(
             Executor::new(subroutine, chooser, settings.action)?,

@@ -5,7 +5,7 @@
 //! - [`action`], [`pose`], [`hal`]: the discrete moves, poses, and the hardware seam
 //!   (`Camera`, `Base`, embedded-hal style);
 //! - [`nets`]: ONNX loading and the model contract; [`ring`]: the hidden-state ring buffer;
-//! - [`executor`]: the paper's executor (a chooser picks z every T steps, h reset, π steps);
+//! - [`executor`]: the paper's executor (a chooser picks z every L steps, h reset, π steps);
 //! - [`control`]: the loop over a camera, an agent and a base, with its run log;
 //! - devices: [`create2`] (codec, parser, odometry, driver), [`camera`] (frame sources);
 //! - [`map`]: occupancy grids, ROS maps and geodesics, for goals on a map;

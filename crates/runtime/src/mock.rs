@@ -10,7 +10,8 @@
 //! - [`ManualClock`]: time that moves only when told (or when a mock read times out), so
 //!   timeouts and watchdogs are tested without sleeping.
 //!
-//! No double allocates per call once built (the zero-allocation tick test uses them).
+//! `MockCamera` and `MockBase` allocate nothing per call once built (the zero-allocation tick
+//! test uses them); `MockLink` keeps a transcript of what was written.
 
 use crate::action::Action;
 use crate::create2::link::{Connector, Link};
@@ -183,7 +184,7 @@ impl MockBase {
         self
     }
 
-    /// Every action executed, in order.
+    /// The actions executed, in order (the first 4096: the transcript never allocates).
     pub fn executed(&self) -> &[Action] {
         &self.executed
     }
@@ -274,9 +275,14 @@ impl Base for MockBase {
 pub struct ManualClock(Arc<AtomicU64>);
 
 impl ManualClock {
+    /// Moves time on by `d` (saturating: time never goes backwards).
     pub fn advance(&self, d: Duration) {
         let nanos = u64::try_from(d.as_nanos()).unwrap_or(u64::MAX);
-        self.0.fetch_add(nanos, Ordering::SeqCst);
+        let _ = self
+            .0
+            .fetch_update(Ordering::SeqCst, Ordering::SeqCst, |t| {
+                Some(t.saturating_add(nanos))
+            });
     }
 }
 
@@ -386,6 +392,9 @@ pub struct MockLink {
 impl io::Read for MockLink {
     fn read(&mut self, buf: &mut [u8]) -> io::Result<usize> {
         let mut s = self.script.lock().unwrap_or_else(PoisonError::into_inner);
+        while matches!(s.expected.front(), Some(LinkTx::Read(b)) if b.is_empty()) {
+            s.expected.pop_front();
+        }
         match s.expected.front_mut() {
             Some(LinkTx::Read(bytes)) => {
                 let n = bytes.len().min(buf.len());
@@ -412,16 +421,25 @@ impl io::Read for MockLink {
 }
 
 impl io::Write for MockLink {
+    /// Takes as much of `buf` as the next expected `Write` holds (one write may span several
+    /// expected ones; the caller's `write_all` hands over the rest).
     fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
+        if buf.is_empty() {
+            return Ok(0);
+        }
         let mut s = self.script.lock().unwrap_or_else(PoisonError::into_inner);
         match s.expected.front_mut() {
-            Some(LinkTx::Write(expected)) if expected.starts_with(buf) => {
-                expected.drain(..buf.len());
+            Some(LinkTx::Write(expected))
+                if !buf.is_empty()
+                    && buf.starts_with(&expected[..expected.len().min(buf.len())]) =>
+            {
+                let n = expected.len().min(buf.len());
+                expected.drain(..n);
                 if expected.is_empty() {
                     s.expected.pop_front();
                 }
-                s.written.extend_from_slice(buf);
-                Ok(buf.len())
+                s.written.extend_from_slice(&buf[..n]);
+                Ok(n)
             }
             Some(LinkTx::HangUp) => Err(io::Error::new(
                 io::ErrorKind::BrokenPipe,

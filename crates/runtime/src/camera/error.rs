@@ -17,7 +17,7 @@ pub enum CameraError {
     },
 
     /// `kind = "sim"` is rendered by the simulator, which needs the world and the robot's pose.
-    #[error("the `sim` camera source is built by the caller (sim::SimCamera), not by RobotCamera")]
+    #[error("the `sim` camera source is built by the caller (vmsr_sim::camera::SimCamera), not by RobotCamera")]
     SimSource,
 
     /// The source exists in the config but this binary was built without its cargo feature.

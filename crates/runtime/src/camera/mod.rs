@@ -8,7 +8,7 @@
 //! - `folder`: PNG/JPEG images replayed in file-name order, optionally looped;
 //! - `v4l2`: a Video4Linux2 device, with the cargo feature `v4l2`;
 //! - `sim`: the simulator's renderer, which needs the world and the robot's pose, so the caller
-//!   builds it (`sim::SimCamera`); [`RobotCamera::open`] refuses it.
+//!   builds it (`vmsr_sim::camera::SimCamera`); [`RobotCamera::open`] refuses it.
 //!
 //! Frame size comes from `[camera] width`/`height`; every source delivers exactly that size.
 //! Streamed sources keep only the newest frame, so a slow tick never reads a stale one.

@@ -19,7 +19,8 @@ impl RobotCamera {
     /// Validates `source` and opens it for `width` x `height` frames (`[camera] width/height`).
     ///
     /// `kind = "sim"` is refused with [`CameraError::SimSource`]: the simulator's camera needs
-    /// the renderer and the robot's pose handle, so the caller builds `sim::SimCamera` itself.
+    /// the renderer and the robot's pose handle, so the caller builds
+    /// `vmsr_sim::camera::SimCamera` itself.
     /// `kind = "v4l2"` without the cargo feature is refused with
     /// [`CameraError::FeatureMissing`].
     pub fn open(

@@ -11,6 +11,10 @@ use crate::pose::Pose;
 use image::RgbImage;
 use std::io::Write;
 
+/// Seconds the run log counts per tick where no clock is read (a simulated loop); a robot
+/// logs wall-clock time instead ([`ControlLoop::with_wall_clock`]).
+pub const NOMINAL_TICK_S: f64 = 1.0;
+
 /// Captures retried after a camera timeout before the run stops.
 pub const CAPTURE_RETRIES: u32 = 2;
 
@@ -88,6 +92,9 @@ pub struct EpisodeReport {
     /// Steps whose outcome was a collision: a blocked forward step in the simulator (the only
     /// move that can collide there), a bumper or a cliff on a robot, whatever the move.
     pub collisions: u32,
+    /// Forward steps that collided: the paper's collision rate is these over `forwards` (the
+    /// same as `collisions` in the simulator; on a robot a bump while turning is not one).
+    pub forward_collisions: u32,
     /// Start pose then the pose after every step, where the base knows it.
     pub poses: Vec<Pose>,
 }
@@ -103,14 +110,23 @@ impl EpisodeReport {
         }
     }
 
+    /// The paper's collision rate: forward steps that collided over forward steps (0 for none).
+    pub fn collision_rate(&self) -> f64 {
+        if self.forwards == 0 {
+            0.0
+        } else {
+            f64::from(self.forward_collisions) / f64::from(self.forwards)
+        }
+    }
+
     /// Counts one step and the pose after it.
     pub fn record(&mut self, action: Action, outcome: Outcome, pose: Option<Pose>) {
         self.steps += 1;
+        let collided = outcome.is_collision();
+        self.collisions += u32::from(collided);
         if action == Action::Forward {
             self.forwards += 1;
-        }
-        if outcome.is_collision() {
-            self.collisions += 1;
+            self.forward_collisions += u32::from(collided);
         }
         self.poses.extend(pose);
     }

@@ -2,9 +2,9 @@
 //! in through [`EmulatedRobot::advance`], bytes out appended to the caller's buffer. No I/O and
 //! no clock of its own, so the unit tests drive it exactly and the pty runner only moves bytes.
 //!
-//! The rules follow `shared/create2-oi.md`: Off after power-on (only Start, and Reset, do
-//! anything); Passive answers sensors but ignores drive commands; Safe drives but on a cliff or
-//! wheel drop stops and drops to Passive; Full has no safety. The body is a disc in a
+//! The rules follow iRobot's Create 2 Open Interface specification: Off after power-on (only
+//! Start, and Reset, do anything); Passive answers sensors but ignores drive commands; Safe
+//! drives but on a cliff or wheel drop stops and drops to Passive; Full has no safety. The body is a disc in a
 //! [`Building`]; a move whose disc would touch a wall does not happen and presses the bumper.
 
 use crate::robot::{write_pose, PoseHandle};

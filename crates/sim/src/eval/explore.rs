@@ -495,7 +495,7 @@ fn run_unit(
                         &t.poses,
                         settings.steps,
                         t.forwards,
-                        t.collisions,
+                        t.forward_collisions,
                     ),
                     poses: t.poses.clone(),
                 })

@@ -1,6 +1,6 @@
 //! PointGoal success rate of the goal executor over episodes sampled as the Python trainer
 //! samples them: one [`VecEnv`] of `min(episodes, envs)` environments seeded `seed + i`,
-//! stepped in lockstep, every environment with its own option state and one shared policy
+//! stepped in lockstep, every environment with its own episode state and one shared policy
 //! (and RNG); finished episodes are collected in the order they end (environment index
 //! order within a step) and the first `episodes` kept, as `train_hrl.evaluate` does. The
 //! executor sees exactly the environment's goal vector.

@@ -10,6 +10,7 @@ use vmsr_runtime::pose::Pose;
 pub struct ExplorationMetrics {
     pub steps: u32,
     pub forwards: u32,
+    /// Forward steps that collided.
     pub collisions: u32,
     /// Colliding forwards / forwards (0 with no forwards); lower is better.
     pub collision_rate: f32,

@@ -53,7 +53,7 @@ impl Rollout {
             &self.report.poses,
             self.report.steps,
             self.report.forwards,
-            self.report.collisions,
+            self.report.forward_collisions,
         )
     }
 }
