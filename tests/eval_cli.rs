@@ -122,6 +122,16 @@ fn writes_table_json_pictures_and_consistency_deterministically() {
     let results: serde_json::Value = serde_json::from_slice(&ra).unwrap();
     assert_eq!(results["table"].as_array().unwrap().len(), 5);
     assert_eq!(results["starts"], 3);
+    assert_eq!(results["protocol"], "paper-code", "the default protocol");
+    assert_eq!(results["start_pool"], "rooms");
+    let cells = results["horizon"]["traversable_cells"].as_u64().unwrap();
+    assert_eq!(
+        results["horizon"]["steps"].as_u64().unwrap(),
+        (cells as f64).sqrt() as u64
+    );
+    assert_eq!(results["steps"], 15, "--steps overrides the horizon");
+    assert!(results["table"][0]["max_distance_rollout_mean_m"].is_object());
+    assert!(stdout.contains("horizon floor(sqrt("), "{stdout}");
     let adt = results["table"][4]["adt_m"]["mean"].as_f64().unwrap();
     assert!(adt > 0.0 && adt < 5.0, "{adt}");
     for png in [
@@ -146,6 +156,28 @@ fn refused(output: &Output, needle: &str) {
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(!output.status.success(), "should fail: {stderr}");
     assert!(stderr.contains(needle), "expected `{needle}` in: {stderr}");
+}
+
+#[test]
+fn the_paper_text_protocol_is_kept() {
+    let dir = scratch("text");
+    let map = room_map(&dir);
+    let mut args = small();
+    args.extend(["--protocol", "paper-text"]);
+    let run = eval(&map, &dir.join("out"), &args);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let results: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("out/results.json")).unwrap()).unwrap();
+    assert_eq!(results["protocol"], "paper-text");
+    assert_eq!(results["start_pool"], "any-free");
+    assert!(results["table"][0]
+        .get("max_distance_rollout_mean_m")
+        .is_none());
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
@@ -182,5 +214,9 @@ fn bad_input_is_refused_with_a_clear_message() {
         .unwrap();
     refused(&no_models, "/nonexistent/models");
     refused(&eval(&dir.join("missing.yaml"), &out, &[]), "missing.yaml");
+    refused(
+        &eval(&map, &out, &["--protocol", "paper-noise"]),
+        "invalid value 'paper-noise'",
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -1,11 +1,15 @@
-//! The Table 1 protocol on a small generated floor with the tiny fixture models: the same seed
-//! gives the same rollouts whatever the thread count, and bad settings are refused by name.
+//! The Table 1 protocols on a small generated floor with the tiny fixture models: the same seed
+//! gives the same rollouts whatever the thread count; the paper code's starts are in rooms,
+//! share a heading and are scored over the union of their rollouts; bad settings are refused
+//! by name.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use vmsr_runtime::config::Config;
 use vmsr_sim::building::generate;
-use vmsr_sim::eval::explore::{run_protocol, ExploreError, Method, ProtocolSettings};
+use vmsr_sim::eval::explore::{
+    paper_horizon, run_protocol, ExploreError, Method, Protocol, ProtocolSettings, StartPool,
+};
 use vmsr_sim::eval::table;
 use vmsr_sim::{Building, FloorSize};
 
@@ -26,6 +30,7 @@ fn small_floor() -> Arc<Building> {
 
 fn settings(starts: usize, jobs: usize) -> ProtocolSettings {
     ProtocolSettings {
+        protocol: Protocol::PaperText,
         starts,
         rollouts: 2,
         steps: 12,
@@ -105,4 +110,101 @@ fn bad_settings_are_refused_by_name() {
     s.models = PathBuf::from("/nonexistent/models");
     let e = run_protocol(&b, &c, &s, &|_| {}).unwrap_err();
     assert!(e.to_string().contains("/nonexistent/models"), "{e}");
+}
+
+#[test]
+fn the_paper_code_starts_in_rooms_shares_headings_and_scores_the_union() {
+    let (b, c) = (small_floor(), config());
+    let mut s = settings(6, 1);
+    s.protocol = Protocol::PaperCode;
+    let one = run_protocol(&b, &c, &s, &|_| {}).unwrap();
+    assert_eq!(one.start_pool, StartPool::Rooms);
+    let rooms = b.room_regions();
+    assert!(!rooms.is_empty());
+    for p in &one.starts {
+        let (i, j) = b.grid.cell_of(p.x, p.y);
+        assert!(
+            rooms.contains(&b.grid.region_at(i, j)),
+            "{p:?} is not in a room"
+        );
+    }
+    for per_start in &one.results {
+        for rollouts in per_start {
+            assert_eq!(
+                rollouts[0].poses[0], rollouts[1].poses[0],
+                "one heading per start"
+            );
+        }
+    }
+    // The union of a start's rollouts leaves no cell farther than any one rollout does.
+    for (m, unions) in one.union_adt_m.iter().enumerate() {
+        assert_eq!(unions.len(), 6);
+        for (u, rollouts) in unions.iter().zip(&one.results[m]) {
+            for r in rollouts {
+                assert!(
+                    *u <= r.metrics.adt_m + 1e-4,
+                    "method {m}: {u} > {}",
+                    r.metrics.adt_m
+                );
+            }
+        }
+    }
+    let rows = table::summarise(&one, 9);
+    for (row, per_start) in rows.iter().zip(&one.results) {
+        let mean_max = row
+            .max_distance_rollout_mean_m
+            .as_ref()
+            .expect("paper code has it");
+        assert!(
+            row.max_distance_m.mean >= mean_max.mean - 1e-9,
+            "max over rollouts >= mean"
+        );
+        for (fig, rollouts) in row.per_start.iter().zip(per_start) {
+            let (c, f) = rollouts.iter().fold((0, 0), |(c, f), r| {
+                (c + r.metrics.collisions, f + r.metrics.forwards)
+            });
+            let pooled = if f == 0 {
+                0.0
+            } else {
+                100.0 * c as f64 / f as f64
+            };
+            assert!(
+                (fig[2] - pooled).abs() < 1e-9,
+                "collisions pooled over rollouts"
+            );
+        }
+    }
+    assert!(table::markdown(&rows).contains("rollout mean"));
+    s.jobs = 2;
+    let two = run_protocol(&b, &c, &s, &|_| {}).unwrap();
+    assert_eq!(one.union_adt_m, two.union_adt_m);
+    assert_eq!(
+        table::markdown(&rows),
+        table::markdown(&table::summarise(&two, 9))
+    );
+}
+
+#[test]
+fn the_horizon_follows_the_floor() {
+    let room = Building::walled_room("room", 4.0, 3.0);
+    let h = paper_horizon(&room, 0.18);
+    // 80 x 60 free cells less a band of the radius (0.18 m: 4 cells) along the walls.
+    assert_eq!(h.traversable_cells, 72 * 52, "{h:?}");
+    assert_eq!(h.steps, (h.traversable_cells as f64).sqrt().floor() as u32);
+    let bigger = paper_horizon(&Building::walled_room("hall", 8.0, 6.0), 0.18);
+    assert!(bigger.steps > h.steps + h.steps / 2, "{bigger:?} vs {h:?}");
+    // No room for the robot at all: a horizon of 0 (the CLI refuses it).
+    assert_eq!(
+        paper_horizon(&Building::walled_room("cupboard", 0.2, 0.2), 0.18).steps,
+        0
+    );
+}
+
+#[test]
+fn too_few_room_cells_are_refused_by_name() {
+    let (b, c) = (small_floor(), config());
+    let mut s = settings(1_000_000, 1);
+    s.protocol = Protocol::PaperCode;
+    let e = run_protocol(&b, &c, &s, &|_| {}).unwrap_err().to_string();
+    assert!(e.contains("room cells") && e.contains("1000000"), "{e}");
 }

@@ -11,7 +11,8 @@ use std::time::Instant;
 use vmsr_runtime::config::{Backend, Config};
 use vmsr_sim::eval::consistency;
 use vmsr_sim::eval::explore::{
-    run_protocol, BatchedAgent, Method, ProtocolSettings, STARTS_PER_UNIT,
+    paper_horizon, run_protocol, BatchedAgent, Method, Protocol, ProtocolSettings, StartPool,
+    PAPER_TEXT_STEPS, STARTS_PER_UNIT,
 };
 use vmsr_sim::eval::pictures;
 use vmsr_sim::eval::table;
@@ -36,15 +37,20 @@ pub struct ExploreArgs {
     /// A ROS map_server YAML to evaluate on instead of a named building.
     #[arg(long)]
     pub map: Option<PathBuf>,
+    /// How starts, headings, the horizon and the figures are made: as the paper's code made
+    /// its published numbers, or as its text describes.
+    #[arg(long, value_enum, default_value_t = ProtocolArg::PaperCode)]
+    pub protocol: ProtocolArg,
     /// Distinct start locations.
     #[arg(long, default_value_t = 100)]
     pub starts: usize,
-    /// Rollouts per start, each from its own random heading.
+    /// Rollouts per start.
     #[arg(long, default_value_t = 5)]
     pub rollouts: usize,
-    /// Steps per rollout.
-    #[arg(long, default_value_t = 408)]
-    pub steps: u32,
+    /// Steps per rollout; default: floor(sqrt(traversable 5 cm cells)) for the paper code,
+    /// 408 for the paper text.
+    #[arg(long)]
+    pub steps: Option<u32>,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Threads (default: all cores). The results do not depend on it.
@@ -73,6 +79,24 @@ pub struct ExploreArgs {
     pub entropy_spacing: f32,
 }
 
+/// `--protocol`.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum ProtocolArg {
+    /// Starts in rooms, one heading per start, horizon from the floor, union ADT.
+    PaperCode,
+    /// Starts anywhere, a heading per rollout, 408 steps, per-rollout means.
+    PaperText,
+}
+
+impl From<ProtocolArg> for Protocol {
+    fn from(p: ProtocolArg) -> Protocol {
+        match p {
+            ProtocolArg::PaperCode => Protocol::PaperCode,
+            ProtocolArg::PaperText => Protocol::PaperText,
+        }
+    }
+}
+
 pub fn run(cmd: Command) -> anyhow::Result<()> {
     match cmd {
         Command::Explore(args) => explore(args),
@@ -91,7 +115,7 @@ fn explore(args: ExploreArgs) -> anyhow::Result<()> {
     }
     anyhow::ensure!(args.starts >= 1, "--starts must be at least 1, found 0");
     anyhow::ensure!(args.rollouts >= 1, "--rollouts must be at least 1, found 0");
-    anyhow::ensure!(args.steps >= 1, "--steps must be at least 1, found 0");
+    anyhow::ensure!(args.steps != Some(0), "--steps must be at least 1, found 0");
     anyhow::ensure!(
         args.entropy_spacing.is_finite() && args.entropy_spacing > 0.0,
         "--entropy-spacing must be a positive number of metres, found {}",
@@ -117,10 +141,24 @@ fn explore(args: ExploreArgs) -> anyhow::Result<()> {
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
         .max(1);
+    let protocol = Protocol::from(args.protocol);
+    let horizon = paper_horizon(&building, config.robot.radius_m);
+    let steps = match (args.steps, protocol) {
+        (Some(steps), _) => steps,
+        (None, Protocol::PaperText) => PAPER_TEXT_STEPS,
+        (None, Protocol::PaperCode) => horizon.steps,
+    };
+    anyhow::ensure!(
+        steps >= 1,
+        "{}: the horizon floor(sqrt({} traversable cells)) is 0 steps; pass --steps",
+        building.name,
+        horizon.traversable_cells
+    );
     let settings = ProtocolSettings {
+        protocol,
         starts: args.starts,
         rollouts: args.rollouts,
-        steps: args.steps,
+        steps,
         seed: args.seed,
         jobs,
         models: models.clone(),
@@ -136,6 +174,12 @@ fn explore(args: ExploreArgs) -> anyhow::Result<()> {
         .with_context(|| format!("evaluating exploration in {}", building.name))?;
     bar.finish_and_clear();
     let protocol_s = started.elapsed().as_secs_f64();
+    if results.start_pool == StartPool::AnyFreeNoRooms {
+        eprintln!(
+            "warning: {} has no room cell a robot fits in; starts were drawn from all free cells",
+            building.name
+        );
+    }
 
     let rows = table::summarise(&results, args.seed);
     let md = table::markdown(&rows);
@@ -149,6 +193,7 @@ fn explore(args: ExploreArgs) -> anyhow::Result<()> {
             serde_json::json!({
                 "method": m.name(),
                 "metrics": per_start.iter().map(|rs| rs.iter().map(|r| r.metrics).collect::<Vec<_>>()).collect::<Vec<_>>(),
+                "union_adt_m": results.union_adt_m.get(Method::ALL.iter().position(|x| x == m).unwrap_or(0)),
             })
         })
         .collect();
@@ -156,9 +201,17 @@ fn explore(args: ExploreArgs) -> anyhow::Result<()> {
         "building": building.name,
         "map": args.map,
         "seed": args.seed,
+        "protocol": protocol,
+        "start_pool": results.start_pool,
         "starts": args.starts,
         "rollouts": args.rollouts,
-        "steps": args.steps,
+        "steps": steps,
+        "horizon": {
+            "rule": "floor(sqrt(traversable cells)): 5 cm cells of the largest free component, eroded by the robot's radius",
+            "traversable_cells": horizon.traversable_cells,
+            "steps": horizon.steps,
+            "used": args.steps.is_none() && protocol == Protocol::PaperCode,
+        },
         "models": models,
         "producer": results.producer,
         "num_subroutines": results.num_subroutines,
@@ -241,8 +294,22 @@ fn explore(args: ExploreArgs) -> anyhow::Result<()> {
     write(&out.join("timing.json"), format!("{timing:#}\n").as_bytes())?;
 
     println!(
-        "exploration in {} ({} starts x {} rollouts x {} steps, seed {}):\n",
-        building.name, args.starts, args.rollouts, args.steps, args.seed
+        "exploration in {} ({} protocol: {} starts x {} rollouts x {steps} steps, seed {}):",
+        building.name,
+        protocol.name(),
+        args.starts,
+        args.rollouts,
+        args.seed
+    );
+    println!(
+        "horizon floor(sqrt({} traversable cells)) = {} steps{}\n",
+        horizon.traversable_cells,
+        horizon.steps,
+        if args.steps.is_none() && protocol == Protocol::PaperCode {
+            " (used)"
+        } else {
+            " (not used)"
+        }
     );
     print!("{md}");
     println!(

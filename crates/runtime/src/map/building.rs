@@ -1,7 +1,9 @@
 //! A building: an occupancy grid with regions, and the seed its appearance is drawn from.
 //! Procedural floors come from the simulator; real ones from a ROS map (`rosmap`).
 
+use super::geodesic::clearance;
 use super::grid::{OccupancyGrid, Region, RegionKind, CELL_M};
+use std::collections::HashSet;
 
 /// A floor the simulator can drive in: the grid plus the seed the renderer derives per-building
 /// colours and textures from (so two buildings with the same layout still look different).
@@ -119,5 +121,97 @@ impl Building {
     pub fn size_m(&self) -> (f32, f32) {
         let c = self.grid.cell_m();
         (self.grid.width() as f32 * c, self.grid.height() as f32 * c)
+    }
+
+    /// The regions that are rooms, where the paper's exploration starts are drawn: rooms,
+    /// open areas and washrooms of a generated floor; of a loaded map, every area it was cut
+    /// into at narrow passages except those shaped like a corridor: long and narrow, with a
+    /// width (twice the largest clearance in the area: the widest circle it holds) of at most
+    /// [`CORRIDOR_MAX_WIDTH_M`] and a length (the area over that width) of at least
+    /// [`CORRIDOR_MIN_ELONGATION`] widths. Corridors and doorways are never rooms.
+    pub fn room_regions(&self) -> HashSet<u16> {
+        let g = &self.grid;
+        let n = g.regions().len();
+        let (mut cells, mut clear_max) = (vec![0u64; n], vec![0f32; n]);
+        let has_areas = g.regions().iter().any(|r| r.kind == RegionKind::Area);
+        if has_areas {
+            let clear = clearance(g);
+            for (k, (&occupied, &region)) in g.occupied().iter().zip(g.region_ids()).enumerate() {
+                if let (false, Some(c)) = (occupied, cells.get_mut(region as usize)) {
+                    *c += 1;
+                    let m = &mut clear_max[region as usize];
+                    *m = m.max(clear[k]);
+                }
+            }
+        }
+        let cell_area = f64::from(g.cell_m()).powi(2);
+        g.regions()
+            .iter()
+            .filter(|r| match r.kind {
+                RegionKind::Room | RegionKind::Open | RegionKind::Washroom => true,
+                RegionKind::Corridor | RegionKind::Door => false,
+                RegionKind::Area => {
+                    let k = r.id as usize;
+                    let count = cells.get(k).copied().unwrap_or(0);
+                    if count == 0 {
+                        return false;
+                    }
+                    let width = 2.0 * f64::from(clear_max[k]);
+                    let length = count as f64 * cell_area / width.max(1e-6);
+                    let corridor = width <= f64::from(CORRIDOR_MAX_WIDTH_M)
+                        && length >= f64::from(CORRIDOR_MIN_ELONGATION) * width;
+                    !corridor
+                }
+            })
+            .map(|r| r.id)
+            .collect()
+    }
+}
+
+/// Widest a loaded map's area may be and still count as a corridor, metres.
+pub const CORRIDOR_MAX_WIDTH_M: f32 = 3.0;
+/// Length over width from which a narrow area of a loaded map counts as a corridor.
+pub const CORRIDOR_MIN_ELONGATION: f32 = 4.0;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A map-like building of `Area` regions: a 10 x 1.5 m strip and a 5 x 5 m room.
+    fn strip_and_room() -> Building {
+        let regions = vec![
+            Region {
+                id: 0,
+                kind: RegionKind::Area,
+                name: "strip".into(),
+            },
+            Region {
+                id: 1,
+                kind: RegionKind::Area,
+                name: "room".into(),
+            },
+        ];
+        let (w, h) = (320, 140);
+        let mut g = OccupancyGrid::new(w, h, CELL_M, (0.0, 0.0), regions);
+        for j in 2..32 {
+            for i in 2..202 {
+                g.set_free(i, j, true);
+            }
+        }
+        for j in 40..140 - 2 {
+            for i in 210..310 {
+                g.set_free(i, j, true);
+                g.set_region(i, j, 1);
+            }
+        }
+        Building::new("map", g, 0)
+    }
+
+    #[test]
+    fn a_long_narrow_area_is_a_corridor_and_a_square_one_a_room() {
+        let rooms = strip_and_room().room_regions();
+        assert_eq!(rooms, HashSet::from([1]));
+        let floor = Building::walled_room("room", 4.0, 3.0);
+        assert_eq!(floor.room_regions(), HashSet::from([0]));
     }
 }

@@ -16,6 +16,7 @@ use crate::{Building, SimRobot};
 use image::RgbImage;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};
@@ -81,11 +82,12 @@ pub enum ExploreError {
     #[error("{field} must be at least 1, found 0")]
     Zero { field: &'static str },
     #[error(
-        "building `{building}` has {found} free cells where a robot of radius {radius_m} m fits, \
+        "building `{building}` has {found} {pool} where a robot of radius {radius_m} m fits, \
          fewer than the {requested} distinct start locations requested"
     )]
     TooFewStarts {
         building: String,
+        pool: &'static str,
         requested: usize,
         found: usize,
         radius_m: f32,
@@ -104,9 +106,112 @@ pub enum ExploreError {
     Worker,
 }
 
+/// How Table 1 is run and scored.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Protocol {
+    /// As the paper's published numbers were made by its code: starts in rooms, one heading
+    /// per start shared by its rollouts, the horizon `floor(sqrt(traversable cells))`, ADT
+    /// over the union of a start's rollouts, the max distance over them, collisions pooled.
+    PaperCode,
+    /// As the paper's text describes it: starts anywhere free, a heading per rollout, 408
+    /// steps, every figure the mean over a start's rollouts.
+    PaperText,
+}
+
+impl Protocol {
+    pub fn name(self) -> &'static str {
+        match self {
+            Protocol::PaperCode => "paper-code",
+            Protocol::PaperText => "paper-text",
+        }
+    }
+}
+
+/// Steps of a rollout in the paper's text (its code's horizon for its own test floor).
+pub const PAPER_TEXT_STEPS: u32 = 408;
+
+/// Side of the cells the horizon counts, metres: the paper's 5 cm, whatever the map file's.
+pub const HORIZON_CELL_M: f32 = 0.05;
+
+/// The paper code's horizon for `building`: `floor(sqrt(n))`, `n` the 5 cm cells of the
+/// largest connected free space where a robot of `radius_m` fits (the free space eroded by
+/// the radius), so the horizon follows the floor, not the file's resolution.
+pub fn paper_horizon(building: &Building, radius_m: f32) -> Horizon {
+    let g = &building.grid;
+    let (w, h) = (g.width(), g.height());
+    let fits: Vec<bool> = (0..w * h)
+        .map(|k| {
+            let (x, y) = g.centre_of((k % w) as i64, (k / w) as i64);
+            g.is_free((k % w) as i64, (k / w) as i64) && building.disc_is_free(x, y, radius_m)
+        })
+        .collect();
+    let largest = largest_component(&fits, w, h);
+    let scale = f64::from(g.cell_m() / HORIZON_CELL_M).powi(2);
+    let cells = (largest as f64 * scale).round() as u64;
+    Horizon {
+        traversable_cells: cells,
+        steps: (cells as f64).sqrt().floor() as u32,
+    }
+}
+
+/// The horizon and what it was computed from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+pub struct Horizon {
+    /// 5 cm cells of the eroded largest free component.
+    pub traversable_cells: u64,
+    /// `floor(sqrt(traversable_cells))`.
+    pub steps: u32,
+}
+
+/// Cells of the largest 4-connected set of `true` cells.
+fn largest_component(cells: &[bool], w: usize, h: usize) -> usize {
+    let mut seen = vec![false; cells.len()];
+    let (mut best, mut stack) = (0, Vec::new());
+    for start in 0..cells.len() {
+        if !cells[start] || seen[start] {
+            continue;
+        }
+        seen[start] = true;
+        stack.push(start);
+        let mut size = 0;
+        while let Some(k) = stack.pop() {
+            size += 1;
+            let (i, j) = (k % w, k / w);
+            let neighbours = [
+                (i > 0).then(|| k - 1),
+                (i + 1 < w).then(|| k + 1),
+                (j > 0).then(|| k - w),
+                (j + 1 < h).then(|| k + w),
+            ];
+            for n in neighbours.into_iter().flatten() {
+                if cells[n] && !seen[n] {
+                    seen[n] = true;
+                    stack.push(n);
+                }
+            }
+        }
+        best = best.max(size);
+    }
+    best
+}
+
+/// Where the starts were drawn.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum StartPool {
+    /// Free cells of rooms (the paper's code).
+    Rooms,
+    /// Any free cell (the paper's text).
+    AnyFree,
+    /// Any free cell, because the building has no room cell a robot fits in.
+    AnyFreeNoRooms,
+}
+
 /// What to run.
 #[derive(Clone, Debug)]
 pub struct ProtocolSettings {
+    pub protocol: Protocol,
     pub starts: usize,
     pub rollouts: usize,
     pub steps: u32,
@@ -128,13 +233,21 @@ pub struct RolloutResult {
 /// [`Method::ALL`].
 #[derive(Clone, Debug)]
 pub struct ProtocolResults {
+    pub protocol: Protocol,
+    pub start_pool: StartPool,
     pub starts: Vec<Pose>,
     pub results: Vec<Vec<Vec<RolloutResult>>>,
+    /// Paper code: `union_adt_m[method][start]`, the ADT of the union of a start's rollouts
+    /// (empty for the paper text).
+    pub union_adt_m: Vec<Vec<f32>>,
     /// K and T of the models that ran.
     pub num_subroutines: usize,
     pub subroutine_length: usize,
     pub producer: Option<String>,
 }
+
+/// A unit's rollouts `[method][start][rollout]` and union ADTs `[method][start]`.
+type UnitOut = (Vec<Vec<Vec<RolloutResult>>>, Vec<Vec<f32>>);
 
 /// ChaCha streams, one per kind of draw.
 const STREAM_STARTS: u64 = 11;
@@ -156,41 +269,85 @@ pub fn keyed_rng(seed: u64, stream: u64, key: &[u64]) -> ChaCha8Rng {
     rng
 }
 
-/// `count` distinct start positions (cell centres where the robot's disc fits), heading 0.
+/// `count` distinct start positions (cell centres where the robot's disc fits), heading 0:
+/// in rooms for the paper code ([`Building::room_regions`]; any free cell where there is no
+/// room cell at all), anywhere free for the paper text.
 pub fn choose_starts(
     building: &Building,
     radius_m: f32,
     count: usize,
     seed: u64,
-) -> Result<Vec<Pose>, ExploreError> {
+    protocol: Protocol,
+) -> Result<(Vec<Pose>, StartPool), ExploreError> {
     let g = &building.grid;
-    let fits: Vec<(f32, f32)> = building
+    let fits: Vec<(i64, i64)> = building
         .free_cells()
         .into_iter()
-        .map(|(i, j)| g.centre_of(i, j))
-        .filter(|&(x, y)| building.disc_is_free(x, y, radius_m))
+        .filter(|&(i, j)| {
+            let (x, y) = g.centre_of(i, j);
+            building.disc_is_free(x, y, radius_m)
+        })
         .collect();
-    if fits.len() < count {
+    let (cells, pool) = match protocol {
+        Protocol::PaperText => (fits, StartPool::AnyFree),
+        Protocol::PaperCode => {
+            let rooms = building.room_regions();
+            let in_rooms: Vec<(i64, i64)> = fits
+                .iter()
+                .copied()
+                .filter(|&(i, j)| rooms.contains(&g.region_at(i, j)))
+                .collect();
+            if in_rooms.is_empty() {
+                (fits, StartPool::AnyFreeNoRooms)
+            } else {
+                (in_rooms, StartPool::Rooms)
+            }
+        }
+    };
+    if cells.len() < count {
         return Err(ExploreError::TooFewStarts {
             building: building.name.clone(),
+            pool: pool.describe(),
             requested: count,
-            found: fits.len(),
+            found: cells.len(),
             radius_m,
         });
     }
     let mut rng = keyed_rng(seed, STREAM_STARTS, &[]);
-    let picked = rand::seq::index::sample(&mut rng, fits.len(), count);
-    Ok(picked
+    let picked = rand::seq::index::sample(&mut rng, cells.len(), count);
+    let starts = picked
         .into_iter()
-        .map(|k| Pose::new(fits[k].0, fits[k].1, 0.0))
-        .collect())
+        .map(|k| {
+            let (x, y) = g.centre_of(cells[k].0, cells[k].1);
+            Pose::new(x, y, 0.0)
+        })
+        .collect();
+    Ok((starts, pool))
 }
 
-/// The pose rollout `rollout` from start `start` begins at: the start with its own uniform
-/// heading, the same for every method.
-pub fn rollout_start(seed: u64, starts: &[Pose], start: usize, rollout: usize) -> Pose {
+impl StartPool {
+    fn describe(self) -> &'static str {
+        match self {
+            StartPool::Rooms => "room cells",
+            StartPool::AnyFree | StartPool::AnyFreeNoRooms => "free cells",
+        }
+    }
+}
+
+/// The pose rollout `rollout` from start `start` begins at: the start with a uniform heading,
+/// the same for every method; one per rollout (paper text) or one per start (paper code).
+pub fn rollout_start(
+    seed: u64,
+    starts: &[Pose],
+    start: usize,
+    rollout: usize,
+    protocol: Protocol,
+) -> Pose {
     let p = starts[start];
-    let mut rng = keyed_rng(seed, STREAM_HEADING, &[start as u64, rollout as u64]);
+    let mut rng = match protocol {
+        Protocol::PaperText => keyed_rng(seed, STREAM_HEADING, &[start as u64, rollout as u64]),
+        Protocol::PaperCode => keyed_rng(seed, STREAM_HEADING, &[start as u64]),
+    };
     Pose::new(
         p.x,
         p.y,
@@ -356,16 +513,16 @@ pub fn run_protocol(
     if !settings.models.is_dir() {
         return Err(ExploreError::NoModels(settings.models.clone()));
     }
-    let starts = choose_starts(
+    let (starts, start_pool) = choose_starts(
         building,
         config.robot.radius_m,
         settings.starts,
         settings.seed,
+        settings.protocol,
     )?;
     let units = settings.starts.div_ceil(STARTS_PER_UNIT);
     let batch = STARTS_PER_UNIT.min(settings.starts) * settings.rollouts;
     let next = AtomicUsize::new(0);
-    type UnitOut = Vec<Vec<Vec<RolloutResult>>>;
     let slots: Mutex<Vec<Option<UnitOut>>> = Mutex::new(vec![None; units]);
     let model_info: Mutex<Option<(usize, usize, Option<String>)>> = Mutex::new(None);
     let jobs = settings.jobs.clamp(1, units.max(1));
@@ -406,10 +563,14 @@ pub fn run_protocol(
         o?;
     }
     let mut results: Vec<Vec<Vec<RolloutResult>>> = vec![Vec::new(); Method::ALL.len()];
+    let mut union_adt_m: Vec<Vec<f32>> = vec![Vec::new(); Method::ALL.len()];
     for unit in slots.into_inner().unwrap_or_else(PoisonError::into_inner) {
-        let unit = unit.ok_or(ExploreError::Worker)?;
+        let (unit, unions) = unit.ok_or(ExploreError::Worker)?;
         for (m, per_start) in unit.into_iter().enumerate() {
             results[m].extend(per_start);
+        }
+        for (m, per_start) in unions.into_iter().enumerate() {
+            union_adt_m[m].extend(per_start);
         }
     }
     let (k, t, producer) = model_info
@@ -417,8 +578,11 @@ pub fn run_protocol(
         .unwrap_or_else(PoisonError::into_inner)
         .unwrap_or((0, 0, None));
     Ok(ProtocolResults {
+        protocol: settings.protocol,
+        start_pool,
         starts,
         results,
+        union_adt_m,
         num_subroutines: k,
         subroutine_length: t,
         producer,
@@ -436,7 +600,7 @@ fn run_unit(
     agent: &mut BatchedAgent,
     solver: &mut GeodesicSolver,
     progress: &(dyn Fn(u64) + Sync),
-) -> Result<Vec<Vec<Vec<RolloutResult>>>, ExploreError> {
+) -> Result<UnitOut, ExploreError> {
     let seed = settings.seed;
     let first = u * STARTS_PER_UNIT;
     let last = (first + STARTS_PER_UNIT).min(starts.len());
@@ -449,7 +613,7 @@ fn run_unit(
                 SimRobot::new(
                     Arc::clone(building),
                     &config.robot,
-                    rollout_start(seed, starts, s, r),
+                    rollout_start(seed, starts, s, r, settings.protocol),
                     robot_seed(seed, s, r),
                 )
             })
@@ -482,6 +646,7 @@ fn run_unit(
         tracks_per_method.push(tracks);
     }
     let mut out: Vec<Vec<Vec<RolloutResult>>> = vec![Vec::new(); Method::ALL.len()];
+    let mut unions: Vec<Vec<f32>> = vec![Vec::new(); Method::ALL.len()];
     for (s, start) in starts.iter().enumerate().take(last).skip(first) {
         let field = solver.start_field(start);
         for (m, tracks) in tracks_per_method.iter().enumerate() {
@@ -499,9 +664,17 @@ fn run_unit(
                     ),
                     poses: t.poses.clone(),
                 })
-                .collect();
+                .collect::<Vec<RolloutResult>>();
+            if settings.protocol == Protocol::PaperCode {
+                // The union of the rollouts' visited cells: one track through all of them.
+                let union: Vec<Pose> = per_rollout
+                    .iter()
+                    .flat_map(|r| r.poses.iter().copied())
+                    .collect();
+                unions[m].push(solver.average_distance_to_trajectory(&union));
+            }
             out[m].push(per_rollout);
         }
     }
-    Ok(out)
+    Ok((out, unions))
 }

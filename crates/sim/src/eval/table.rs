@@ -1,8 +1,11 @@
-//! Table 1 from the protocol's results: per-method means over starts (each start's rollouts
-//! averaged first) with bootstrap 95 % intervals, as Markdown in the paper's layout and as JSON.
+//! Table 1 from the protocol's results: per-method means over starts with bootstrap 95 %
+//! intervals, as Markdown in the paper's layout and as JSON. A start's figures are those of
+//! its protocol: the paper code's (ADT of the union of its rollouts, the max distance over
+//! them, collisions pooled over them, and the rollouts' mean max distance beside) or the paper
+//! text's (every figure the mean over its rollouts).
 //! Nothing here depends on wall time, so the same seed gives the same bytes.
 
-use super::explore::{Method, ProtocolResults};
+use super::explore::{Method, Protocol, ProtocolResults, RolloutResult};
 use super::stats::{bootstrap_mean_ci, MeanCi, BOOTSTRAP_RESAMPLES};
 use serde::Serialize;
 
@@ -16,8 +19,47 @@ pub struct MethodSummary {
     pub max_distance_m: MeanCi,
     /// Percent, lower is better.
     pub collision_rate_pct: MeanCi,
-    /// Per start, the mean over its rollouts: (ADT m, max distance m, collision rate %).
+    /// Paper code: the rollouts' mean max distance (the paper text's figure), beside.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_distance_rollout_mean_m: Option<MeanCi>,
+    /// Per start: (ADT m, max distance m, collision rate %), by the protocol's rule.
     pub per_start: Vec<[f64; 3]>,
+}
+
+/// A start's (ADT, max distance, collision rate %) and its rollouts' mean max distance.
+fn start_figures(protocol: Protocol, rollouts: &[RolloutResult], union_adt: f32) -> [f64; 4] {
+    let n = rollouts.len().max(1) as f64;
+    let mean = |f: fn(&RolloutResult) -> f64| rollouts.iter().map(f).sum::<f64>() / n;
+    let mean_max = mean(|r| f64::from(r.metrics.max_geodesic_m));
+    match protocol {
+        Protocol::PaperText => [
+            mean(|r| f64::from(r.metrics.adt_m)),
+            mean_max,
+            mean(|r| 100.0 * f64::from(r.metrics.collision_rate)),
+            mean_max,
+        ],
+        Protocol::PaperCode => {
+            let (collisions, forwards) = rollouts.iter().fold((0u64, 0u64), |(c, f), r| {
+                (
+                    c + u64::from(r.metrics.collisions),
+                    f + u64::from(r.metrics.forwards),
+                )
+            });
+            [
+                f64::from(union_adt),
+                rollouts
+                    .iter()
+                    .map(|r| f64::from(r.metrics.max_geodesic_m))
+                    .fold(0.0, f64::max),
+                if forwards == 0 {
+                    0.0
+                } else {
+                    100.0 * collisions as f64 / forwards as f64
+                },
+                mean_max,
+            ]
+        }
+    }
 }
 
 /// Summaries in [`Method::ALL`] order; intervals seeded from `seed`.
@@ -27,21 +69,16 @@ pub fn summarise(results: &ProtocolResults, seed: u64) -> Vec<MethodSummary> {
         .zip(&results.results)
         .enumerate()
         .map(|(m, (method, per_start))| {
-            let per_start: Vec<[f64; 3]> = per_start
+            let unions = results.union_adt_m.get(m);
+            let figures: Vec<[f64; 4]> = per_start
                 .iter()
-                .map(|rollouts| {
-                    let n = rollouts.len().max(1) as f64;
-                    let sum = rollouts.iter().fold([0.0; 3], |acc, r| {
-                        [
-                            acc[0] + r.metrics.adt_m as f64,
-                            acc[1] + r.metrics.max_geodesic_m as f64,
-                            acc[2] + 100.0 * r.metrics.collision_rate as f64,
-                        ]
-                    });
-                    sum.map(|s| s / n)
+                .enumerate()
+                .map(|(s, rollouts)| {
+                    let union = unions.and_then(|u| u.get(s)).copied().unwrap_or(0.0);
+                    start_figures(results.protocol, rollouts, union)
                 })
                 .collect();
-            let column = |c: usize| -> Vec<f64> { per_start.iter().map(|v| v[c]).collect() };
+            let column = |c: usize| -> Vec<f64> { figures.iter().map(|v| v[c]).collect() };
             let ci = |c: usize| {
                 bootstrap_mean_ci(
                     &column(c),
@@ -54,7 +91,9 @@ pub fn summarise(results: &ProtocolResults, seed: u64) -> Vec<MethodSummary> {
                 adt_m: ci(0),
                 max_distance_m: ci(1),
                 collision_rate_pct: ci(2),
-                per_start,
+                max_distance_rollout_mean_m: (results.protocol == Protocol::PaperCode)
+                    .then(|| ci(3)),
+                per_start: figures.iter().map(|f| [f[0], f[1], f[2]]).collect(),
             }
         })
         .collect()
@@ -64,19 +103,28 @@ fn cell(v: &MeanCi) -> String {
     format!("{:.2} [{:.2}, {:.2}]", v.mean, v.lo, v.hi)
 }
 
-/// The table in Markdown: one row per method, `mean [lo, hi]` cells.
+/// The table in Markdown: one row per method, `mean [lo, hi]` cells (and the rollouts' mean
+/// max distance as a fifth column where the protocol has it).
 pub fn markdown(rows: &[MethodSummary]) -> String {
-    let mut s = String::from(
-        "| method | ADT (m) ↓ | max distance (m) ↑ | collision rate (%) ↓ |\n|---|---|---|---|\n",
-    );
+    let extra = rows.iter().any(|r| r.max_distance_rollout_mean_m.is_some());
+    let mut s = String::from("| method | ADT (m) ↓ | max distance (m) ↑ | collision rate (%) ↓ |");
+    s.push_str(if extra {
+        " max distance, rollout mean (m) ↑ |\n|---|---|---|---|---|\n"
+    } else {
+        "\n|---|---|---|---|\n"
+    });
     for r in rows {
         s.push_str(&format!(
-            "| {} | {} | {} | {} |\n",
+            "| {} | {} | {} | {} |",
             r.method,
             cell(&r.adt_m),
             cell(&r.max_distance_m),
             cell(&r.collision_rate_pct)
         ));
+        if let Some(m) = &r.max_distance_rollout_mean_m {
+            s.push_str(&format!(" {} |", cell(m)));
+        }
+        s.push('\n');
     }
     s
 }
@@ -120,6 +168,7 @@ mod tests {
             adt_m: ci(adt),
             max_distance_m: ci(max),
             collision_rate_pct: ci(coll),
+            max_distance_rollout_mean_m: None,
             per_start: vec![],
         }
     }
