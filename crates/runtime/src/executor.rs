@@ -176,10 +176,7 @@ impl AffordanceChooser {
     /// α's softmax for frames already in its input (every row): [N,K]. For pictures of α.
     pub fn softmax(&mut self, obs: &[f32]) -> Result<&[f32], AgentError> {
         copy_frames(obs, self.net.obs_mut()?)?;
-        let logits = self.net.run()?;
-        for (l, p) in logits.chunks(self.k).zip(self.probs.chunks_mut(self.k)) {
-            softmax(l, p);
-        }
+        softmax_rows(self.net.run()?, &mut self.probs, self.k);
         Ok(&self.probs)
     }
 }
@@ -202,12 +199,7 @@ impl Chooser for AffordanceChooser {
         z: &mut [usize],
     ) -> Result<(), AgentError> {
         self.softmax(obs)?;
-        let rows = due.iter().zip(rngs).zip(z).zip(self.probs.chunks(self.k));
-        for (((&due, rng), z), p) in rows {
-            if due {
-                *z = sample(p, rng.random::<f32>());
-            }
-        }
+        draw_due(&self.probs, self.k, ActionMode::Sample, due, rngs, z);
         Ok(())
     }
     fn probs(&self, row: usize) -> Option<&[f32]> {
@@ -395,16 +387,8 @@ impl Chooser for MetaChooser {
         for (row, goal) in self.net.goal_mut()?.chunks_exact_mut(2).zip(&self.goals) {
             row.copy_from_slice(goal);
         }
-        let logits = self.net.run()?;
-        for (l, p) in logits.chunks(k).zip(self.probs.chunks_mut(k)) {
-            softmax(l, p);
-        }
-        let rows = due.iter().zip(rngs).zip(z).zip(self.probs.chunks(k));
-        for (((&due, rng), z), p) in rows {
-            if due {
-                *z = choose(p, self.mode, rng);
-            }
-        }
+        softmax_rows(self.net.run()?, &mut self.probs, k);
+        draw_due(&self.probs, k, self.mode, due, rngs, z);
         Ok(())
     }
     fn probs(&self, row: usize) -> Option<&[f32]> {
@@ -780,6 +764,30 @@ impl GoalAgent {
     /// The task μ was trained for.
     pub fn task(&self) -> GoalTask {
         self.executor.chooser().task()
+    }
+}
+
+/// Row-wise softmax of `logits` [N,K] into `probs` [N,K].
+fn softmax_rows(logits: &[f32], probs: &mut [f32], k: usize) {
+    for (l, p) in logits.chunks(k).zip(probs.chunks_mut(k)) {
+        softmax(l, p);
+    }
+}
+
+/// `z[b]` drawn by `mode` from row `b` of `probs` [N,K] with `rngs[b]`, for every due row.
+fn draw_due(
+    probs: &[f32],
+    k: usize,
+    mode: ActionMode,
+    due: &[bool],
+    rngs: &mut [ChaCha8Rng],
+    z: &mut [usize],
+) {
+    let rows = due.iter().zip(rngs).zip(z).zip(probs.chunks(k));
+    for (((&due, rng), z), p) in rows {
+        if due {
+            *z = choose(p, mode, rng);
+        }
     }
 }
 
