@@ -149,6 +149,15 @@ fn writes_table_json_pictures_and_consistency_deterministically() {
         serde_json::from_slice(&std::fs::read(a.join("consistency.json")).unwrap()).unwrap();
     let same = c["consistency"]["same_subroutine_iou"].as_f64().unwrap();
     assert!((0.0..=1.0).contains(&same));
+    // Also over one subroutine period (T = 3 for the fixture), with what each z does.
+    let short = &c["consistency_one_subroutine"];
+    assert_eq!(short["steps"], 3);
+    assert_eq!(short["iou_matrix"].as_array().unwrap().len(), 4);
+    let z0 = &short["per_subroutine"][0];
+    assert_eq!(z0["moves_by_step"].as_array().unwrap().len(), 3);
+    assert!(z0["mean_net_displacement_m"].as_f64().unwrap() >= 0.0);
+    let places = c["affordance_entropy"]["by_place"].as_array().unwrap();
+    assert!(places.iter().any(|p| p["class"] == "room"), "{places:?}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 

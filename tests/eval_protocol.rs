@@ -208,3 +208,34 @@ fn too_few_room_cells_are_refused_by_name() {
     let e = run_protocol(&b, &c, &s, &|_| {}).unwrap_err().to_string();
     assert!(e.contains("room cells") && e.contains("1000000"), "{e}");
 }
+
+#[test]
+fn places_are_rooms_corridors_junctions_and_doors() {
+    use vmsr_sim::eval::pictures::{entropy_by_place, place_class};
+    let b = generate(
+        "places",
+        5,
+        FloorSize {
+            width_m: 30.0,
+            height_m: 30.0,
+        },
+    );
+    let rooms = b.room_regions();
+    let g = &b.grid;
+    let mut seen = std::collections::BTreeSet::new();
+    let mut samples = Vec::new();
+    for (i, j) in b.free_cells().into_iter().step_by(7) {
+        let (x, y) = g.centre_of(i, j);
+        seen.insert(place_class(&b, &rooms, x, y));
+        samples.push((vmsr_runtime::Pose::new(x, y, 0.0), 0.5));
+    }
+    for class in ["corridor", "junction", "door", "room"] {
+        assert!(seen.contains(class), "no {class} among {seen:?}");
+    }
+    let by_place = entropy_by_place(&b, &samples);
+    assert_eq!(
+        by_place.iter().map(|p| p.samples).sum::<usize>(),
+        samples.len()
+    );
+    assert!(by_place.iter().all(|p| (p.mean - 0.5).abs() < 1e-9));
+}

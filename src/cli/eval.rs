@@ -261,24 +261,32 @@ fn explore(args: ExploreArgs) -> anyhow::Result<()> {
     pictures::entropy_map(&building, &samples, args.entropy_spacing)
         .save(&png)
         .with_context(|| format!("cannot write {}", png.display()))?;
+    let by_place = pictures::entropy_by_place(&building, &samples);
     let consistency_starts = &results.starts[..args.consistency_starts.min(results.starts.len())];
-    let tracks = consistency::run_study(
-        &mut agent,
-        &building,
-        &config,
-        consistency_starts,
-        args.consistency_rollouts.max(2),
-        args.consistency_steps.max(1),
-        args.seed,
-    )?;
-    let report = consistency::score(&tracks, args.consistency_steps.max(1));
+    // The study over one subroutine period (T steps) and over --consistency-steps.
+    let mut study = |steps: u32| -> anyhow::Result<consistency::ConsistencyReport> {
+        let tracks = consistency::run_study(
+            &mut agent,
+            &building,
+            &config,
+            consistency_starts,
+            args.consistency_rollouts.max(2),
+            steps,
+            args.seed,
+        )?;
+        Ok(consistency::score(&tracks, steps))
+    };
+    let one_subroutine = study(results.subroutine_length.max(1) as u32)?;
+    let report = study(args.consistency_steps.max(1))?;
     let consistency_json = serde_json::json!({
         "consistency": report,
+        "consistency_one_subroutine": one_subroutine,
         "affordance_entropy": {
             "samples": samples.len(),
             "spacing_m": args.entropy_spacing,
             "normalised_by": "ln K",
             "min": entropy_lo, "mean": entropy_mean, "max": entropy_hi,
+            "by_place": by_place,
         },
     });
     write(
@@ -312,14 +320,27 @@ fn explore(args: ExploreArgs) -> anyhow::Result<()> {
         }
     );
     print!("{md}");
-    println!(
-        "\nconsistency: IoU same subroutine {:.2}, different subroutines {:.2} (paper 0.58 vs 0.42)",
-        report.same_subroutine_iou, report.different_subroutine_iou
-    );
+    for r in [&one_subroutine, &report] {
+        println!(
+            "\nconsistency over {} steps: IoU same subroutine {:.2}, different subroutines {:.2} (paper 0.58 vs 0.42)",
+            r.steps, r.same_subroutine_iou, r.different_subroutine_iou
+        );
+        for z in &r.per_subroutine {
+            println!(
+                "  z {}: net displacement {:.2} m, net turn {:+.0}°",
+                z.z, z.mean_net_displacement_m, z.mean_net_turn_deg
+            );
+        }
+    }
     println!(
         "affordance entropy / ln K at {} poses: min {entropy_lo:.3}, mean {entropy_mean:.3}, max {entropy_hi:.3}",
         samples.len()
     );
+    let places: Vec<String> = by_place
+        .iter()
+        .map(|p| format!("{} {:.3} ({})", p.class, p.mean, p.samples))
+        .collect();
+    println!("affordance entropy / ln K by place: {}", places.join(", "));
     let verdict = |ok: bool| if ok { "yes" } else { "NO" };
     println!(
         "ours beats all baselines: ADT {}, max distance {}, collision rate {}",

@@ -15,7 +15,7 @@ use std::collections::HashSet;
 use std::sync::Arc;
 use vmsr_runtime::config::Config;
 use vmsr_runtime::executor::ZRule;
-use vmsr_runtime::pose::Pose;
+use vmsr_runtime::pose::{wrap_angle, Pose};
 
 /// Side of the cells areas are measured in, metres.
 pub const AREA_CELL_M: f32 = 0.25;
@@ -72,8 +72,83 @@ pub struct ConsistencyReport {
     pub same_subroutine_iou: f64,
     /// Mean IoU between the rollouts of two different subroutines.
     pub different_subroutine_iou: f64,
+    /// The IoU matrix [z_i][z_j] (diagonal: same-subroutine halves), mean over starts.
+    pub iou_matrix: Vec<Vec<f64>>,
+    /// What each subroutine does, from its rollouts.
+    pub per_subroutine: Vec<SubroutineStats>,
     /// Per start: IoU matrix [z_i][z_j] (diagonal: same-subroutine halves).
     pub per_start: Vec<Vec<Vec<f64>>>,
+}
+
+/// What one subroutine, held fixed, does over its rollouts (read off the pose tracks).
+#[derive(Clone, Debug, Serialize)]
+pub struct SubroutineStats {
+    pub z: usize,
+    /// Mean straight-line distance from the start to the end, metres.
+    pub mean_net_displacement_m: f64,
+    /// Mean signed net turn, degrees (counter-clockwise positive).
+    pub mean_net_turn_deg: f64,
+    /// Per step of the rollout: the fractions of [forward (moved), left, right, neither (stay
+    /// or a blocked forward)].
+    pub moves_by_step: Vec<[f64; 4]>,
+}
+
+/// The moves a track made, step by step: 0 forward, 1 left, 2 right, 3 neither.
+fn moves(track: &[Pose]) -> impl Iterator<Item = usize> + '_ {
+    track.windows(2).map(|w| {
+        let turn = wrap_angle(w[1].heading - w[0].heading);
+        if w[0].distance(&w[1]) > 1e-4 {
+            0
+        } else if turn > 1e-4 {
+            1
+        } else if turn < -1e-4 {
+            2
+        } else {
+            3
+        }
+    })
+}
+
+/// Per-subroutine figures of `tracks[start][z][rollout]`.
+pub fn subroutine_stats(tracks: &[Vec<Vec<Vec<Pose>>>]) -> Vec<SubroutineStats> {
+    let k = tracks.first().map_or(0, |t| t.len());
+    (0..k)
+        .map(|z| {
+            let all: Vec<&Vec<Pose>> = tracks.iter().flat_map(|t| &t[z]).collect();
+            let n = all.len().max(1) as f64;
+            let steps = all
+                .iter()
+                .map(|t| t.len().saturating_sub(1))
+                .max()
+                .unwrap_or(0);
+            let mut counts = vec![[0f64; 4]; steps];
+            let (mut displacement, mut turn) = (0.0, 0.0);
+            for t in &all {
+                if let (Some(a), Some(b)) = (t.first(), t.last()) {
+                    displacement += f64::from(a.distance(b));
+                }
+                turn += t
+                    .windows(2)
+                    .map(|w| f64::from(wrap_angle(w[1].heading - w[0].heading)))
+                    .sum::<f64>();
+                for (step, m) in moves(t).enumerate() {
+                    counts[step][m] += 1.0;
+                }
+            }
+            for c in counts.iter_mut() {
+                let total: f64 = c.iter().sum();
+                if total > 0.0 {
+                    c.iter_mut().for_each(|v| *v /= total);
+                }
+            }
+            SubroutineStats {
+                z,
+                mean_net_displacement_m: displacement / n,
+                mean_net_turn_deg: (turn / n).to_degrees(),
+                moves_by_step: counts,
+            }
+        })
+        .collect()
 }
 
 /// Scores `tracks[start][z][rollout]`. Same-subroutine IoU compares the first and second
@@ -125,8 +200,23 @@ pub fn score(tracks: &[Vec<Vec<Vec<Pose>>>], steps: u32) -> ConsistencyReport {
         area_cell_m: AREA_CELL_M,
         same_subroutine_iou: super::stats::mean(&same),
         different_subroutine_iou: super::stats::mean(&diff),
+        iou_matrix: mean_matrix(&per_start, k),
+        per_subroutine: subroutine_stats(tracks),
         per_start,
     }
+}
+
+/// The element-wise mean of `k x k` matrices (zeros for none).
+fn mean_matrix(ms: &[Vec<Vec<f64>>], k: usize) -> Vec<Vec<f64>> {
+    let mut out = vec![vec![0.0; k]; k];
+    for m in ms {
+        for (row, mrow) in out.iter_mut().zip(m) {
+            for (v, x) in row.iter_mut().zip(mrow) {
+                *v += x / ms.len() as f64;
+            }
+        }
+    }
+    out
 }
 
 /// ChaCha streams of the study (apart from the protocol's).
@@ -210,5 +300,33 @@ mod tests {
         assert!(report.same_subroutine_iou > 0.5, "{report:?}");
         assert!(report.different_subroutine_iou < 0.2, "{report:?}");
         assert_eq!(report.per_start[0].len(), 2);
+        assert_eq!(report.iou_matrix, report.per_start[0]);
+        let z0 = &report.per_subroutine[0];
+        assert!((z0.mean_net_displacement_m - 4.0).abs() < 0.01, "{z0:?}");
+        assert_eq!(z0.moves_by_step.len(), 10);
+        assert_eq!(
+            z0.moves_by_step[0],
+            [1.0, 0.0, 0.0, 0.0],
+            "straight tracks only move"
+        );
+    }
+
+    #[test]
+    fn moves_and_turns_are_read_off_the_track() {
+        let turn = 30f32.to_radians();
+        let track = vec![
+            Pose::new(0.0, 0.0, 0.0),
+            Pose::new(0.0, 0.0, turn),
+            Pose::new(0.0, 0.0, 2.0 * turn),
+            Pose::new(0.0, 0.0, turn),
+            Pose::new(0.0, 0.0, turn),
+        ];
+        assert_eq!(moves(&track).collect::<Vec<_>>(), vec![1, 1, 2, 3]);
+        let stats = subroutine_stats(&[vec![vec![track]]]);
+        assert!(
+            (stats[0].mean_net_turn_deg - 30.0).abs() < 1e-3,
+            "{stats:?}"
+        );
+        assert_eq!(stats[0].mean_net_displacement_m, 0.0);
     }
 }

@@ -6,6 +6,9 @@ use super::explore::{keyed_rng, BatchedAgent, ExploreError};
 use crate::{topdown, Building};
 use image::{Rgb, RgbImage};
 use rand::Rng;
+use serde::Serialize;
+use std::collections::HashSet;
+use vmsr_runtime::map::RegionKind;
 use vmsr_runtime::pose::Pose;
 
 /// Top-down coverage of one method: all its tracks, each in its own colour.
@@ -95,4 +98,68 @@ pub fn entropy_range(samples: &[(Pose, f32)]) -> (f32, f32) {
         .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), (_, e)| {
             (lo.min(*e), hi.max(*e))
         })
+}
+
+/// α's mean normalised entropy over the samples of one class of place.
+#[derive(Clone, Debug, Serialize)]
+pub struct RegionEntropy {
+    /// `corridor`, `junction`, `door` or `room`.
+    pub class: &'static str,
+    pub samples: usize,
+    pub mean: f64,
+}
+
+/// Free run a junction needs in at least three of the four axis directions, metres.
+const JUNCTION_ARM_M: f32 = 2.0;
+
+/// The class of place at (x, y): `door` (a doorway), `room` ([`Building::room_regions`]),
+/// `junction` (corridor with a free run of [`JUNCTION_ARM_M`] in three or four of the axis
+/// directions; the generator does not label junctions) or `corridor`.
+pub fn place_class(building: &Building, rooms: &HashSet<u16>, x: f32, y: f32) -> &'static str {
+    let g = &building.grid;
+    let (i, j) = g.cell_of(x, y);
+    let region = g.region_at(i, j);
+    if g.regions().get(region as usize).map(|r| r.kind) == Some(RegionKind::Door) {
+        return "door";
+    }
+    if rooms.contains(&region) {
+        return "room";
+    }
+    let arms = [(1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0)]
+        .iter()
+        .filter(|(dx, dy)| {
+            let to = (x + dx * JUNCTION_ARM_M, y + dy * JUNCTION_ARM_M);
+            building.segment_is_free((x, y), to, 0.1)
+        })
+        .count();
+    if arms >= 3 {
+        "junction"
+    } else {
+        "corridor"
+    }
+}
+
+/// α's entropy by class of place, in the order corridor, junction, door, room (classes with
+/// no sample left out).
+pub fn entropy_by_place(building: &Building, samples: &[(Pose, f32)]) -> Vec<RegionEntropy> {
+    let rooms = building.room_regions();
+    let classes = ["corridor", "junction", "door", "room"];
+    let mut sums = [(0usize, 0f64); 4];
+    for (pose, entropy) in samples {
+        let class = place_class(building, &rooms, pose.x, pose.y);
+        if let Some(c) = classes.iter().position(|&k| k == class) {
+            sums[c].0 += 1;
+            sums[c].1 += f64::from(*entropy);
+        }
+    }
+    classes
+        .iter()
+        .zip(sums)
+        .filter(|(_, (n, _))| *n > 0)
+        .map(|(&class, (n, sum))| RegionEntropy {
+            class,
+            samples: n,
+            mean: sum / n as f64,
+        })
+        .collect()
 }
