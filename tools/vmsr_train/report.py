@@ -132,6 +132,9 @@ def write_report(run: Path, settings, command_line: str, timings: dict, vmsr: Pa
         "z_entropy_nats": pi.get("train_z", {}).get("z_entropy"),
         "z_entropy_max_nats": pi.get("train_z", {}).get("z_entropy_max"),
         "z_usage": pi.get("train_z", {}).get("z_usage"),
+        "z_clip_information_nats": pi.get("train_z", {}).get("diagnostics", {}).get("information_nats"),
+        "z_max_q_mean": pi.get("train_z", {}).get("diagnostics", {}).get("max_q_mean"),
+        "affordance_information_nats": alpha.get("val", {}).get("information_about_z"),
         "affordance_agreement": alpha.get("val", {}).get("accuracy"),
         "affordance_majority_baseline": alpha.get("val", {}).get("majority_baseline"),
         "throughput": {
@@ -150,7 +153,8 @@ def write_report(run: Path, settings, command_line: str, timings: dict, vmsr: Pa
     }
     report = {"command": command_line, "settings": asdict(settings), "summary": summary,
               "pseudo_labels": quality, "inverse": psi.get("val"), "subroutines": pi.get("val"),
-              "affordance": alpha.get("val"), "vmsr": str(vmsr)}
+              "affordance": alpha.get("val"), "z_diagnostics": pi.get("train_z", {}).get("diagnostics"),
+              "vmsr": str(vmsr)}
     models = run / "models"
     plot_curves(models / "curves.png", psi, pi, alpha)
     (models / "README.md").write_text(model_note(report))
@@ -166,6 +170,13 @@ def model_note(r: dict) -> str:
     s, m = r["settings"], r["summary"]
     pc = lambda d: ", ".join(f"{k} {_pct(v)}" for k, v in (d or {}).items())  # noqa: E731
     usage = ", ".join(f"{u:.2f}" for u in (m["z_usage"] or []))
+    num = lambda v, fmt=".3f": "n/a" if v is None else format(v, fmt)  # noqa: E731
+    info = m.get("affordance_information_nats") or {}
+    per_z = (r.get("z_diagnostics") or {}).get("per_z") or []
+    what_z = "; ".join(
+        f"z {d['z']}: {d['clips']} clips, forward {_pct(d['forward_fraction'])}, "
+        f"net turn {'n/a' if d['mean_net_turn_deg'] is None else format(d['mean_net_turn_deg'], '+.0f') + '°'}"
+        for d in per_z) or "n/a"
     return f"""# Shipped models
 
 `inverse.onnx` (ψ), `affordance.onnx` (α), `subroutine.onnx` (π), written by the training
@@ -198,6 +209,9 @@ Training: ψ {s['inverse_steps']} steps x batch {s['inverse_batch']}; f + π {s[
 | same with a random z (how much z matters) | {_pct(m['subroutine_action_accuracy_random_z'])} |
 | z usage entropy (train clips) | {m['z_entropy_nats'] or 0:.3f} of {m['z_entropy_max_nats'] or 0:.3f} nats; usage {usage} |
 | α agreement with f's z, held-out clips | {_pct(m['affordance_agreement'])} (majority class {_pct(m['affordance_majority_baseline'])}) |
+| I(z; clip), train clips (H of mean q minus mean H(q)) | {num(m.get('z_clip_information_nats'))} nats; mean per-clip max q {num(m.get('z_max_q_mean'))} |
+| α's information about f's z, held-out clips (H(prior) minus α's cross-entropy) | {num(info.get('nats'))} nats [{num(info.get('lo'))}, {num(info.get('hi'))}] |
+| what each z does (train clips, argmax q) | {what_z} |
 
 Throughput on this machine (training step, 2 threads): ψ {m['throughput']['inverse_images_per_s']:.0f} images/s,
 f + π {m['throughput']['subroutine_frames_per_s']:.0f} frames/s, α {m['throughput']['affordance_images_per_s']:.0f} images/s.

@@ -53,18 +53,38 @@ def clip_targets(f, actions: np.ndarray) -> np.ndarray:
     return torch.cat([F.softmax(f(onehot[i : i + 4096]), 1) for i in range(0, len(onehot), 4096)]).numpy()
 
 
+def information(log_alpha: np.ndarray, z: np.ndarray, k: int, seed: int = 0, resamples: int = 1000) -> dict:
+    """α's information about f's z in nats: H of the z prior (z's frequencies) minus α's
+    cross-entropy against z, a lower bound on I(z; o); with a 95 % bootstrap interval over clips."""
+    def estimate(rows: np.ndarray) -> float:
+        p = np.bincount(z[rows], minlength=k) / max(len(rows), 1)
+        prior = -(p[p > 0] * np.log(p[p > 0])).sum()
+        return float(prior + log_alpha[rows, z[rows]].mean())
+    n = len(z)
+    if n == 0:
+        return {"nats": None, "lo": None, "hi": None, "clips": 0}
+    rng = np.random.default_rng(seed)
+    boot = [estimate(rng.integers(0, n, n)) for _ in range(resamples)]
+    lo, hi = np.quantile(boot, [0.025, 0.975])
+    return {"nats": estimate(np.arange(n)), "lo": float(lo), "hi": float(hi), "clips": int(n)}
+
+
 @torch.no_grad()
 def evaluate(alpha, frames, clips, idx, q, spec, device, batch: int = 256, progress: str | None = None) -> dict:
-    """α's top-1 agreement with argmax q on clips `idx`, and how evenly α itself picks z."""
+    """α's top-1 agreement with argmax q on clips `idx`, its information about that z, and how
+    evenly α itself picks z."""
     alpha.eval()
-    preds = []
+    preds, log_probs = [], []
     for i in tqdm(range(0, len(idx), batch), desc=progress, leave=False, disable=progress is None):
         j = idx[i : i + batch]
         obs = normalise(torch.from_numpy(frames.batch(clips.ep[j], clips.start[j], 1)[:, 0]), spec).to(device)
-        preds.append(alpha(obs).argmax(1).cpu().numpy())
+        logits = alpha(obs)
+        preds.append(logits.argmax(1).cpu().numpy())
+        log_probs.append(F.log_softmax(logits, 1).cpu().numpy())
     alpha.train()
     pred = np.concatenate(preds) if preds else np.zeros(0, dtype=np.int64)
     target = q[idx].argmax(1)
+    log_alpha = np.concatenate(log_probs) if log_probs else np.zeros((0, spec.num_subroutines))
     ent, usage = usage_entropy(pred, spec.num_subroutines)
     majority = float(np.bincount(target, minlength=spec.num_subroutines).max() / max(len(target), 1))
     return {
@@ -73,6 +93,7 @@ def evaluate(alpha, frames, clips, idx, q, spec, device, batch: int = 256, progr
         "majority_baseline": majority,
         "alpha_z_entropy": ent,
         "alpha_z_usage": usage,
+        "information_about_z": information(log_alpha, target, spec.num_subroutines),
     }
 
 

@@ -99,6 +99,35 @@ def usage_entropy(z_index: np.ndarray, k: int) -> tuple[float, list[float]]:
     return float(0.0 - (p[p > 0] * np.log(p[p > 0])).sum()) + 0.0, p.tolist()
 
 
+def clip_diagnostics(q: np.ndarray, actions: np.ndarray, turn_deg: float = 30.0) -> dict:
+    """What z says about the clips: I(z; clip) in nats (H of the mean q minus the mean per-clip
+    H(q)), the per-clip max q, and per z (argmax q) its action histogram at each clip position
+    and the mean signed net turn of its clips (left minus right moves, counter-clockwise +)."""
+    q = np.asarray(q, dtype=np.float64)
+    n, k = q.shape
+    ent = lambda p: -(p * np.log(np.clip(p, 1e-12, None))).sum(-1)  # noqa: E731
+    z = q.argmax(1) if n else np.zeros(0, dtype=np.int64)
+    per_z = []
+    for j in range(k):
+        mine = actions[z == j]
+        hist = [np.bincount(mine[:, t], minlength=NUM_ACTIONS) / max(len(mine), 1)
+                for t in range(actions.shape[1])] if len(mine) else []
+        turns = ((mine == 1).sum(1) - (mine == 2).sum(1)) * turn_deg if len(mine) else np.zeros(0)
+        per_z.append({
+            "z": j,
+            "clips": int(len(mine)),
+            "actions_by_position": [h.tolist() for h in hist],
+            "mean_net_turn_deg": float(turns.mean()) if len(turns) else None,
+            "forward_fraction": float((mine == 3).mean()) if len(mine) else None,
+        })
+    return {
+        "information_nats": float(ent(q.mean(0)) - ent(q).mean()) if n else 0.0,
+        "max_q_mean": float(q.max(1).mean()) if n else None,
+        "max_q_quartiles": np.quantile(q.max(1), [0.25, 0.5, 0.75]).tolist() if n else None,
+        "per_z": per_z,
+    }
+
+
 @torch.no_grad()
 def evaluate(f, pi, frames, clips: Clips, idx: np.ndarray, spec: ModelSpec, device, seed: int,
              batch: int = 64, progress: str | None = None) -> dict:
@@ -233,11 +262,12 @@ def train(args: SubroutineArgs) -> dict:
 
 @torch.no_grad()
 def evaluate_usage(f, clips: Clips, idx: np.ndarray, spec: ModelSpec, device) -> dict:
-    """z usage over the training clips (f only: cheap)."""
+    """z usage over the training clips (f only: cheap), and what z says about them."""
     onehot = F.one_hot(torch.from_numpy(clips.actions[idx]), NUM_ACTIONS).float().to(device)
-    z_index = torch.cat([f(onehot[i : i + 4096]).argmax(1) for i in range(0, len(idx), 4096)]).cpu().numpy()
-    ent, usage = usage_entropy(z_index, spec.num_subroutines)
-    return {"z_entropy": ent, "z_entropy_max": math.log(spec.num_subroutines), "z_usage": usage}
+    q = torch.cat([F.softmax(f(onehot[i : i + 4096]), 1) for i in range(0, len(idx), 4096)]).cpu().numpy()
+    ent, usage = usage_entropy(q.argmax(1), spec.num_subroutines)
+    return {"z_entropy": ent, "z_entropy_max": math.log(spec.num_subroutines), "z_usage": usage,
+            "diagnostics": clip_diagnostics(q, clips.actions[idx])}
 
 
 def main(argv: list[str] | None = None) -> None:
