@@ -2,7 +2,6 @@
 //! real driver on the built-in emulator (hardware in the loop), or a real Create 2 with a
 //! camera source. A command says what to do with a camera and a base ([`Job`]); this file
 //! says where they come from, installs Ctrl-C on a robot, and reports where the world is known.
-
 //!
 //! The robot build (`--no-default-features`) has the real Create 2 only: a config naming the
 //! simulator or the emulator is refused with a message that says how to get them.
@@ -29,9 +28,6 @@ use {
     vmsr_sim::robot::read_pose,
     vmsr_sim::{splits, SimRobot},
 };
-
-/// Seconds per tick in the run log of a simulated loop (a robot logs wall-clock time).
-pub(crate) const SIM_TICK_S: f64 = vmsr_runtime::control::NOMINAL_TICK_S;
 
 /// The refusal of a laboratory back end by the robot build.
 #[cfg(not(feature = "lab"))]

@@ -189,11 +189,12 @@ fn explore(args: ExploreArgs) -> anyhow::Result<()> {
     let per_rollout: Vec<serde_json::Value> = Method::ALL
         .iter()
         .zip(&results.results)
-        .map(|(m, per_start)| {
+        .enumerate()
+        .map(|(i, (m, per_start))| {
             serde_json::json!({
                 "method": m.name(),
                 "metrics": per_start.iter().map(|rs| rs.iter().map(|r| r.metrics).collect::<Vec<_>>()).collect::<Vec<_>>(),
-                "union_adt_m": results.union_adt_m.get(Method::ALL.iter().position(|x| x == m).unwrap_or(0)),
+                "union_adt_m": results.union_adt_m.get(i),
             })
         })
         .collect();

@@ -6,14 +6,14 @@
 //! loop). Ends on success, when the budget is spent, or on an error; the wheels are always
 //! left stopped.
 
-use super::backend::{self, Job, SIM_TICK_S};
+use super::backend::{self, Job};
 use anyhow::{bail, Context};
 use std::io::{BufWriter, Write};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
 use vmsr_runtime::config::{ActionMode, Config};
-use vmsr_runtime::control::{ControlLoop, GoalReport, PointGoal, RunLog};
+use vmsr_runtime::control::{ControlLoop, GoalReport, PointGoal, RunLog, NOMINAL_TICK_S};
 use vmsr_runtime::executor::{GoalAgent, GoalSettings};
 use vmsr_runtime::hal::{Base, Camera};
 use vmsr_runtime::map::Building;
@@ -258,7 +258,7 @@ impl Job for Drive<'_> {
         };
         let goal = PointGoal::relative_to(&start, self.ahead, self.left, self.radius, self.budget);
         let agent = &mut *self.agent;
-        let mut control = ControlLoop::new(camera, base, agent, self.frame, SIM_TICK_S);
+        let mut control = ControlLoop::new(camera, base, agent, self.frame, NOMINAL_TICK_S);
         if robot {
             control = control.with_wall_clock();
         }

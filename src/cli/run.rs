@@ -5,13 +5,13 @@
 //! (and `trajectory.png` where the world is known) into an output folder it prints.
 //! Ctrl-C stops the wheels and leaves the robot in Passive.
 
-use super::backend::{self, load_agent, Job, SIM_TICK_S};
+use super::backend::{self, load_agent, Job};
 use anyhow::Context;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use vmsr_runtime::config::Config;
-use vmsr_runtime::control::{ControlLoop, EpisodeReport, RunLog};
+use vmsr_runtime::control::{ControlLoop, EpisodeReport, RunLog, NOMINAL_TICK_S};
 use vmsr_runtime::executor::ExploreAgent;
 use vmsr_runtime::hal::{Base, Camera};
 use vmsr_runtime::map::Building;
@@ -139,7 +139,7 @@ impl Job for Explore<'_> {
             .with_context(|| format!("cannot create {}", path.display()))?;
         let mut log = RunLog::new(BufWriter::new(file));
         let agent = &mut self.agent;
-        let mut control = ControlLoop::new(camera, base, agent, self.frame, SIM_TICK_S);
+        let mut control = ControlLoop::new(camera, base, agent, self.frame, NOMINAL_TICK_S);
         if robot {
             // A robot (or the emulator in real time): the log tells when each step happened.
             control = control.with_wall_clock();

@@ -612,11 +612,18 @@ pub type ExploreAgent = Agent<ExploreChooser>;
 pub type GoalAgent = Agent<MetaChooser>;
 
 impl<C: Chooser> Agent<C> {
-    /// One robot's agent over `executor`, which must be at batch 1.
-    pub fn from_executor(executor: Executor<C>, seed: u64) -> Result<Self, AgentError> {
-        if executor.batch() != 1 {
-            return Err(AgentError::Batch(executor.batch()));
+    /// One robot's agent: π and `chooser`, both at batch 1 (checked before anything else).
+    pub fn with_chooser(
+        subroutine: Subroutine,
+        chooser: C,
+        action: ActionMode,
+        seed: u64,
+    ) -> Result<Self, AgentError> {
+        let batches = [chooser.batch().unwrap_or(1), subroutine.model().batch()];
+        if let Some(&b) = batches.iter().find(|&&b| b != 1) {
+            return Err(AgentError::Batch(b));
         }
+        let executor = Executor::new(subroutine, chooser, action)?;
         Ok(Agent {
             episode: executor.new_episode()?,
             executor,
@@ -707,16 +714,8 @@ impl ExploreAgent {
         subroutine: Subroutine,
         settings: AgentSettings,
     ) -> Result<ExploreAgent, AgentError> {
-        for batch in [affordance.model().batch(), subroutine.model().batch()] {
-            if batch != 1 {
-                return Err(AgentError::Batch(batch));
-            }
-        }
         let chooser = ExploreChooser::new(affordance, ZRule::from(&settings.z))?;
-        Agent::from_executor(
-            Executor::new(subroutine, chooser, settings.action)?,
-            settings.seed,
-        )
+        Agent::with_chooser(subroutine, chooser, settings.action, settings.seed)
     }
 
     /// α's softmax on the step that drew z (not for uniform or fixed z).
@@ -732,16 +731,8 @@ impl GoalAgent {
         subroutine: Subroutine,
         settings: GoalSettings,
     ) -> Result<GoalAgent, AgentError> {
-        for batch in [meta.model().batch(), subroutine.model().batch()] {
-            if batch != 1 {
-                return Err(AgentError::Batch(batch));
-            }
-        }
         let chooser = MetaChooser::new(meta, settings.action);
-        Agent::from_executor(
-            Executor::new(subroutine, chooser, settings.action)?,
-            settings.seed,
-        )
+        Agent::with_chooser(subroutine, chooser, settings.action, settings.seed)
     }
 
     /// Loads `meta.onnx` and `subroutine.onnx` from a model folder.

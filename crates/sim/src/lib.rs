@@ -26,5 +26,5 @@ pub mod topdown;
 
 pub use building::FloorSize;
 pub use error::SimError;
-pub use robot::{random_free_pose, PoseHandle, SimRobot, SIM_TICK_S};
+pub use robot::{random_free_pose, PoseHandle, SimRobot};
 pub use vmsr_runtime::map::{Building, GeodesicField, OccupancyGrid, Region, RegionKind, CELL_M};

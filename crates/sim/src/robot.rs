@@ -16,11 +16,6 @@ use vmsr_runtime::hal::{Base, ErrorType, Outcome};
 use vmsr_runtime::map::Building;
 use vmsr_runtime::pose::Pose;
 
-/// Nominal seconds one simulated action takes, for the run log's time (a robot logs real
-/// time): the control loop's one figure, so `vmsr explore`, `run` and `goto` on the simulator
-/// log the same times.
-pub const SIM_TICK_S: f64 = vmsr_runtime::control::NOMINAL_TICK_S;
-
 /// The robot's true pose, shared with whatever renders it (the camera). Cheap to clone, `Send`.
 /// Read it with [`read_pose`]; a poisoned lock still holds a valid pose, so it is never fatal.
 pub type PoseHandle = Arc<Mutex<Pose>>;

@@ -59,7 +59,7 @@ pub struct Tick {
 
 impl Tick {
     /// The run-log line of this tick; `chooser_probs` is the executor's z softmax (α's or
-    /// μ's), logged only where z was drawn.
+    /// μ's), which an agent reports only on the step that drew z.
     pub fn record<'a>(
         &self,
         step: u32,
@@ -73,7 +73,7 @@ impl Tick {
             time_s,
             z: d.z,
             new_subroutine: d.new_subroutine,
-            affordance_probs: chooser_probs.filter(|_| d.new_subroutine),
+            affordance_probs: chooser_probs,
             action_probs: d.action_probs,
             action: d.action,
             outcome: self.outcome,

@@ -156,16 +156,15 @@ impl OccupancyGrid {
     }
 
     /// Keeps the largest 4-connected free component; the rest (unreachable rooms, slivers) become
-    /// wall, so every free cell can be reached from every other.
+    /// wall, so every free cell can be reached from every other. Returns its cell count.
     pub fn keep_largest_component(&mut self) -> usize {
-        let grid = self;
-        let (w, h) = (grid.width(), grid.height());
+        let (w, h) = (self.width(), self.height());
         let mut component = vec![u32::MAX; w * h];
         let mut best = (0usize, u32::MAX);
         let mut stack = Vec::new();
         let mut next = 0u32;
         for start in 0..w * h {
-            if grid.occupied()[start] || component[start] != u32::MAX {
+            if self.occupied()[start] || component[start] != u32::MAX {
                 continue;
             }
             let mut size = 0;
@@ -175,7 +174,7 @@ impl OccupancyGrid {
                 size += 1;
                 let (i, j) = (k % w, k / w);
                 let mut visit = |kk: usize| {
-                    if !grid.occupied()[kk] && component[kk] == u32::MAX {
+                    if !self.occupied()[kk] && component[kk] == u32::MAX {
                         component[kk] = next;
                         stack.push(kk);
                     }
@@ -200,7 +199,7 @@ impl OccupancyGrid {
         }
         for (k, c) in component.iter().enumerate() {
             if *c != u32::MAX && *c != best.1 {
-                grid.set_free(k % w, k / w, false);
+                self.set_free(k % w, k / w, false);
             }
         }
         best.0

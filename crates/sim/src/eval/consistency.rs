@@ -255,7 +255,7 @@ pub fn run_study(
             .map(|&(s, z, r)| keyed_rng(seed, STREAM_POLICY, &[s as u64, z as u64, r as u64]))
             .collect();
         let zs: Vec<usize> = chunk.iter().map(|&(_, z, _)| z).collect();
-        let out = agent.run(&mut robots, &mut rngs, ZRule::Fixed(zs.clone()), steps)?;
+        let out = agent.run(&mut robots, &mut rngs, ZRule::Fixed(zs), steps)?;
         for (&(s, z, _), track) in chunk.iter().zip(out) {
             tracks[s][z].push(track.poses);
         }

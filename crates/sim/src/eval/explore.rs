@@ -139,14 +139,17 @@ pub const HORIZON_CELL_M: f32 = 0.05;
 /// the radius), so the horizon follows the floor, not the file's resolution.
 pub fn paper_horizon(building: &Building, radius_m: f32) -> Horizon {
     let g = &building.grid;
-    let (w, h) = (g.width(), g.height());
-    let fits: Vec<bool> = (0..w * h)
-        .map(|k| {
-            let (x, y) = g.centre_of((k % w) as i64, (k / w) as i64);
-            g.is_free((k % w) as i64, (k / w) as i64) && building.disc_is_free(x, y, radius_m)
-        })
-        .collect();
-    let largest = largest_component(&fits, w, h);
+    // The free space eroded by the radius, then its largest component.
+    let mut eroded = g.clone();
+    for j in 0..g.height() {
+        for i in 0..g.width() {
+            let (x, y) = g.centre_of(i as i64, j as i64);
+            if !building.disc_is_free(x, y, radius_m) {
+                eroded.set_free(i, j, false);
+            }
+        }
+    }
+    let largest = eroded.keep_largest_component();
     let scale = f64::from(g.cell_m() / HORIZON_CELL_M).powi(2);
     let cells = (largest as f64 * scale).round() as u64;
     Horizon {
@@ -162,38 +165,6 @@ pub struct Horizon {
     pub traversable_cells: u64,
     /// `floor(sqrt(traversable_cells))`.
     pub steps: u32,
-}
-
-/// Cells of the largest 4-connected set of `true` cells.
-fn largest_component(cells: &[bool], w: usize, h: usize) -> usize {
-    let mut seen = vec![false; cells.len()];
-    let (mut best, mut stack) = (0, Vec::new());
-    for start in 0..cells.len() {
-        if !cells[start] || seen[start] {
-            continue;
-        }
-        seen[start] = true;
-        stack.push(start);
-        let mut size = 0;
-        while let Some(k) = stack.pop() {
-            size += 1;
-            let (i, j) = (k % w, k / w);
-            let neighbours = [
-                (i > 0).then(|| k - 1),
-                (i + 1 < w).then(|| k + 1),
-                (j > 0).then(|| k - w),
-                (j + 1 < h).then(|| k + w),
-            ];
-            for n in neighbours.into_iter().flatten() {
-                if cells[n] && !seen[n] {
-                    seen[n] = true;
-                    stack.push(n);
-                }
-            }
-        }
-        best = best.max(size);
-    }
-    best
 }
 
 /// Where the starts were drawn.

@@ -5,14 +5,14 @@
 use super::metrics::ExplorationMetrics;
 use crate::camera::SimCamera;
 use crate::render::{CameraModel, RenderError, Renderer};
-use crate::{random_free_pose, Building, SimRobot, SIM_TICK_S};
+use crate::{random_free_pose, Building, SimRobot};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::convert::Infallible;
 use std::io::Write;
 use std::sync::Arc;
 use vmsr_runtime::config::Config;
-use vmsr_runtime::control::{ControlLoop, EpisodeReport, LoopError, RunLog};
+use vmsr_runtime::control::{ControlLoop, EpisodeReport, LoopError, RunLog, NOMINAL_TICK_S};
 use vmsr_runtime::executor::ExploreAgent;
 use vmsr_runtime::pose::Pose;
 
@@ -78,7 +78,7 @@ pub fn run_sim_episode<W: Write>(
     let renderer = Renderer::new(Arc::clone(building), CameraModel::from(&config.camera))?;
     let camera = SimCamera::new(renderer, robot.pose_handle());
     let frame_size = (config.camera.width, config.camera.height);
-    let mut control = ControlLoop::new(camera, robot, agent, frame_size, SIM_TICK_S);
+    let mut control = ControlLoop::new(camera, robot, agent, frame_size, NOMINAL_TICK_S);
     let report = control.run_episode(agent, steps, log)?;
     Ok(Rollout { start, report })
 }
