@@ -43,7 +43,7 @@ fn same_seed_same_bytes_other_seed_other_building() {
     assert_ne!(a.palette_seed, b.palette_seed);
 }
 
-const TEST_FINGERPRINT: u64 = 0x5bbc_4d04_7a0b_1325;
+const TEST_FINGERPRINT: u64 = 0xe392_0bf6_aa8e_ea9b;
 
 #[test]
 fn test_building_is_an_office_floor_a_robot_can_cover() {

@@ -27,6 +27,10 @@ pub struct Args {
     /// Distinct random poses rendered round robin.
     #[arg(long, default_value_t = 512)]
     pub poses: usize,
+    /// Only poses that see furniture in at least a quarter of the frame's columns (the
+    /// costlier case: those columns cast a second ray for the wall behind the piece).
+    #[arg(long)]
+    pub furniture_in_view: bool,
     /// Print one JSON object instead of text.
     #[arg(long)]
     pub json: bool,
@@ -49,7 +53,27 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     let renderer =
         Renderer::new(Arc::clone(&building), camera).context("cannot set up the renderer")?;
-    let poses = bench_poses(&building, args.poses, 0);
+    let poses = if args.furniture_in_view {
+        // Draw candidates until enough see furniture; a floor without any is an error.
+        let candidates = bench_poses(&building, args.poses * 50, 0);
+        let wanted = args.width as usize / 4;
+        let poses: Vec<_> = candidates
+            .into_iter()
+            .filter(|p| renderer.furniture_columns(p) >= wanted)
+            .take(args.poses)
+            .collect();
+        if poses.len() < args.poses {
+            anyhow::bail!(
+                "--furniture-in-view: only {} of {} poses in `{}` see furniture",
+                poses.len(),
+                args.poses,
+                building.name
+            );
+        }
+        poses
+    } else {
+        bench_poses(&building, args.poses, 0)
+    };
     let result = bench_render(
         &building.name,
         &renderer,
@@ -60,13 +84,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let mut value = serde_json::to_value(&result)?;
         if let Some(map) = value.as_object_mut() {
             map.insert("threads".into(), 1.into());
+            map.insert("furniture_in_view".into(), args.furniture_in_view.into());
             map.insert("profile".into(), profile().into());
         }
         println!("{value}");
     } else {
         println!(
-            "{} at {}x{}, one thread ({} build): {:.0} frames/s, {:.2} ns/pixel, {} frames in {:.2} s",
+            "{}{} at {}x{}, one thread ({} build): {:.0} frames/s, {:.2} ns/pixel, {} frames in {:.2} s",
             result.building,
+            if args.furniture_in_view {
+                " (furniture in view)"
+            } else {
+                ""
+            },
             result.width,
             result.height,
             profile(),

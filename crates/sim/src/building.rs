@@ -273,6 +273,8 @@ pub fn generate(name: &str, seed: u64, size: FloorSize) -> Building {
     connect_rooms(&mut doors, &runs, &rooms, &mut rng);
     grid.keep_largest_component();
     tag_washrooms(&mut grid, &rooms, &mut rng);
+    let furnished = crate::furniture::furnish(&mut grid, seed);
+    debug_assert_eq!(furnished.taken_back, 0, "furniture rule cut floor {name}");
 
     Building {
         name: name.to_string(),

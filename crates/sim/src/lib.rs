@@ -1,6 +1,6 @@
 //! vmsr-sim: the laboratory around the runtime. Everything here runs offline, never on the
 //! robot:
-//! - the world: procedural office floors ([`building`], [`splits`]), the simulated robot
+//! - the world: procedural office floors ([`building`], [`furniture`], [`splits`]), the simulated robot
 //!   ([`robot`]), the expert navigator ([`expert`]), top-down pictures ([`topdown`]);
 //! - the camera: a first-person raycaster ([`render`]) behind the runtime's `Camera` trait
 //!   ([`camera`]);
@@ -18,6 +18,7 @@ pub mod emulator;
 pub mod error;
 pub mod eval;
 pub mod expert;
+pub mod furniture;
 pub mod render;
 pub mod robot;
 pub mod splits;

@@ -3,7 +3,9 @@
 //!
 //! Geometry. One ray per image column, traced through the grid with a DDA that skips open
 //! space using a chessboard distance field (so long corridors cost a few steps, not hundreds).
-//! Occupied cells are walls from the floor to the building's ceiling height. A wall at
+//! Occupied cells are walls from the floor to the building's ceiling height; furniture cells
+//! are blocks of their piece's own height, and a column that meets one casts a second ray, past
+//! furniture, for the wall seen above it. A wall at
 //! perpendicular distance `d` spans rows `horizon + f (h_cam - z) / d` for `z` in
 //! `[0, ceiling]`; floor and ceiling pixels are inverse-projected (row → distance, column ray →
 //! world point) so they are textured by the region of the cell they show and the camera height
@@ -18,12 +20,13 @@
 //! colour; a skirting band runs along the floor; everything fades with distance. The same
 //! building, camera and pose always give the same bytes.
 
+use crate::furniture::Piece;
 use image::RgbImage;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::sync::{Arc, Mutex};
 use vmsr_runtime::config::CameraConfig;
-use vmsr_runtime::map::grid::{OccupancyGrid, RegionKind};
+use vmsr_runtime::map::grid::{OccupancyGrid, Region, RegionKind};
 use vmsr_runtime::pose::Pose;
 
 /// Height of the skirting band along the floor, metres.
@@ -32,6 +35,10 @@ const SKIRTING_M: f32 = 0.12;
 const DADO_M: (f32, f32) = (0.90, 0.96);
 /// Width of a vertical panel seam on a wall, metres.
 const SEAM_M: f32 = 0.05;
+/// Width of a stripe (book spine, leaf) on furniture, metres.
+const STRIPE_M: f32 = 0.04;
+/// Height of the trim along a piece of furniture's top, metres.
+const TRIM_M: f32 = 0.05;
 /// How far from a door region a wall cell still counts as the door frame, in cells.
 const DOOR_FRAME_CELLS: i64 = 3;
 /// Light falls off as `1 / (1 + FOG_PER_M * d)`.
@@ -127,6 +134,11 @@ struct RegionLook {
     /// Distance between vertical panel seams, metres.
     seam_period_m: f32,
     dado: Option<[u8; 3]>,
+    /// Furniture: height, the band at its foot (plinth, pot) and its height, and stripes
+    /// (book spines, leaves) that replace the body colour every few centimetres.
+    height_m: f32,
+    base: Option<([u8; 3], f32)>,
+    stripes: Option<[[u8; 3]; 4]>,
 }
 
 /// Everything about a building the renderer needs, precomputed once and shared by every
@@ -140,6 +152,11 @@ struct Scene {
     /// Chessboard distance (cells) from each cell to the nearest occupied cell or the grid's
     /// edge; 0 for occupied cells. Drives both the wall test and open-space skipping.
     clearance: Vec<u8>,
+    /// The same with furniture counted as floor, for the wall behind a piece (empty when the
+    /// building has no furniture).
+    wall_clearance: Vec<u8>,
+    /// Per region: true for a piece of furniture.
+    furniture: Vec<bool>,
     region: Vec<u16>,
     /// True for occupied cells drawn as a door frame.
     door_frame: Vec<bool>,
@@ -157,6 +174,8 @@ struct Scene {
 struct ColumnSpan {
     /// First wall row; rows above are ceiling.
     wall_start: u32,
+    /// Rows from `wall_start` to here show the wall behind a piece of furniture.
+    back_end: u32,
     /// Rows from here (inclusive) to `skirt_start` are the dado rail, if any.
     dado_start: u32,
     dado_end: u32,
@@ -166,6 +185,7 @@ struct ColumnSpan {
     wall: [u8; 3],
     dado: [u8; 3],
     skirt: [u8; 3],
+    back: [u8; 3],
 }
 
 /// Per-row constants of the current camera.
@@ -328,6 +348,21 @@ impl Renderer {
             .collect()
     }
 
+    /// How many image columns see a piece of furniture from `pose` (benchmarks, tests).
+    pub fn furniture_columns(&self, pose: &Pose) -> usize {
+        let s = &*self.scene;
+        let (cos_h, sin_h) = (pose.heading.cos(), pose.heading.sin());
+        let ox = (pose.x - s.origin.0) / s.cell_m;
+        let oy = (pose.y - s.origin.1) / s.cell_m;
+        self.column_tan
+            .iter()
+            .filter(|&&t| {
+                s.cast(&s.clearance, ox, oy, cos_h - t * sin_h, sin_h + t * cos_h)
+                    .furniture
+            })
+            .count()
+    }
+
     fn render_with(&self, pose: &Pose, out: &mut [u8], scratch: &mut Scratch) {
         let s = &*self.scene;
         let w = self.camera.width as usize;
@@ -343,10 +378,20 @@ impl Renderer {
             // so the ray parameter is the perpendicular distance.
             let rdx = cos_h - t * sin_h;
             let rdy = sin_h + t * cos_h;
-            let hit = s.cast(ox, oy, rdx, rdy);
+            let hit = s.cast(&s.clearance, ox, oy, rdx, rdy);
             let d_m = (hit.distance_cells * s.cell_m).max(0.01);
             farthest_m = farthest_m.max(d_m);
             *col = self.column_span(&hit, d_m, hc);
+            if hit.furniture && col.wall_start > 0 {
+                // Above the piece: the wall behind it.
+                let from = (hit.distance_cells, hit.last_free);
+                let back = s.cast_from(&s.wall_clearance, ox, oy, rdx, rdy, from);
+                let back_m = (back.distance_cells * s.cell_m).max(d_m);
+                farthest_m = farthest_m.max(back_m);
+                let span = self.column_span(&back, back_m, hc);
+                col.wall_start = span.wall_start.min(col.back_end);
+                col.back = span.wall;
+            }
         }
         self.fill(out, scratch, ox, oy, cos_h, sin_h, farthest_m);
     }
@@ -361,34 +406,60 @@ impl Renderer {
             // A pixel belongs to the band if its centre is inside: first row with r0 + 0.5 >= r.
             (r - 0.5).ceil().clamp(0.0, h) as u32
         };
-        let wall_start = row_of(s.ceiling_m);
+        let look = &s.looks[(hit.region as usize).min(s.looks.len() - 1)];
+        let top_m = if hit.furniture {
+            look.height_m.min(s.ceiling_m)
+        } else {
+            s.ceiling_m
+        };
+        let wall_start = row_of(top_m);
         let wall_end = row_of(0.0);
-        let skirt_start = row_of(SKIRTING_M).max(wall_start);
+        let (skirt, skirt_m) = match (hit.furniture, look.base) {
+            (true, Some(base)) => base,
+            (true, None) => (look.wall, 0.0),
+            (false, _) => (s.skirting, SKIRTING_M),
+        };
+        let skirt_start = row_of(skirt_m).max(wall_start);
         let brightness = shade(d_m) * if hit.x_side { 256 } else { 210 } / 256;
         let (wall, dado) = if hit.door_frame {
             (s.door_frame_colour, None)
         } else {
-            let look = &s.looks[(hit.region as usize).min(s.looks.len() - 1)];
             let u = hit.along_m / look.seam_period_m;
             let seam = (u - u.floor()) * look.seam_period_m < SEAM_M;
-            (if seam { look.seam } else { look.wall }, look.dado)
+            let body = match look.stripes {
+                // A few centimetres per stripe, colours hashed from the stripe's index.
+                Some(stripes) => {
+                    let n = (hit.along_m / STRIPE_M).floor() as i64 as u64;
+                    stripes[(n.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 62) as usize]
+                }
+                None => look.wall,
+            };
+            (if seam { look.seam } else { body }, look.dado)
+        };
+        // Walls: the dado rail; furniture: a trim along its top.
+        let band = if hit.furniture {
+            (top_m, top_m - TRIM_M)
+        } else {
+            DADO_M
         };
         let (dado_start, dado_end) = match dado {
             Some(_) => (
-                row_of(DADO_M.1).max(wall_start),
-                row_of(DADO_M.0).max(wall_start),
+                row_of(band.1.max(band.0)).max(wall_start),
+                row_of(band.0.min(band.1)).max(wall_start),
             ),
             None => (wall_start, wall_start),
         };
         ColumnSpan {
             wall_start,
+            back_end: wall_start,
             dado_start,
             dado_end,
             skirt_start,
             wall_end,
             wall: scale(wall, brightness),
             dado: scale(dado.unwrap_or(wall), brightness),
-            skirt: scale(s.skirting, brightness),
+            skirt: scale(skirt, brightness),
+            back: [0, 0, 0],
         }
     }
 
@@ -446,7 +517,9 @@ impl Renderer {
                         ceiling
                     }
                 } else if r < col.wall_end {
-                    if r >= col.skirt_start {
+                    if r < col.back_end {
+                        col.back
+                    } else if r >= col.skirt_start {
                         col.skirt
                     } else if r >= col.dado_start && r < col.dado_end {
                         col.dado
@@ -482,6 +555,10 @@ struct Hit {
     /// Region of the free cell the ray left.
     region: u16,
     door_frame: bool,
+    /// The cell hit is a piece of furniture (then `region` is the piece's).
+    furniture: bool,
+    /// The last free cell the ray crossed.
+    last_free: Option<usize>,
     /// Position along the wall face, metres (texture coordinate).
     along_m: f32,
 }
@@ -489,7 +566,17 @@ struct Hit {
 impl Scene {
     fn new(grid: &OccupancyGrid, palette_seed: u64) -> Scene {
         let (w, h) = (grid.width(), grid.height());
-        let clearance = chessboard_clearance(grid);
+        let clearance = chessboard_clearance(grid, &[]);
+        let furniture: Vec<bool> = grid
+            .regions()
+            .iter()
+            .map(|r| r.kind == RegionKind::Furniture)
+            .collect();
+        let wall_clearance = if furniture.iter().any(|f| *f) {
+            chessboard_clearance(grid, &furniture)
+        } else {
+            Vec::new()
+        };
         let door_ids: Vec<bool> = grid
             .regions()
             .iter()
@@ -545,10 +632,15 @@ impl Scene {
         let looks = grid
             .regions()
             .iter()
-            .map(|r| region_look(r.kind, corridor_hue, &mut rng))
+            .map(|r| region_look(r, corridor_hue, &mut rng))
             .collect::<Vec<_>>();
         let looks = if looks.is_empty() {
-            vec![region_look(RegionKind::Room, corridor_hue, &mut rng)]
+            let room = Region {
+                id: 0,
+                kind: RegionKind::Room,
+                name: String::new(),
+            };
+            vec![region_look(&room, corridor_hue, &mut rng)]
         } else {
             looks
         };
@@ -558,6 +650,12 @@ impl Scene {
             cell_m: grid.cell_m(),
             origin: grid.origin(),
             clearance,
+            wall_clearance,
+            furniture: if furniture.is_empty() {
+                vec![false]
+            } else {
+                furniture
+            },
             region,
             door_frame,
             looks,
@@ -572,7 +670,21 @@ impl Scene {
 
     /// Traces a ray from `(ox, oy)` (cells) along `(rdx, rdy)` (cells per unit parameter) to
     /// the first occupied cell; the grid's outside counts as a wall.
-    fn cast(&self, ox: f32, oy: f32, rdx: f32, rdy: f32) -> Hit {
+    fn cast(&self, clearance: &[u8], ox: f32, oy: f32, rdx: f32, rdy: f32) -> Hit {
+        self.cast_from(clearance, ox, oy, rdx, rdy, (0.0, None))
+    }
+
+    /// [`Scene::cast`] starting at ray parameter `s0` after the free cell `prev0` (the wall
+    /// pass starts where the furniture was hit).
+    fn cast_from(
+        &self,
+        clearance: &[u8],
+        ox: f32,
+        oy: f32,
+        rdx: f32,
+        rdy: f32,
+        (s0, prev0): (f32, Option<usize>),
+    ) -> Hit {
         let (w, h) = (self.width as i64, self.height as i64);
         let step_i: i64 = if rdx < 0.0 { -1 } else { 1 };
         let step_j: i64 = if rdy < 0.0 { -1 } else { 1 };
@@ -587,8 +699,8 @@ impl Scene {
             1.0 / rdy.abs()
         };
         let max_component = rdx.abs().max(rdy.abs()).max(1e-6);
-        let mut s = 0.0f32;
-        let mut prev: Option<usize> = None;
+        let mut s = s0;
+        let mut prev: Option<usize> = prev0;
         let mut x_side = true;
         // (Re)starts the DDA at parameter s.
         let start = |s: f32| {
@@ -606,15 +718,20 @@ impl Scene {
             };
             (i, j, side_x, side_y)
         };
-        let (mut i, mut j, mut side_x, mut side_y) = start(0.0);
+        let (mut i, mut j, mut side_x, mut side_y) = start(s0);
         // Every step enters a new cell or jumps ahead, and the grid is finite.
         let budget = 4 * (w + h) as usize + 16;
         for _ in 0..budget {
             let inside = i >= 0 && j >= 0 && i < w && j < h;
             let k = (j * w + i) as usize;
-            let clearance = if inside { self.clearance[k] } else { 0 };
-            if clearance == 0 {
-                let region = prev.map(|p| self.region[p]).unwrap_or(0);
+            let clear = if inside { clearance[k] } else { 0 };
+            if clear == 0 {
+                let furniture = inside && self.furniture[self.region[k] as usize];
+                let region = if furniture {
+                    self.region[k]
+                } else {
+                    prev.map(|p| self.region[p]).unwrap_or(0)
+                };
                 let door_frame = inside && self.door_frame[k];
                 let along = if x_side { oy + s * rdy } else { ox + s * rdx };
                 return Hit {
@@ -622,18 +739,23 @@ impl Scene {
                     x_side,
                     region,
                     door_frame,
+                    furniture,
+                    last_free: prev,
                     along_m: along * self.cell_m,
                 };
             }
-            if clearance >= 3 {
+            if clear >= 3 {
                 // Every cell within clearance-1 (chessboard) is free; allow one cell of slack
                 // for where the restart point rounds to. The new cell is free: the loop's top
                 // records it as the last free cell.
-                s += (clearance - 2) as f32 / max_component;
+                s += (clear - 2) as f32 / max_component;
                 (i, j, side_x, side_y) = start(s);
                 continue;
             }
-            prev = Some(k);
+            // Furniture seen through (the wall pass) does not colour the wall behind it.
+            if !self.furniture[self.region[k] as usize] {
+                prev = Some(k);
+            }
             if side_x < side_y {
                 s = side_x;
                 side_x += delta_x;
@@ -651,6 +773,8 @@ impl Scene {
             x_side,
             region: prev.map(|p| self.region[p]).unwrap_or(0),
             door_frame: false,
+            furniture: false,
+            last_free: prev,
             along_m: 0.0,
         }
     }
@@ -658,12 +782,21 @@ impl Scene {
 
 /// Chessboard distance (in cells, capped at 255) from each cell to the nearest occupied cell
 /// or outside the grid; 0 on occupied cells. Two-pass chamfer, exact for this metric.
-fn chessboard_clearance(grid: &OccupancyGrid) -> Vec<u8> {
+/// Cells of the regions flagged in `see_through` count as free.
+fn chessboard_clearance(grid: &OccupancyGrid, see_through: &[bool]) -> Vec<u8> {
     let (w, h) = (grid.width(), grid.height());
     let mut d: Vec<u16> = grid
         .occupied()
         .iter()
-        .map(|&o| if o { 0 } else { u16::MAX })
+        .zip(grid.region_ids())
+        .map(|(&o, &r)| {
+            let through = see_through.get(r as usize).copied().unwrap_or(false);
+            if o && !through {
+                0
+            } else {
+                u16::MAX
+            }
+        })
         .collect();
     // Outside the grid is occupied: a free border cell has distance 1.
     let get = |d: &[u16], i: i64, j: i64| -> u16 {
@@ -706,7 +839,11 @@ fn chessboard_clearance(grid: &OccupancyGrid) -> Vec<u8> {
 
 /// A region's colours, drawn from the building's palette stream. Corridors share a hue family
 /// (they read as one corridor system); rooms and washrooms each get their own.
-fn region_look(kind: RegionKind, corridor_hue: f32, rng: &mut ChaCha8Rng) -> RegionLook {
+fn region_look(region: &Region, corridor_hue: f32, rng: &mut ChaCha8Rng) -> RegionLook {
+    let kind = region.kind;
+    if kind == RegionKind::Furniture {
+        return furniture_look(Piece::from_region_name(&region.name), rng);
+    }
     let hue_jitter: f32 = rng.random_range(-20.0..20.0);
     let (hue, sat, val) = match kind {
         RegionKind::Corridor | RegionKind::Door => (
@@ -719,7 +856,7 @@ fn region_look(kind: RegionKind, corridor_hue: f32, rng: &mut ChaCha8Rng) -> Reg
             rng.random_range(0.05..0.25),
             rng.random_range(0.80..0.97),
         ),
-        RegionKind::Room | RegionKind::Open | RegionKind::Area => (
+        RegionKind::Room | RegionKind::Open | RegionKind::Area | RegionKind::Furniture => (
             rng.random_range(0.0..360.0),
             rng.random_range(0.15..0.65),
             rng.random_range(0.50..0.90),
@@ -749,6 +886,100 @@ fn region_look(kind: RegionKind, corridor_hue: f32, rng: &mut ChaCha8Rng) -> Reg
         seam: scale(wall, seam_shade),
         seam_period_m,
         dado,
+        height_m: f32::INFINITY,
+        base: None,
+        stripes: None,
+    }
+}
+
+/// A piece of furniture's colours and height, by what it is.
+fn furniture_look(piece: Option<Piece>, rng: &mut ChaCha8Rng) -> RegionLook {
+    let wood = |rng: &mut ChaCha8Rng| {
+        hsv(
+            rng.random_range(20.0..40.0),
+            rng.random_range(0.35..0.7),
+            rng.random_range(0.3..0.75),
+        )
+    };
+    let grey = |rng: &mut ChaCha8Rng| {
+        hsv(
+            rng.random_range(0.0..360.0),
+            rng.random_range(0.0..0.12),
+            rng.random_range(0.35..0.85),
+        )
+    };
+    let piece = piece.unwrap_or(Piece::Cabinet);
+    let (body, height_m) = match piece {
+        Piece::Cabinet => (
+            if rng.random_bool(0.5) {
+                wood(rng)
+            } else {
+                grey(rng)
+            },
+            rng.random_range(1.8..2.1),
+        ),
+        Piece::Shelf => (wood(rng), rng.random_range(1.8..2.2)),
+        Piece::Locker => (
+            hsv(
+                rng.random_range(0.0..360.0),
+                rng.random_range(0.1..0.5),
+                rng.random_range(0.4..0.8),
+            ),
+            rng.random_range(1.8..1.95),
+        ),
+        Piece::Plant => (
+            hsv(
+                rng.random_range(80.0..140.0),
+                rng.random_range(0.5..0.8),
+                rng.random_range(0.3..0.6),
+            ),
+            rng.random_range(1.4..1.8),
+        ),
+        Piece::Partition => (
+            hsv(
+                rng.random_range(180.0..260.0),
+                rng.random_range(0.1..0.45),
+                rng.random_range(0.35..0.7),
+            ),
+            rng.random_range(1.5..1.75),
+        ),
+        Piece::Pillar => (grey(rng), f32::INFINITY),
+    };
+    let dark = scale(body, 150);
+    let (seam_period_m, base, dado, stripes) = match piece {
+        // Two doors and a plinth.
+        Piece::Cabinet => (0.5, Some((dark, 0.08)), Some(dark), None),
+        // Book spines between a wooden top and plinth.
+        Piece::Shelf => {
+            let books = [0; 4].map(|_| {
+                hsv(
+                    rng.random_range(0.0..360.0),
+                    rng.random_range(0.3..0.8),
+                    rng.random_range(0.3..0.8),
+                )
+            });
+            (1.0e3, Some((body, 0.1)), Some(body), Some(books))
+        }
+        Piece::Locker => (0.3, Some((dark, 0.1)), None, None),
+        // Leaves over a pot.
+        Piece::Plant => {
+            let leaves = [0.7, 0.85, 1.0, 1.15].map(|k: f32| scale(body, (256.0 * k) as u32));
+            let pot = hsv(rng.random_range(0.0..40.0), 0.6, 0.45);
+            (1.0e3, Some((pot, 0.4)), None, Some(leaves))
+        }
+        Piece::Partition => (1.0e3, None, Some(dark), None),
+        Piece::Pillar => (1.0e3, Some((dark, 0.1)), None, None),
+    };
+    RegionLook {
+        wall: body,
+        floor: body,
+        floor_alt: body,
+        seam: dark,
+        seam_period_m,
+        dado,
+        height_m,
+        base,
+        stripes,
     }
 }
 
@@ -806,9 +1037,67 @@ mod tests {
     }
 
     #[test]
+    fn furniture_is_drawn_at_its_height_with_the_wall_behind_above_it() {
+        // A 5 x 4 m room; a cabinet 3 m ahead of the camera, 1 m wide; the camera high and
+        // level so that the wall behind shows above the cabinet.
+        let empty = room(100, 80);
+        let mut furnished = empty.clone();
+        furnished.regions_mut().push(Region {
+            id: 1,
+            kind: RegionKind::Furniture,
+            name: "cabinet-0".into(),
+        });
+        for j in 30..50 {
+            for i in 80..90 {
+                furnished.set_free(i, j, false);
+                furnished.set_region(i, j, 1);
+            }
+        }
+        let camera = CameraModel {
+            height_m: 1.6,
+            pitch_deg: 0.0,
+            hfov_deg: 60.0,
+            width: 64,
+            height: 48,
+        };
+        let pose = Pose::new(1.0, 2.0, 0.0);
+        let (a, b) = (
+            Renderer::from_grid(&empty, 7, camera).unwrap(),
+            Renderer::from_grid(&furnished, 7, camera).unwrap(),
+        );
+        assert_eq!(a.furniture_columns(&pose), 0);
+        assert!(b.furniture_columns(&pose) > 10);
+        let (wa, wb) = (a.wall_rows(&pose), b.wall_rows(&pose));
+        let centre = 32;
+        // Same wall top (the back wall shows above the cabinet), lower bottom (it is closer).
+        assert_eq!(wa[centre].start, wb[centre].start);
+        assert!(
+            wb[centre].end > wa[centre].end,
+            "{:?} vs {:?}",
+            wa[centre],
+            wb[centre]
+        );
+        // The cabinet's colour differs from the wall's at its middle, not above its top.
+        let (mut fa, mut fb) = (RgbImage::new(64, 48), RgbImage::new(64, 48));
+        a.render(&pose, &mut fa);
+        b.render(&pose, &mut fb);
+        let mid = 30; // the horizon is row 24, the cabinet's top about row 17
+
+        assert_ne!(
+            fa.get_pixel(centre as u32, mid),
+            fb.get_pixel(centre as u32, mid)
+        );
+        let top = wa[centre].start + 1;
+        assert_eq!(
+            fa.get_pixel(centre as u32, top),
+            fb.get_pixel(centre as u32, top)
+        );
+    }
+
+    #[test]
     fn clearance_is_chessboard_distance() {
         let g = room(9, 9);
-        let c = chessboard_clearance(&g);
+        let c = chessboard_clearance(&g, &[]);
         assert_eq!(c[0], 0);
         assert_eq!(c[g.index(1, 1)], 1);
         assert_eq!(c[g.index(4, 4)], 4);
@@ -820,10 +1109,10 @@ mod tests {
         // 200 cells wide: the ray skips open space; the answer must match plain geometry.
         let g = room(200, 60);
         let scene = Scene::new(&g, 1);
-        let hit = scene.cast(10.5, 30.5, 1.0, 0.0);
+        let hit = scene.cast(&scene.clearance, 10.5, 30.5, 1.0, 0.0);
         assert!((hit.distance_cells - 188.5).abs() < 1e-3, "{hit:?}");
         assert!(hit.x_side);
-        let hit = scene.cast(10.5, 30.5, 1.0, 0.25);
+        let hit = scene.cast(&scene.clearance, 10.5, 30.5, 1.0, 0.25);
         // Hits the top wall (j = 59) at y = 59: s = (59 - 30.5) / 0.25 = 114.
         assert!((hit.distance_cells - 114.0).abs() < 1e-3, "{hit:?}");
         assert!(!hit.x_side);

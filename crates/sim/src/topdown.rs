@@ -14,6 +14,7 @@ const MIN_LONG_SIDE_PX: usize = 600;
 
 const WALL: Rgb<u8> = Rgb([40, 40, 46]);
 const DOOR: Rgb<u8> = Rgb([230, 140, 40]);
+const FURNITURE: Rgb<u8> = Rgb([150, 105, 70]);
 /// Trajectory colours, cycled (a qualitative palette that reads on light floors).
 const TRAJECTORY_COLOURS: [[u8; 3]; 8] = [
     [214, 39, 40],
@@ -41,12 +42,11 @@ pub fn draw(building: &Building, trajectories: &[&[Pose]]) -> RgbImage {
         for i in 0..g.width() {
             let (ii, jj) = (i as i64, j as i64);
             let region = g.region_at(ii, jj) as usize;
-            let is_door = g
-                .regions()
-                .get(region)
-                .is_some_and(|r| r.kind == RegionKind::Door);
-            let colour = if is_door {
+            let kind = g.regions().get(region).map(|r| r.kind);
+            let colour = if kind == Some(RegionKind::Door) {
                 DOOR
+            } else if kind == Some(RegionKind::Furniture) {
+                FURNITURE
             } else if !g.is_free(ii, jj) {
                 WALL
             } else {
@@ -103,6 +103,7 @@ fn floor_colour(kind: RegionKind, id: u16) -> Rgb<u8> {
         RegionKind::Corridor => Rgb([236, 232, 222]),
         RegionKind::Washroom => Rgb([150, 200, 240]),
         RegionKind::Door => DOOR,
+        RegionKind::Furniture => FURNITURE,
         RegionKind::Open => Rgb([
             200 + jitter(0) / 2,
             225 + jitter(5) / 2,

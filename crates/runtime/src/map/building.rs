@@ -149,7 +149,7 @@ impl Building {
             .iter()
             .filter(|r| match r.kind {
                 RegionKind::Room | RegionKind::Open | RegionKind::Washroom => true,
-                RegionKind::Corridor | RegionKind::Door => false,
+                RegionKind::Corridor | RegionKind::Door | RegionKind::Furniture => false,
                 RegionKind::Area => {
                     let k = r.id as usize;
                     let count = cells.get(k).copied().unwrap_or(0);

@@ -19,6 +19,8 @@ pub enum RegionKind {
     Door,
     /// Free space of a loaded map, segmented at narrow passages.
     Area,
+    /// One piece of furniture (occupied cells): the renderer gives it its own look.
+    Furniture,
 }
 
 /// One region of a building. `id` is its index in [`OccupancyGrid::regions`].
