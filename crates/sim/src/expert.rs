@@ -40,6 +40,10 @@ pub struct ExpertSettings {
     pub clearance_m: f32,
     /// Shortest path length from start to each goal, at least, metres.
     pub min_goal_m: f32,
+    /// Turn only where the path bends or the expert has drifted off it, as a person walks down
+    /// a corridor; false turns whenever the aim is over half a turn away, which zigzags along
+    /// any path between the discrete headings.
+    pub straight_runs: bool,
 }
 
 impl ExpertSettings {
@@ -50,6 +54,7 @@ impl ExpertSettings {
             radius_m,
             clearance_m: 0.12,
             min_goal_m: 8.0,
+            straight_runs: true,
         }
     }
 
@@ -277,16 +282,32 @@ impl<'a> ExpertPlanner<'a> {
         )
     }
 
-    /// A walk of exactly `len` moves from a random start.
+    /// A walk of exactly `len` moves from a random start, already facing along its path (within
+    /// half a turn): a person filming starts off walking, and no picture predicts how a random
+    /// start heading would be turned in place to meet the path.
     pub fn walk(&self, len: usize, rng: &mut ChaCha8Rng) -> Result<ExpertWalk, SimError> {
         let start = self.random_start(rng);
-        self.walk_from(start, len, rng)
+        let route = self.new_route(start, rng);
+        let half = self.settings.turn_deg.to_radians() / 2.0;
+        let heading = self.heading_along(&route, start) + rng.random_range(-half..half);
+        self.walk_route(Pose::new(start.x, start.y, heading), route, len, rng)
     }
 
     /// A walk of exactly `len` moves from `start` (which should have room for the expert).
     pub fn walk_from(
         &self,
         start: Pose,
+        len: usize,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<ExpertWalk, SimError> {
+        let route = self.new_route(start, rng);
+        self.walk_route(start, route, len, rng)
+    }
+
+    fn walk_route(
+        &self,
+        start: Pose,
+        mut route: Route,
         len: usize,
         rng: &mut ChaCha8Rng,
     ) -> Result<ExpertWalk, SimError> {
@@ -297,10 +318,8 @@ impl<'a> ExpertPlanner<'a> {
         let patience = (2.0 * std::f32::consts::TAU / turn) as usize + 8;
         let mut pose = start;
         let mut steps = Vec::with_capacity(len);
-        let mut goals = Vec::new();
+        let mut goals = vec![route.goal()];
         let mut goals_reached = 0;
-        let mut route = self.new_route(pose, rng);
-        goals.push(route.goal());
         // A heading the expert committed to after a blocked step: turn to it, then go.
         let mut committed: Option<f32> = None;
         let mut since_progress = 0;
@@ -315,8 +334,10 @@ impl<'a> ExpertPlanner<'a> {
                 since_progress = 0;
             }
             let before = route.progress;
-            if route.track(pose, step) > MAX_OFF_PATH_M {
+            let mut off = route.track(pose, step);
+            if off > MAX_OFF_PATH_M {
                 route = self.replan(pose, route.goal_cell, rng);
+                off = 0.0;
             }
             if route.progress > before {
                 since_progress = 0;
@@ -326,7 +347,11 @@ impl<'a> ExpertPlanner<'a> {
             let desired = committed.unwrap_or_else(|| self.heading_along(&route, pose));
             let error = wrap_angle(desired - pose.heading);
             let mut turn_rad = 0.0;
-            if error.abs() > turn / 2.0 {
+            let bends = route
+                .direction(BEND_LOOKAHEAD_M)
+                .is_none_or(|d| wrap_angle(d - pose.heading).abs() > turn / 2.0);
+            let due = !self.settings.straight_runs || committed.is_some() || bends || off > DRIFT_M;
+            if error.abs() > turn / 2.0 && due {
                 turn_rad = turn * error.signum();
             } else if !self.forward_is_free(pose, pose.heading) {
                 committed = self.best_free_heading(&route, pose, turn);
@@ -497,6 +522,7 @@ impl<'a> ExpertPlanner<'a> {
         let w = g.width();
         let cell_at = |k: u32| ((k as usize % w) as i64, (k as usize / w) as i64);
         let mut best: Option<(f32, (i64, i64))> = None;
+        let mut backwards: Option<Route> = None;
         for _ in 0..if far.is_empty() { 0 } else { GOAL_TRIES } {
             let cell = cell_at(far[rng.random_range(0..far.len())]);
             let goal = g.centre_of(cell.0, cell.1);
@@ -504,12 +530,25 @@ impl<'a> ExpertPlanner<'a> {
             let crow = (goal.0 - pose.x).hypot(goal.1 - pose.y);
             let winding = length >= 1.15 * crow || crow >= 2.0 * min_goal;
             if length >= min_goal && winding {
-                return Route::from_field(field, g, cell);
+                // With straight runs, a walker goes on to somewhere ahead rather than turning
+                // round on the spot (a U-turn is 5 to 9 turns in place).
+                let route = Route::from_field(field, g, cell);
+                let onward = route
+                    .direction(BEND_LOOKAHEAD_M)
+                    .is_none_or(|d| wrap_angle(d - pose.heading).abs() <= ONWARD_RAD);
+                if onward || !self.settings.straight_runs {
+                    return route;
+                }
+                backwards.get_or_insert(route);
+                continue;
             }
             let score = length.min(min_goal) + if winding { 1.0 } else { 0.0 };
             if best.is_none_or(|(s, _)| score > s) {
                 best = Some((score, cell));
             }
+        }
+        if let Some(route) = backwards {
+            return route;
         }
         // A small floor: the farthest place there is.
         let cell = best
@@ -548,6 +587,12 @@ impl<'a> ExpertPlanner<'a> {
 const SIGHT_STRIDE_M: f32 = 0.2;
 /// Farther than this from its path, the expert plans again.
 const MAX_OFF_PATH_M: f32 = 1.0;
+/// With straight runs: how much path ahead gives its direction, and how far off the path the
+/// expert may drift before it turns back towards it, metres.
+const BEND_LOOKAHEAD_M: f32 = 1.5;
+const DRIFT_M: f32 = 0.6;
+/// With straight runs: a new goal's path starts within this of the heading, when one does.
+const ONWARD_RAD: f32 = std::f32::consts::FRAC_PI_2;
 
 /// A planned path (cell centres from the start to the goal) and how far along it the expert is.
 struct Route {
@@ -589,6 +634,13 @@ impl Route {
             .map(|k| (k, (self.path[k].0 - p.0).hypot(self.path[k].1 - p.1)))
             .min_by(|a, b| a.1.total_cmp(&b.1))
             .unwrap_or((self.progress, f32::INFINITY))
+    }
+
+    /// The path's own heading from the progress point to `ahead_m` further on (none at the end).
+    fn direction(&self, ahead_m: f32) -> Option<f32> {
+        let k = (self.progress + (ahead_m / self.spacing) as usize).min(self.path.len() - 1);
+        let (a, b) = (self.path[self.progress], self.path[k]);
+        (k > self.progress).then(|| (b.1 - a.1).atan2(b.0 - a.0))
     }
 
     /// Moves the progress to the path point nearest the pose; returns the distance to it.
@@ -658,6 +710,42 @@ fn planning_grid(grid: &OccupancyGrid, room: &[f32], needed: f32) -> (OccupancyG
     (plan, cost)
 }
 
+/// How an expert walk turns: the fraction of its moves that are turns, and of its turns that
+/// come straight back (a turn, forward moves, then a turn the other way: a zigzag).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct TurnStats {
+    pub moves: usize,
+    pub turn_fraction: f32,
+    pub turn_back_fraction: f32,
+}
+
+pub fn turn_stats<'s>(walks: impl IntoIterator<Item = &'s [ExpertStep]>) -> TurnStats {
+    let (mut moves, mut turns, mut pairs, mut back) = (0usize, 0usize, 0usize, 0usize);
+    for steps in walks {
+        moves += steps.len();
+        let mut last_turn: Option<(f32, bool)> = None; // (sign, forward moves since)
+        for s in steps {
+            if s.turn_rad == 0.0 {
+                if let Some((_, fwd)) = last_turn.as_mut() {
+                    *fwd = true;
+                }
+                continue;
+            }
+            turns += 1;
+            if let Some((sign, true)) = last_turn {
+                pairs += 1;
+                back += usize::from(sign != s.turn_rad.signum());
+            }
+            last_turn = Some((s.turn_rad.signum(), false));
+        }
+    }
+    TurnStats {
+        moves,
+        turn_fraction: turns as f32 / moves.max(1) as f32,
+        turn_back_fraction: back as f32 / pairs.max(1) as f32,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -690,6 +778,29 @@ mod tests {
             }
         }
         [fine, coarse]
+    }
+
+    #[test]
+    fn straight_runs_turn_less_and_zigzag_less() {
+        let building = crate::splits::building("val").unwrap();
+        let stats = |straight: bool| {
+            let mut rng = <ChaCha8Rng as rand::SeedableRng>::seed_from_u64(5);
+            let walks: Vec<Vec<ExpertStep>> = (0..20)
+                .map(|_| {
+                    let mut settings = ExpertSettings::sample_video(0.18, &mut rng);
+                    settings.straight_runs = straight;
+                    walk(&building, &settings, 40, &mut rng).unwrap()
+                })
+                .collect();
+            turn_stats(walks.iter().map(|w| w.as_slice()))
+        };
+        let (zigzag, straight) = (stats(false), stats(true));
+        eprintln!("without straight runs {zigzag:?}; with {straight:?}");
+        assert!(
+            straight.turn_fraction < zigzag.turn_fraction,
+            "{straight:?} vs {zigzag:?}"
+        );
+        assert!(straight.turn_back_fraction < zigzag.turn_back_fraction);
     }
 
     #[test]
