@@ -42,9 +42,12 @@ def test_torchrun_two_gloo_processes(tmp_path):
 
     _torchrun("train_subroutines", "--walks", str(walks), "--labels", str(labels), "--psi", str(psi),
               "--out-pi", str(tmp_path / "pi.pt"), "--out-f", str(tmp_path / "f.pt"), "--steps", "3",
-              "--batch", "2", "--hidden", "8", "--val-fraction", "0.25")
+              "--batch", "2", "--hidden", "8", "--val-fraction", "0.25", "--z-prior", "alpha")
     result = json.loads((tmp_path / "pi.json").read_text())
-    assert result["world"] == 2 and result["val"]["clips"] > 0
+    assert result["world"] == 2 and result["val"]["clips"] > 0 and "prior_kl" in result["curve"][0]
+    # α from the jointly trained prior; early stopping's decision is rank 0's on every rank
     _torchrun("train_affordance", "--walks", str(walks), "--labels", str(labels), "--f", str(tmp_path / "f.pt"),
-              "--out", str(tmp_path / "alpha.pt"), "--steps", "3", "--batch", "4", "--val-fraction", "0.25")
-    assert json.loads((tmp_path / "alpha.json").read_text())["world"] == 2
+              "--out", str(tmp_path / "alpha.pt"), "--steps", "6", "--batch", "4", "--val-fraction", "0.25",
+              "--alpha-init", "joint", "--eval-every", "1", "--patience", "1")
+    result = json.loads((tmp_path / "alpha.json").read_text())
+    assert result["world"] == 2 and result["init_from"].endswith("alpha-joint.pt")

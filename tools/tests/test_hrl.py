@@ -14,7 +14,7 @@ import torch
 from vmsr_train.checkpoints import save_checkpoint
 from vmsr_train.export import read_metadata
 from vmsr_train.hrl import rolling, steps_to_target
-from vmsr_train.nets import AffordanceModel, InverseModel, MetaController, ModelSpec, SubroutinePolicy
+from vmsr_train.nets import STAY, AffordanceModel, InverseModel, MetaController, ModelSpec, SubroutinePolicy
 from vmsr_train.train_hrl import (
     HrlArgs,
     Rollouts,
@@ -104,6 +104,27 @@ def test_rescore_reproduces_the_rollouts_log_probs(checkpoints, tmp_path):
     assert torch.allclose(logp, batch["logp"], atol=1e-5)
     assert torch.allclose(value, batch["value"], atol=1e-5)
     assert (ent > 0).all()
+
+
+@pytest.mark.parametrize("rule", ["stay", "episode"])
+def test_prev_action_when_a_new_subroutine_starts(checkpoints, tmp_path, rule):
+    """With "stay" π sees a_prev = stay whenever μ picks a new z and h is reset (as π was trained
+    on clips, and as the runtime steps it); "episode" carries the last action over."""
+    from vmsr_train.train_hrl import make_env
+
+    args = HrlArgs(out=str(tmp_path), init="ours", checkpoints=str(checkpoints), envs=3, option_length=3,
+                   clip_start_prev=rule)
+    mu, pi, critic, spec, _ = build_policy(args)
+    roll = Rollouts(make_env(args, spec, 3, 0), mu, pi, critic, spec, 3, torch.Generator().manual_seed(0), rule)
+    steps = []
+    for _ in range(30):
+        steps.append(roll.act())
+        roll.step(steps[-1]["action"])
+    new, prev, action = (torch.stack([s[k] for s in steps]) for k in ("new", "prev", "action"))
+    assert new[1:].any()
+    assert ((prev[new] == STAY).all()) == (rule == "stay")
+    inside = ~new[1:]
+    assert torch.equal(prev[1:][inside], action[:-1][inside])  # within a subroutine: the last action
 
 
 def test_tiny_run_is_deterministic_and_exports_the_meta_role(checkpoints, tmp_path):

@@ -18,14 +18,15 @@ def save_checkpoint(path: str | os.PathLike, net: torch.nn.Module, spec: ModelSp
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
     state = {k: v.detach().cpu() for k, v in net.state_dict().items()}
-    torch.save({"state_dict": state, "spec": spec.to_dict(), "info": info}, tmp)
+    # config: the constructor's options beyond the spec (e.g. f's encoder), so loading rebuilds the same net
+    torch.save({"state_dict": state, "spec": spec.to_dict(), "config": getattr(net, "config", {}), "info": info}, tmp)
     os.replace(tmp, path)
 
 
 def load_checkpoint(path: str | os.PathLike, cls: type[torch.nn.Module]) -> tuple[torch.nn.Module, ModelSpec, dict]:
     blob = torch.load(Path(path), map_location="cpu", weights_only=True)
     spec = ModelSpec.from_dict(blob["spec"])
-    net = cls(spec)
+    net = cls(spec, **blob.get("config", {}))
     net.load_state_dict(blob["state_dict"])
     return net.eval(), spec, blob.get("info", {})
 

@@ -218,7 +218,8 @@ class Clips:
 
     ep[i], start[i]: episode (manifest order) and first step of clip i.
     actions[i]: the T pseudo-actions taken at frames start..start+T-1.
-    prev[i]: the action before the clip (stay at an episode start), as the runtime feeds it.
+    prev[i]: the action before the clip (stay at an episode start); π sees it at the clip's
+    first step only with clip_start_prev=episode (the default, stay, matches the runtime).
     """
 
     ep: np.ndarray  # int64 [C]

@@ -65,6 +65,15 @@ def barrier(proc: Proc) -> None:
         dist.barrier()
 
 
+def agree(flag: bool, proc: Proc) -> bool:
+    """Rank 0's decision for every rank (e.g. early stopping), so all leave a loop together."""
+    if proc.world == 1:
+        return flag
+    t = torch.tensor([int(flag)], device=proc.device)
+    dist.broadcast(t, 0)
+    return bool(t.item())
+
+
 def teardown(proc: Proc) -> None:
     if proc.world > 1 and dist.is_initialized():
         dist.destroy_process_group()

@@ -27,7 +27,8 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--seed", type=int, default=10_000)
     a = p.parse_args(argv)
     run = Path(a.run)
-    args = HrlArgs(**json.loads((run / "summary.json").read_text())["args"])
+    # runs from before clip_start_prev existed carried a_prev over into a new subroutine
+    args = HrlArgs(**{"clip_start_prev": "episode", **json.loads((run / "summary.json").read_text())["args"]})
     torch.set_num_threads(args.threads)
     mu, spec, _ = load_checkpoint(run / "mu.pt", MetaController)
     pi, _, _ = load_checkpoint(run / "pi.pt", SubroutinePolicy)

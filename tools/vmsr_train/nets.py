@@ -251,22 +251,36 @@ class SubroutinePolicy(nn.Module):
         return torch.stack(out, dim=1)
 
 
-class TrajectoryEncoder(nn.Module):
-    """f: 1-D convs over a clip's one-hot pseudo-action sequence [N, T, 4] -> K logits."""
+ENCODERS = ("positional", "pooled")
 
-    def __init__(self, spec: ModelSpec, channels: int = 64):
+
+class TrajectoryEncoder(nn.Module):
+    """f: 1-D convs over a clip's pseudo-action sequence [N, T, 4] (one-hot, or ψ's
+    probabilities) -> K logits.
+
+    "positional": a linear head on the flattened conv features, so the same behaviour at
+    another place in the clip is another input. "pooled" (the paper's code): max over time
+    after the convs, so a behaviour is recognised wherever it falls in the clip (any T works).
+    f is used only in training (not exported), so max-pooling costs the runtime nothing.
+    """
+
+    def __init__(self, spec: ModelSpec, encoder: str = "positional", channels: int = 64):
         super().__init__()
+        if encoder not in ENCODERS:
+            raise ValueError(f"encoder {encoder!r}: expected one of {', '.join(ENCODERS)}")
+        self.config = {"encoder": encoder}  # saved with the checkpoint (checkpoints.py)
+        self.pooled = encoder == "pooled"
         self.convs = nn.Sequential(
             nn.Conv1d(NUM_ACTIONS, channels, 3, padding=1),
             nn.ReLU(),
             nn.Conv1d(channels, channels, 3, padding=1),
             nn.ReLU(),
         )
-        self.head = nn.Linear(channels * spec.subroutine_length, spec.num_subroutines)
+        self.head = nn.Linear(channels if self.pooled else channels * spec.subroutine_length, spec.num_subroutines)
 
-    def forward(self, actions_onehot: torch.Tensor) -> torch.Tensor:
-        y = self.convs(actions_onehot.transpose(1, 2))
-        return self.head(y.flatten(1))
+    def forward(self, actions: torch.Tensor) -> torch.Tensor:
+        y = self.convs(actions.transpose(1, 2))
+        return self.head(y.amax(2) if self.pooled else y.flatten(1))
 
 
 class MetaController(nn.Module):

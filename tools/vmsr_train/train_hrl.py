@@ -3,7 +3,8 @@
     python -m vmsr_train.train_hrl --task pointgoal --init ours --seed 0 --out RUN/hrl/pointgoal-ours-0
 
 The hierarchical policy, as the runtime's `vmsr goto` executes it:
-  every L steps (and at an episode's start) z ~ softmax(μ(o, goal)) and h = 0;
+  every L steps (and at an episode's start) z ~ softmax(μ(o, goal)), h = 0 and a_prev = stay
+  (`--clip-start-prev episode`: a_prev carries over, stay only at an episode's start);
   every step a ~ softmax(π(o, z, a_prev, h)), h = h_next.
 PPO (clipped surrogate, GAE) over N environments of the Rust simulator (`vmsr_env.VecEnv`).
 Both levels are fine-tuned: step t's log-probability is log π(a_t) + [an option began] log μ(z_t).
@@ -31,6 +32,7 @@ import json
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 import torch
@@ -68,6 +70,7 @@ class HrlArgs:
     minibatches: int = 4  # split by environment (π is recurrent)
     clip: float = 0.2
     option_length: int = 5  # L: steps per chosen subroutine
+    clip_start_prev: Literal["stay", "episode"] = "stay"  # π's a_prev when μ picks a new z (as train_subroutines)
     lr: float = 5e-4
     gamma: float = 0.99
     gae: float = 0.95
@@ -78,6 +81,9 @@ class HrlArgs:
     seed: int = 0
     threads: int = 1
     export: bool = False
+
+    def __post_init__(self):
+        cliargs.check_choices(self)
 
 
 class Critic(nn.Module):
@@ -148,9 +154,10 @@ class Rollouts:
     only the heads (μ's goal path and head, π's GRU and head, the critic).
     """
 
-    def __init__(self, env, mu, pi, critic, spec: ModelSpec, option_length: int, gen: torch.Generator):
+    def __init__(self, env, mu, pi, critic, spec: ModelSpec, option_length: int, gen: torch.Generator,
+                 start_prev: str = "stay"):
         self.env, self.mu, self.pi, self.critic, self.spec = env, mu, pi, critic, spec
-        self.L, self.gen = option_length, gen
+        self.L, self.gen, self.start_prev = option_length, gen, start_prev
         n = env.n
         self.k = spec.num_subroutines
         self.z = torch.zeros(n, dtype=torch.long)
@@ -177,6 +184,8 @@ class Rollouts:
             logp_mu[idx] = F.log_softmax(logits, 1).gather(1, z[:, None]).squeeze(1)
             self.z[idx] = z
             self.h[idx] = 0.0
+            if self.start_prev == "stay":  # a subroutine starts as π was trained: h = 0, a_prev = stay
+                self.prev[idx] = STAY
         f_pi = self.pi.trunk(obs)
         step = {"f_pi": f_pi, "f_mu": f_mu, "goal": goal, "new": new, "z": self.z.clone(), "prev": self.prev.clone()}
         logits, self.h = self.pi.step_features(
@@ -262,7 +271,8 @@ def make_env(args: HrlArgs, spec: ModelSpec, n: int, seed: int):
 def evaluate(args: HrlArgs, mu, pi, critic, spec, episodes: int, seed: int) -> dict:
     """The trained policy, sampling as in training, on `episodes` fresh episodes."""
     env = make_env(args, spec, min(episodes, args.envs), seed)
-    roll = Rollouts(env, mu, pi, critic, spec, args.option_length, torch.Generator().manual_seed(seed))
+    roll = Rollouts(env, mu, pi, critic, spec, args.option_length, torch.Generator().manual_seed(seed),
+                    args.clip_start_prev)
     done: list[dict] = []
     while len(done) < episodes:
         _, _, infos = roll.step(roll.act()["action"])
@@ -288,7 +298,7 @@ def train(args: HrlArgs) -> dict:
     opt = torch.optim.Adam(heads, lr=args.lr, eps=1e-5)
     env = make_env(args, spec, args.envs, args.seed)
     gen = torch.Generator().manual_seed(args.seed)
-    roll = Rollouts(env, mu, pi, critic, spec, args.option_length, gen)
+    roll = Rollouts(env, mu, pi, critic, spec, args.option_length, gen, args.clip_start_prev)
     log = open(out / "episodes.jsonl.tmp", "w")
     t0 = time.time()
     env_steps = 0

@@ -1,6 +1,7 @@
 //! The paper's executor, written once (§3.3; §5.2 for goals): every L steps a [`Chooser`]
-//! picks the subroutine z, the hidden state is reset to zero, and π steps with the frame, z and
-//! the previous action; the action is sampled from π's softmax (or its argmax).
+//! picks the subroutine z, the hidden state is reset to zero and the previous action to "stay"
+//! (as every training clip starts), and π steps with the frame, z and the previous action; the
+//! action is sampled from π's softmax (or its argmax).
 //!
 //! What varies is the chooser: α's softmax (the paper's exploration), uniform or fixed z
 //! (ablations, the consistency study; [`ExploreChooser`]), or the meta-controller μ from the view and a goal. The
@@ -527,8 +528,11 @@ impl<C: Chooser> Executor<C> {
                 .choose(obs, &self.due[..rows], rngs, &mut self.z[..rows])?;
             for (b, e) in episodes.iter_mut().enumerate() {
                 if self.due[b] {
+                    // A new subroutine starts afresh: h = 0 and previous action "stay", as
+                    // every training clip starts (the paper's code does the same).
                     e.z = self.z[b];
                     e.ring.push_zeros();
+                    e.prev_action = Action::Stay;
                 }
             }
         }
