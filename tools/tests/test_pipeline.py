@@ -13,12 +13,13 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from conftest import TOOLS
 from vmsr_train.export import read_metadata
 
 UPSTREAM = ["interact", "interact-val", "inverse", "walks", "label"]
-DOWNSTREAM = ["subroutines", "affordance", "export", "report"]
+DOWNSTREAM = ["subroutines", "affordance", "heldout", "export", "report"]
 
 
 def _pipeline(out, vmsr, *extra):
@@ -53,9 +54,41 @@ def test_toy_pipeline_end_to_end_and_resume(tmp_path, vmsr_binary):
     assert (models / "README.md").read_text().count("%") > 5
     assert (models / "curves.png").stat().st_size > 10_000
 
-    log = _pipeline(out, vmsr_binary, "--subroutine-steps", "12")
+    # α scored on the val building, which no stage trained on, and that figure in the report.
+    held = json.loads((out / "heldout.json").read_text())
+    assert held["building"] == "val" and held["alpha"]["clips"] > 0
+    assert s["affordance_heldout_information_nats"]["clips"] == held["alpha"]["clips"]
+    assert "which no stage trained on" in (models / "README.md").read_text()
+
+    alpha = json.loads((out / "checkpoints" / "alpha.json").read_text())
+    assert alpha["init_from"].endswith("pi.pt") and alpha["args"]["alpha_stride"] == 1
+    pi = json.loads((out / "checkpoints" / "pi.json").read_text())["args"]
+    assert (pi["encoder"], pi["clip_start_prev"], pi["z_prior"], pi["f_input"]) == ("pooled", "stay", "balance", "onehot")
+
+    # The other side of every option, in the resume run (the downstream stages re-run anyway).
+    options = ["--subroutine-steps", "12", "--z-prior", "alpha", "--alpha-init", "joint", "--f-input", "probs",
+               "--encoder", "positional", "--clip-start-prev", "episode", "--alpha-stride", "2"]
+    log = _pipeline(out, vmsr_binary, *options)
     for stage in UPSTREAM:
         assert f"== {stage}: up to date, skipped" in log, log
     for stage in DOWNSTREAM:
         assert f"== {stage}: done" in log, log
-    assert json.loads((out / "report.json").read_text())["settings"]["subroutine_steps"] == 12
+    settings = json.loads((out / "report.json").read_text())["settings"]
+    assert settings["subroutine_steps"] == 12 and settings["z_prior"] == "alpha" and settings["f_input"] == "probs"
+    assert json.loads((out / "checkpoints" / "alpha.json").read_text())["init_from"].endswith("alpha-joint.pt")
+    assert "learned prior α" in (models / "README.md").read_text()
+
+
+def test_pipeline_lists_the_options_and_refuses_a_joint_alpha_without_its_prior(tmp_path, capsys):
+    from vmsr_train import pipeline
+
+    with pytest.raises(SystemExit):
+        pipeline.main(["--help"])
+    text = capsys.readouterr().out
+    for flag in ("--z-prior {balance,alpha,none}", "--encoder {positional,pooled}", "--f-input {onehot,probs}",
+                 "--clip-start-prev {stay,episode}", "--alpha-init {pi_trunk,joint,scratch}", "--alpha-stride",
+                 "--alpha-patience", "--clip-stride", "fast"):
+        assert flag in text, flag
+    with pytest.raises(SystemExit, match="--alpha-init joint starts α from the prior trained with --z-prior alpha"):
+        pipeline.main(["--out", str(tmp_path / "run"), "--preset", "toy", "--alpha-init", "joint"])
+    assert not (tmp_path / "run").exists()

@@ -2,6 +2,7 @@
 
     cd tools && ../.venv/bin/python -m vmsr_train.pipeline --out ../runs/ship            # shipped CPU preset
     cd tools && python -m vmsr_train.pipeline --preset toy --out /tmp/toy                # seconds-scale smoke run
+    cd tools && python -m vmsr_train.pipeline --preset fast --out ../runs/fast --z-prior alpha  # ~20 min ablation
     cd tools && python -m vmsr_train.pipeline --preset paper --nproc 4 --out ../runs/paper  # GPU, torchrun DDP
     add --ship ../models to copy the verified models and their note into the repository
 
@@ -12,8 +13,8 @@ Stages, in order (each writes RUN/stamps/<stage>.json):
     inverse      train ψ                                             -> RUN/checkpoints/psi.pt
     walks        vmsr dataset walks, train-video buildings           -> RUN/walks
     label        export ψ, then `vmsr label RUN/walks` (the shipped runtime labels)  -> RUN/labels.npy
-    subroutines  train f + π jointly on clips (T=10, stride 5)       -> RUN/checkpoints/{f,pi}.pt
-    affordance   train α on each clip's first frame                  -> RUN/checkpoints/alpha.pt
+    subroutines  train f + π jointly on clips (T=10, stride 5)       -> RUN/checkpoints/{f,pi}.pt (+ alpha-joint.pt)
+    affordance   train α on every full clip's first frame, early-stopped -> RUN/checkpoints/alpha.pt
     export       ONNX with contract metadata, onnxruntime parity, `vmsr check-models`  -> RUN/models
     report       accuracies, z entropy, curves PNG, models/README.md note -> RUN/report.json
 
@@ -34,8 +35,10 @@ import signal
 import subprocess
 import sys
 import time
+import typing
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
+from typing import Literal
 
 from tqdm import tqdm
 
@@ -54,7 +57,7 @@ class Settings:
     interact_starts: int = 1000
     interact_steps: int = 30
     val_starts: int = 100
-    walk_clips: int = 2500
+    walk_clips: int = 5000
     walk_len: int = 40
     data_jobs: int = 2
     # ψ
@@ -63,14 +66,26 @@ class Settings:
     # f + π
     subroutines: int = 4  # K
     clip_length: int = 10  # T
-    clip_stride: int = 5
+    clip_stride: int = 3
     hidden: int = 128
-    subroutine_steps: int = 2000
+    subroutine_steps: int = 3000
     subroutine_batch: int = 32
-    entropy_bonus: float = 0.1
-    # α
-    affordance_steps: int = 1500
+    clip_start_prev: Literal["stay", "episode"] = "stay"  # π's a_prev at a clip start (the runtime: stay)
+    encoder: Literal["positional", "pooled"] = "pooled"  # f over time: flattened, or max-pooled
+    f_input: Literal["onehot", "probs"] = "onehot"  # f reads pseudo-labels or ψ's label-probs.npy
+    z_prior: Literal["balance", "alpha", "none"] = "balance"  # batch z-entropy bonus, learned α prior, nothing
+    entropy_bonus: float = 0.1  # z_prior=balance
+    prior_weight: float = 0.05  # z_prior=alpha: weight on KL(q || α)
+    free_bits: float = 0.0  # z_prior=alpha: KL clamped from below (nats)
+    # α (steps at most: early stopping on held-out soft CE)
+    affordance_steps: int = 5000
     affordance_batch: int = 64
+    alpha_stride: int = 1  # train on clips starting every this many frames
+    alpha_init: Literal["pi_trunk", "joint", "scratch"] = "pi_trunk"  # joint needs z_prior=alpha
+    alpha_eval_every: int = 250
+    alpha_patience: int = 3
+    # what α knows about z on the `val` building, which no stage trains on
+    heldout_walks: int = 300
     # nets and hardware
     backbone: str = "small"
     feature_size: int = 128
@@ -86,7 +101,14 @@ PRESETS = {
     "toy": Settings(
         interact_starts=8, interact_steps=10, val_starts=4, walk_clips=8, walk_len=20,
         inverse_steps=20, inverse_batch=16, subroutine_steps=10, subroutine_batch=8,
-        affordance_steps=10, affordance_batch=16, hidden=32, feature_size=32,
+        affordance_steps=10, affordance_batch=16, hidden=32, feature_size=32, alpha_eval_every=5,
+        heldout_walks=4,
+    ),
+    # Ablations of the f + π / α options on ship's settings: about 20 minutes on the 2-core dev
+    # machine (estimated from the README's throughputs: ψ ~5, f + π ~9, α <= 2, data ~3).
+    "fast": Settings(
+        interact_starts=600, val_starts=60, walk_clips=1200, inverse_steps=2000, subroutine_steps=1000,
+        affordance_steps=1000,
     ),
     # The paper's scale (45K interaction samples, 217K walks, ResNet-18 at 224 px): a GPU job.
     "paper": Settings(
@@ -197,6 +219,9 @@ def fresh_dir(path: Path) -> None:
 
 def run_pipeline(out: Path, s: Settings, vmsr: Path | None, nproc: int, force: set[str], ship: Path | None,
                  command_line: str) -> dict:
+    if s.alpha_init == "joint" and s.z_prior != "alpha":
+        raise StageFailed("--alpha-init joint starts α from the prior trained with --z-prior alpha; "
+                          f"this run has --z-prior {s.z_prior}")
     out = out.resolve()
     out.mkdir(parents=True, exist_ok=True)
     built = vmsr is None
@@ -204,7 +229,7 @@ def run_pipeline(out: Path, s: Settings, vmsr: Path | None, nproc: int, force: s
     run = Run(out, s, vmsr, nproc, force)
     ck = out / "checkpoints"
     image = ["--width", s.width, "--height", s.height]
-    stages = tqdm(total=10, desc="pipeline", unit="stage", position=0, leave=True)
+    stages = tqdm(total=11, desc="pipeline", unit="stage", position=0, leave=True)
 
     if built:
         if shutil.which("cargo") is None and not vmsr.is_file():
@@ -259,25 +284,49 @@ def run_pipeline(out: Path, s: Settings, vmsr: Path | None, nproc: int, force: s
     run.stage("label", {}, ["inverse", "walks"], [labels, probs], ["export"], label)
     stages.update(1)
 
-    f_ck, pi_ck = ck / "f.pt", ck / "pi.pt"
-    cfg = {k: getattr(s, k) for k in ("subroutines", "clip_length", "clip_stride", "hidden", "subroutine_steps",
-                                      "subroutine_batch", "entropy_bonus", "lr", "seed")}
-    run.stage("subroutines", cfg, ["label"], [f_ck, pi_ck], ["train_subroutines", "nets", "data"],
+    f_ck, pi_ck, joint_ck = ck / "f.pt", ck / "pi.pt", ck / "alpha-joint.pt"
+    keys = ("subroutines", "clip_length", "clip_stride", "hidden", "subroutine_steps", "subroutine_batch",
+            "clip_start_prev", "encoder", "f_input", "z_prior", "entropy_bonus", "prior_weight", "free_bits", "lr", "seed")
+    run.stage("subroutines", {k: getattr(s, k) for k in keys}, ["label"],
+              [f_ck, pi_ck] + ([joint_ck] if s.z_prior == "alpha" else []), ["train_subroutines", "nets", "data"],
               lambda: run.python_stage("train_subroutines", [
-                  "--walks", walks, "--labels", labels, "--psi", psi, "--out-pi", pi_ck, "--out-f", f_ck,
+                  "--walks", walks, "--labels", labels, "--probs", probs, "--psi", psi, "--out-pi", pi_ck,
+                  "--out-f", f_ck, "--out-alpha", joint_ck,
                   "--subroutines", s.subroutines, "--clip-length", s.clip_length, "--clip-stride", s.clip_stride,
                   "--hidden", s.hidden, "--steps", s.subroutine_steps, "--batch", s.subroutine_batch,
-                  "--entropy-bonus", s.entropy_bonus, "--lr", s.lr, "--seed", s.seed, "--threads", s.threads,
+                  "--clip-start-prev", s.clip_start_prev, "--encoder", s.encoder, "--f-input", s.f_input,
+                  "--z-prior", s.z_prior, "--entropy-bonus", s.entropy_bonus, "--prior-weight", s.prior_weight,
+                  "--free-bits", s.free_bits, "--lr", s.lr, "--seed", s.seed, "--threads", s.threads,
                   "--device", s.device]))
     stages.update(1)
 
     alpha_ck = ck / "alpha.pt"
-    cfg = {k: getattr(s, k) for k in ("affordance_steps", "affordance_batch", "clip_stride", "lr", "seed")}
-    run.stage("affordance", cfg, ["subroutines"], [alpha_ck], ["train_affordance", "nets", "data"],
+    keys = ("affordance_steps", "affordance_batch", "clip_stride", "alpha_stride", "alpha_init", "alpha_eval_every",
+            "alpha_patience", "lr", "seed")
+    run.stage("affordance", {k: getattr(s, k) for k in keys}, ["subroutines"], [alpha_ck],
+              ["train_affordance", "nets", "data"],
               lambda: run.python_stage("train_affordance", [
-                  "--walks", walks, "--labels", labels, "--f", f_ck, "--out", alpha_ck,
-                  "--clip-stride", s.clip_stride, "--steps", s.affordance_steps, "--batch", s.affordance_batch,
+                  "--walks", walks, "--labels", labels, "--f", f_ck, "--pi", pi_ck, "--alpha-joint", joint_ck,
+                  "--probs", probs, "--out", alpha_ck, "--clip-stride", s.clip_stride, "--alpha-stride", s.alpha_stride,
+                  "--alpha-init", s.alpha_init, "--steps", s.affordance_steps, "--batch", s.affordance_batch,
+                  "--eval-every", s.alpha_eval_every, "--patience", s.alpha_patience,
                   "--lr", s.lr, "--seed", s.seed, "--threads", s.threads, "--device", s.device]))
+    stages.update(1)
+
+    walks_val, labels_val, probs_val = out / "walks-val", out / "labels-val.npy", out / "label-probs-val.npy"
+    heldout_json = out / "heldout.json"
+
+    def heldout() -> None:
+        fresh_dir(walks_val)
+        run.sh([vmsr, "dataset", "walks", "--split", "val", "--clips", s.heldout_walks, "--len", s.walk_len,
+                "--out", walks_val, "--seed", s.seed + 3, "--jobs", s.data_jobs, "--quiet", *image])
+        run.sh([vmsr, "label", walks_val, "--out", labels_val, "--probs", probs_val, "--models", psi_models])
+        run.python_stage("heldout", ["--walks", walks_val, "--labels", labels_val, "--probs", probs_val,
+                                     "--f", f_ck, "--alpha", alpha_ck, "--out", heldout_json,
+                                     "--clip-stride", s.clip_stride, "--threads", s.threads])
+
+    cfg = {"walks": s.heldout_walks, "len": s.walk_len, "seed": s.seed + 3, "stride": s.clip_stride}
+    run.stage("heldout", cfg, ["label", "affordance"], [heldout_json], ["heldout", "train_affordance"], heldout)
     stages.update(1)
 
     models = out / "models"
@@ -307,7 +356,7 @@ def run_pipeline(out: Path, s: Settings, vmsr: Path | None, nproc: int, force: s
 
         write_report(out, s, command_line, run.timings, vmsr)
 
-    run.stage("report", asdict(s), ["export", "label", "interact-val"], [report_path], ["report"], report)
+    run.stage("report", asdict(s), ["export", "label", "interact-val", "heldout"], [report_path], ["report"], report)
     stages.update(1)
     stages.close()
 
@@ -334,8 +383,11 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--nproc", type=int, default=1, help="training processes per stage (torchrun DDP)")
     p.add_argument("--force", default="", help="comma-separated stages to re-run even if up to date")
     p.add_argument("--ship", type=Path, help="copy the verified models and their note here (e.g. ../models)")
+    hints = typing.get_type_hints(Settings)
     for name, value in asdict(Settings()).items():
-        p.add_argument("--" + name.replace("_", "-"), type=type(value), default=None, help=f"override (ship: {value})")
+        choices = typing.get_args(hints[name]) if typing.get_origin(hints[name]) is Literal else None
+        p.add_argument("--" + name.replace("_", "-"), type=type(value), choices=choices, default=None,
+                       help=f"override (ship: {value})")
     a = p.parse_args(argv)
     overrides = {k: v for k, v in vars(a).items() if k in Settings.__dataclass_fields__ and v is not None}
     s = replace(PRESETS[a.preset], **overrides)

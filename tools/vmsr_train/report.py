@@ -108,6 +108,8 @@ def write_report(run: Path, settings, command_line: str, timings: dict, vmsr: Pa
     psi = json.loads((ck / "psi.json").read_text())
     pi = json.loads((ck / "pi.json").read_text())
     alpha = json.loads((ck / "alpha.json").read_text())
+    heldout_path = run / "heldout.json"
+    heldout = json.loads(heldout_path.read_text()) if heldout_path.is_file() else {}
     walks = open_dataset(run / "walks", kind="walks")
     labels = np.load(run / "labels.npy")
     quality = label_quality(labels, walks.concat("expert"))
@@ -137,6 +139,12 @@ def write_report(run: Path, settings, command_line: str, timings: dict, vmsr: Pa
         "affordance_information_nats": alpha.get("val", {}).get("information_about_z"),
         "affordance_agreement": alpha.get("val", {}).get("accuracy"),
         "affordance_majority_baseline": alpha.get("val", {}).get("majority_baseline"),
+        "affordance_heldout_building": heldout.get("building"),
+        "affordance_heldout_information_nats": heldout.get("alpha", {}).get("information_about_z"),
+        "affordance_heldout_agreement": heldout.get("alpha", {}).get("accuracy"),
+        "affordance_heldout_majority_baseline": heldout.get("alpha", {}).get("majority_baseline"),
+        "affordance_best_step": alpha.get("best_step"),
+        "affordance_stopped_step": alpha.get("stopped_step"),
         "throughput": {
             "inverse_images_per_s": 2 * psi["pairs_per_s"],
             "subroutine_frames_per_s": pi["frames_per_s"],
@@ -153,7 +161,7 @@ def write_report(run: Path, settings, command_line: str, timings: dict, vmsr: Pa
     }
     report = {"command": command_line, "settings": asdict(settings), "summary": summary,
               "pseudo_labels": quality, "inverse": psi.get("val"), "subroutines": pi.get("val"),
-              "affordance": alpha.get("val"), "z_diagnostics": pi.get("train_z", {}).get("diagnostics"),
+              "affordance": alpha.get("val"), "heldout": heldout, "z_diagnostics": pi.get("train_z", {}).get("diagnostics"),
               "vmsr": str(vmsr)}
     models = run / "models"
     plot_curves(models / "curves.png", psi, pi, alpha)
@@ -168,10 +176,14 @@ def _pct(v) -> str:
 
 def model_note(r: dict) -> str:
     s, m = r["settings"], r["summary"]
+    prior = {"balance": f"batch z-entropy bonus {s['entropy_bonus']}",
+             "alpha": f"learned prior α, KL weight {s['prior_weight']}, free bits {s['free_bits']}",
+             "none": "no z prior term"}[s["z_prior"]]
     pc = lambda d: ", ".join(f"{k} {_pct(v)}" for k, v in (d or {}).items())  # noqa: E731
     usage = ", ".join(f"{u:.2f}" for u in (m["z_usage"] or []))
     num = lambda v, fmt=".3f": "n/a" if v is None else format(v, fmt)  # noqa: E731
     info = m.get("affordance_information_nats") or {}
+    held = m.get("affordance_heldout_information_nats") or {}
     per_z = (r.get("z_diagnostics") or {}).get("per_z") or []
     what_z = "; ".join(
         f"z {d['z']}: {d['clips']} clips, forward {_pct(d['forward_fraction'])}, "
@@ -196,7 +208,10 @@ Seed {s['seed']}; images {s['height']}x{s['width']} (HxW); backbone `{s['backbon
 | walks (train-video) | {m['data']['walk_episodes']} walks x {m['data']['walk_steps']} steps; {m['data']['clips_train']} train / {m['data']['clips_val']} held-out clips (T {s['clip_length']}, stride {s['clip_stride']}) |
 
 Training: ψ {s['inverse_steps']} steps x batch {s['inverse_batch']}; f + π {s['subroutine_steps']} x {s['subroutine_batch']} clips
-(hard Gumbel-softmax τ = 1, batch z-entropy bonus {s['entropy_bonus']}); α {s['affordance_steps']} x {s['affordance_batch']}; Adam lr {s['lr']}.
+(hard Gumbel-softmax τ = 1, {prior}; f `{s['encoder']}` on `{s['f_input']}`; π's previous action at a clip start:
+`{s['clip_start_prev']}`); α at most {s['affordance_steps']} x {s['affordance_batch']} on clips every {s['alpha_stride']} frames,
+from `{s['alpha_init']}`, kept at step {m.get('affordance_best_step')} (held-out soft CE, stopped at {m.get('affordance_stopped_step')});
+Adam lr {s['lr']}.
 
 ## What was measured
 
@@ -211,6 +226,7 @@ Training: ψ {s['inverse_steps']} steps x batch {s['inverse_batch']}; f + π {s[
 | α agreement with f's z, held-out clips | {_pct(m['affordance_agreement'])} (majority class {_pct(m['affordance_majority_baseline'])}) |
 | I(z; clip), train clips (H of mean q minus mean H(q)) | {num(m.get('z_clip_information_nats'))} nats; mean per-clip max q {num(m.get('z_max_q_mean'))} |
 | α's information about f's z, held-out clips (H(prior) minus α's cross-entropy) | {num(info.get('nats'))} nats [{num(info.get('lo'))}, {num(info.get('hi'))}] |
+| same on the `{m.get('affordance_heldout_building')}` building, which no stage trained on | {num(held.get('nats'))} nats [{num(held.get('lo'))}, {num(held.get('hi'))}]; agreement {_pct(m.get('affordance_heldout_agreement'))} (majority {_pct(m.get('affordance_heldout_majority_baseline'))}) |
 | what each z does (train clips, argmax q) | {what_z} |
 
 Throughput on this machine (training step, 2 threads): ψ {m['throughput']['inverse_images_per_s']:.0f} images/s,
