@@ -1,7 +1,8 @@
 //! `vmsr eval explore`: the exploration evaluation of the paper's Table 1. Runs every method
 //! from the same starts and headings, prints the table in Markdown and the output folder, and
-//! writes `table.md`, `results.json` (all figures; the same seed gives the same bytes),
-//! `coverage-<method>.png`, `affordance-entropy.png`, `consistency.json` and `timing.json`.
+//! writes `table.md`, `paired.md` (ours minus each other method, start by start),
+//! `results.json` (all figures; the same seed gives the same bytes), `coverage-<method>.png`,
+//! `affordance-entropy.png`, `consistency.json` and `timing.json`.
 
 use anyhow::{bail, Context};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -186,6 +187,11 @@ fn explore(args: ExploreArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     write(&out.join("table.md"), md.as_bytes())?;
     let claims = table::ours_beats_baselines(&rows);
+    let paired = table::paired_differences(&rows, args.seed);
+    write(
+        &out.join("paired.md"),
+        table::paired_markdown(&paired).as_bytes(),
+    )?;
     let per_rollout: Vec<serde_json::Value> = Method::ALL
         .iter()
         .zip(&results.results)
@@ -224,6 +230,7 @@ fn explore(args: ExploreArgs) -> anyhow::Result<()> {
         "ours_beats_baselines": {
             "adt": claims[0], "max_distance": claims[1], "collision_rate": claims[2],
         },
+        "paired_differences": paired,
         "rollouts_metrics": per_rollout,
         "software": format!("vmsr {}", env!("CARGO_PKG_VERSION")),
     });
@@ -321,6 +328,8 @@ fn explore(args: ExploreArgs) -> anyhow::Result<()> {
         }
     );
     print!("{md}");
+    println!("\nours minus each other method, start by start (paired bootstrap 95 %):\n");
+    print!("{}", table::paired_markdown(&paired));
     for r in [&one_subroutine, &report] {
         println!(
             "\nconsistency over {} steps: IoU same subroutine {:.2}, different subroutines {:.2} (paper 0.58 vs 0.42)",

@@ -152,6 +152,69 @@ pub fn ours_beats_baselines(rows: &[MethodSummary]) -> [bool; 3] {
     ]
 }
 
+/// Ours minus another method, start by start (the same starts and headings for every method):
+/// the mean difference of each figure with a paired bootstrap 95 % interval. An interval that
+/// excludes 0 is a difference the starts' spread does not explain.
+#[derive(Clone, Debug, Serialize)]
+pub struct PairedDifference {
+    pub versus: &'static str,
+    pub adt_m: MeanCi,
+    pub max_distance_m: MeanCi,
+    pub collision_rate_pct: MeanCi,
+}
+
+/// Ours against every other method, in [`Method::ALL`] order; empty without ours.
+pub fn paired_differences(rows: &[MethodSummary], seed: u64) -> Vec<PairedDifference> {
+    let Some(ours) = rows
+        .iter()
+        .find(|r| r.method == Method::SubroutinesOurs.name())
+    else {
+        return Vec::new();
+    };
+    rows.iter()
+        .enumerate()
+        .filter(|(_, r)| r.method != ours.method && r.per_start.len() == ours.per_start.len())
+        .map(|(m, other)| {
+            let diff = |c: usize| {
+                let d: Vec<f64> = ours
+                    .per_start
+                    .iter()
+                    .zip(&other.per_start)
+                    .map(|(a, b)| a[c] - b[c])
+                    .collect();
+                bootstrap_mean_ci(
+                    &d,
+                    seed ^ 0xD1FF ^ ((m as u64) << 8 | c as u64),
+                    BOOTSTRAP_RESAMPLES,
+                )
+            };
+            PairedDifference {
+                versus: other.method,
+                adt_m: diff(0),
+                max_distance_m: diff(1),
+                collision_rate_pct: diff(2),
+            }
+        })
+        .collect()
+}
+
+/// The paired differences as Markdown: `mean [lo, hi]`, ours minus the other.
+pub fn paired_markdown(diffs: &[PairedDifference]) -> String {
+    let mut s = String::from(
+        "| ours minus | ADT (m) | max distance (m) | collision rate (points) |\n|---|---|---|---|\n",
+    );
+    for d in diffs {
+        s.push_str(&format!(
+            "| {} | {} | {} | {} |\n",
+            d.versus,
+            cell(&d.adt_m),
+            cell(&d.max_distance_m),
+            cell(&d.collision_rate_pct)
+        ));
+    }
+    s
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -187,5 +250,19 @@ mod tests {
         assert_eq!(ours_beats_baselines(&rows), [true, true, true]);
         rows[3].collision_rate_pct.mean = 70.0;
         assert_eq!(ours_beats_baselines(&rows), [true, true, false]);
+    }
+
+    #[test]
+    fn paired_differences_are_ours_minus_the_other_start_by_start() {
+        let mut ours = row(Method::SubroutinesOurs, 1.0, 2.0, 3.0);
+        let mut other = row(Method::SubroutinesUniform, 1.0, 2.0, 3.0);
+        ours.per_start = (0..40).map(|s| [1.0, 2.0 + s as f64, 5.0]).collect();
+        other.per_start = (0..40).map(|s| [1.5, 1.0 + s as f64, 5.0 + (s % 3) as f64]).collect();
+        let d = paired_differences(&[ours, other], 3);
+        assert_eq!(d.len(), 1);
+        assert!((d[0].adt_m.mean + 0.5).abs() < 1e-9 && d[0].adt_m.hi < 0.0);
+        // The same +1 every start: the interval is exactly +1 although the starts spread widely.
+        assert!((d[0].max_distance_m.lo - 1.0).abs() < 1e-9 && (d[0].max_distance_m.hi - 1.0).abs() < 1e-9);
+        assert!(d[0].collision_rate_pct.hi <= 0.0 && d[0].collision_rate_pct.lo < 0.0);
     }
 }
