@@ -92,3 +92,24 @@ def test_pipeline_lists_the_options_and_refuses_a_joint_alpha_without_its_prior(
     with pytest.raises(SystemExit, match="--alpha-init joint starts α from the prior trained with --z-prior alpha"):
         pipeline.main(["--out", str(tmp_path / "run"), "--preset", "toy", "--alpha-init", "joint"])
     assert not (tmp_path / "run").exists()
+
+
+def test_shipping_keeps_the_hand_written_ablations_section(tmp_path):
+    from vmsr_train.pipeline import ABLATIONS, ship_models
+
+    models, ship = tmp_path / "models", tmp_path / "ship"
+    models.mkdir()
+    for name in ("inverse.onnx", "affordance.onnx", "subroutine.onnx", "curves.png"):
+        (models / name).write_bytes(b"new " + name.encode())
+    (models / "README.md").write_text("# Shipped models\n\nnew note\n")
+    ship.mkdir()
+    (ship / "README.md").write_text(f"# Shipped models\n\nold note\n\n{ABLATIONS}\n\n| run | x |\n")
+    ship_models(models, ship)
+    note = (ship / "README.md").read_text()
+    assert "new note" in note and "old note" not in note
+    assert note.count(ABLATIONS) == 1 and note.endswith("| run | x |\n")
+    assert (ship / "inverse.onnx").read_bytes() == b"new inverse.onnx"
+    # Without a section to keep, the note is the new one as written.
+    (ship / "README.md").write_text("old\n")
+    ship_models(models, ship)
+    assert (ship / "README.md").read_text() == "# Shipped models\n\nnew note\n"

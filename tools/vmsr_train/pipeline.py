@@ -120,6 +120,10 @@ PRESETS = {
 }
 
 
+# The heading of the shipped note's hand-written section, kept when new models are shipped.
+ABLATIONS = "## Ablations and seeds"
+
+
 class StageFailed(RuntimeError):
     pass
 
@@ -361,12 +365,22 @@ def run_pipeline(out: Path, s: Settings, vmsr: Path | None, nproc: int, force: s
     stages.close()
 
     if ship is not None:
-        ship = ship.resolve()
-        ship.mkdir(parents=True, exist_ok=True)
-        for name in ("inverse.onnx", "affordance.onnx", "subroutine.onnx", "README.md", "curves.png"):
-            shutil.copy2(models / name, ship / name)
+        ship_models(models, ship.resolve())
         print(f"== shipped to {ship}", flush=True)
     return json.loads(report_path.read_text())
+
+
+def ship_models(models: Path, ship: Path) -> None:
+    """Copies the verified models, their note and curves into `ship`. The shipped note's
+    hand-written "## Ablations and seeds" section (a record of many runs) is kept."""
+    ship.mkdir(parents=True, exist_ok=True)
+    old_note = ship / "README.md"
+    kept = old_note.read_text().partition(ABLATIONS)[2] if old_note.is_file() else ""
+    for name in ("inverse.onnx", "affordance.onnx", "subroutine.onnx", "README.md", "curves.png"):
+        shutil.copy2(models / name, ship / name)
+    if kept:
+        with open(ship / "README.md", "a") as note:
+            note.write("\n" + ABLATIONS + kept)
 
 
 def _stop(signum, frame):

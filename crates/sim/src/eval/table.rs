@@ -257,12 +257,17 @@ mod tests {
         let mut ours = row(Method::SubroutinesOurs, 1.0, 2.0, 3.0);
         let mut other = row(Method::SubroutinesUniform, 1.0, 2.0, 3.0);
         ours.per_start = (0..40).map(|s| [1.0, 2.0 + s as f64, 5.0]).collect();
-        other.per_start = (0..40).map(|s| [1.5, 1.0 + s as f64, 5.0 + (s % 3) as f64]).collect();
+        other.per_start = (0..40)
+            .map(|s| [1.5, 1.0 + s as f64, 5.0 + (s % 3) as f64])
+            .collect();
         let d = paired_differences(&[ours, other], 3);
         assert_eq!(d.len(), 1);
         assert!((d[0].adt_m.mean + 0.5).abs() < 1e-9 && d[0].adt_m.hi < 0.0);
         // The same +1 every start: the interval is exactly +1 although the starts spread widely.
-        assert!((d[0].max_distance_m.lo - 1.0).abs() < 1e-9 && (d[0].max_distance_m.hi - 1.0).abs() < 1e-9);
+        assert!(
+            (d[0].max_distance_m.lo - 1.0).abs() < 1e-9
+                && (d[0].max_distance_m.hi - 1.0).abs() < 1e-9
+        );
         assert!(d[0].collision_rate_pct.hi <= 0.0 && d[0].collision_rate_pct.lo < 0.0);
     }
 }
