@@ -2,7 +2,7 @@
 
     cd tools && ../.venv/bin/python -m vmsr_train.pipeline --out ../runs/ship            # shipped CPU preset
     cd tools && python -m vmsr_train.pipeline --preset toy --out /tmp/toy                # seconds-scale smoke run
-    cd tools && python -m vmsr_train.pipeline --preset fast --out ../runs/fast --z-prior alpha  # ~20 min ablation
+    cd tools && python -m vmsr_train.pipeline --preset fast --out ../runs/fast --z-prior alpha  # ~3.5 min ablation
     cd tools && python -m vmsr_train.pipeline --preset paper --nproc 4 --out ../runs/paper  # GPU, torchrun DDP
     add --ship ../models to copy the verified models and their note into the repository
 
@@ -13,8 +13,9 @@ Stages, in order (each writes RUN/stamps/<stage>.json):
     inverse      train ψ                                             -> RUN/checkpoints/psi.pt
     walks        vmsr dataset walks, train-video buildings           -> RUN/walks
     label        export ψ, then `vmsr label RUN/walks` (the shipped runtime labels)  -> RUN/labels.npy
-    subroutines  train f + π jointly on clips (T=10, stride 5)       -> RUN/checkpoints/{f,pi}.pt (+ alpha-joint.pt)
+    subroutines  train f + π jointly on clips (T=10, stride 3)       -> RUN/checkpoints/{f,pi}.pt (+ alpha-joint.pt)
     affordance   train α on every full clip's first frame, early-stopped -> RUN/checkpoints/alpha.pt
+    heldout      walks in `val` (no stage trains on it), α's information about z there -> RUN/heldout.json
     export       ONNX with contract metadata, onnxruntime parity, `vmsr check-models`  -> RUN/models
     report       accuracies, z entropy, curves PNG, models/README.md note -> RUN/report.json
 
@@ -104,8 +105,8 @@ PRESETS = {
         affordance_steps=10, affordance_batch=16, hidden=32, feature_size=32, alpha_eval_every=5,
         heldout_walks=4,
     ),
-    # Ablations of the f + π / α options on ship's settings: about 20 minutes on the 2-core dev
-    # machine (estimated from the README's throughputs: ψ ~5, f + π ~9, α <= 2, data ~3).
+    # Quick ablations of the f + π / α options on a third of ship's data: 3.4 minutes on the
+    # 2-core dev machine (timed: ψ 50 s, f + π 110 s, α 19 s, data and labels 16 s).
     "fast": Settings(
         interact_starts=600, val_starts=60, walk_clips=1200, inverse_steps=2000, subroutine_steps=1000,
         affordance_steps=1000,
