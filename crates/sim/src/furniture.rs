@@ -20,6 +20,7 @@
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use vmsr_runtime::map::geodesic::clearance;
+use vmsr_runtime::map::grid::largest_component;
 use vmsr_runtime::map::{OccupancyGrid, Region, RegionKind};
 
 /// Empty floor kept all round a piece (but for the wall behind it), metres: over twice the
@@ -385,47 +386,7 @@ pub fn reachable(grid: &OccupancyGrid) -> (Vec<bool>, Vec<bool>) {
         .iter()
         .map(|&c| c >= ROBOT_RADIUS_M)
         .collect();
-    let (w, h) = (grid.width(), grid.height());
-    let mut label = vec![u32::MAX; w * h];
-    let mut sizes = Vec::new();
-    let mut stack = Vec::new();
-    for start in 0..w * h {
-        if !fits[start] || label[start] != u32::MAX {
-            continue;
-        }
-        let id = sizes.len() as u32;
-        let mut size = 0usize;
-        label[start] = id;
-        stack.push(start);
-        while let Some(k) = stack.pop() {
-            size += 1;
-            let (i, j) = (k % w, k / w);
-            let mut visit = |n: usize| {
-                if fits[n] && label[n] == u32::MAX {
-                    label[n] = id;
-                    stack.push(n);
-                }
-            };
-            if i > 0 {
-                visit(k - 1);
-            }
-            if i + 1 < w {
-                visit(k + 1);
-            }
-            if j > 0 {
-                visit(k - w);
-            }
-            if j + 1 < h {
-                visit(k + w);
-            }
-        }
-        sizes.push(size);
-    }
-    let best = (0..sizes.len()).max_by_key(|&c| sizes[c]);
-    let reach = label
-        .iter()
-        .map(|&l| l != u32::MAX && Some(l as usize) == best)
-        .collect();
+    let reach = largest_component(grid.width(), grid.height(), &fits);
     (fits, reach)
 }
 

@@ -160,52 +160,66 @@ impl OccupancyGrid {
     /// Keeps the largest 4-connected free component; the rest (unreachable rooms, slivers) become
     /// wall, so every free cell can be reached from every other. Returns its cell count.
     pub fn keep_largest_component(&mut self) -> usize {
-        let (w, h) = (self.width(), self.height());
-        let mut component = vec![u32::MAX; w * h];
-        let mut best = (0usize, u32::MAX);
-        let mut stack = Vec::new();
-        let mut next = 0u32;
-        for start in 0..w * h {
-            if self.occupied()[start] || component[start] != u32::MAX {
-                continue;
-            }
-            let mut size = 0;
-            component[start] = next;
-            stack.push(start);
-            while let Some(k) = stack.pop() {
+        let free: Vec<bool> = self.occupied.iter().map(|o| !o).collect();
+        let keep = largest_component(self.width, self.height, &free);
+        let (w, mut size) = (self.width, 0);
+        for (k, (&f, &kept)) in free.iter().zip(&keep).enumerate() {
+            if kept {
                 size += 1;
-                let (i, j) = (k % w, k / w);
-                let mut visit = |kk: usize| {
-                    if !self.occupied()[kk] && component[kk] == u32::MAX {
-                        component[kk] = next;
-                        stack.push(kk);
-                    }
-                };
-                if i > 0 {
-                    visit(k - 1);
-                }
-                if i + 1 < w {
-                    visit(k + 1);
-                }
-                if j > 0 {
-                    visit(k - w);
-                }
-                if j + 1 < h {
-                    visit(k + w);
-                }
-            }
-            if size > best.0 {
-                best = (size, next);
-            }
-            next += 1;
-        }
-        for (k, c) in component.iter().enumerate() {
-            if *c != u32::MAX && *c != best.1 {
+            } else if f {
                 self.set_free(k % w, k / w, false);
             }
         }
-        best.0
+        size
     }
+}
+
+/// The cells of the largest 4-connected component of `cells` (row-major, `width` x `height`);
+/// the first found wins a tie.
+pub fn largest_component(width: usize, height: usize, cells: &[bool]) -> Vec<bool> {
+    let (w, h) = (width, height);
+    let mut component = vec![u32::MAX; w * h];
+    let mut best = (0usize, u32::MAX);
+    let mut stack = Vec::new();
+    let mut next = 0u32;
+    for start in 0..w * h {
+        if !cells[start] || component[start] != u32::MAX {
+            continue;
+        }
+        let mut size = 0;
+        component[start] = next;
+        stack.push(start);
+        while let Some(k) = stack.pop() {
+            size += 1;
+            let (i, j) = (k % w, k / w);
+            let mut visit = |kk: usize| {
+                if cells[kk] && component[kk] == u32::MAX {
+                    component[kk] = next;
+                    stack.push(kk);
+                }
+            };
+            if i > 0 {
+                visit(k - 1);
+            }
+            if i + 1 < w {
+                visit(k + 1);
+            }
+            if j > 0 {
+                visit(k - w);
+            }
+            if j + 1 < h {
+                visit(k + w);
+            }
+        }
+        if size > best.0 {
+            best = (size, next);
+        }
+        next += 1;
+    }
+    component
+        .iter()
+        .map(|&c| c != u32::MAX && c == best.1)
+        .collect()
 }
 
 #[cfg(test)]
