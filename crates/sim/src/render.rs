@@ -351,16 +351,26 @@ impl Renderer {
     /// How many image columns see a piece of furniture from `pose` (benchmarks, tests).
     pub fn furniture_columns(&self, pose: &Pose) -> usize {
         let s = &*self.scene;
-        let (cos_h, sin_h) = (pose.heading.cos(), pose.heading.sin());
-        let ox = (pose.x - s.origin.0) / s.cell_m;
-        let oy = (pose.y - s.origin.1) / s.cell_m;
-        self.column_tan
-            .iter()
-            .filter(|&&t| {
-                s.cast(&s.clearance, ox, oy, cos_h - t * sin_h, sin_h + t * cos_h)
-                    .furniture
-            })
+        let ((ox, oy), rays) = self.rays(pose);
+        rays.filter(|&(rdx, rdy)| s.cast(&s.clearance, ox, oy, rdx, rdy).furniture)
             .count()
+    }
+
+    /// The camera's position in cells, and each column's ray: forward (cos, sin) plus the
+    /// column's tangent times left (-sin, cos), so the forward component is exactly 1 and the
+    /// ray parameter is the perpendicular distance.
+    fn rays<'a>(&'a self, pose: &Pose) -> ((f32, f32), impl Iterator<Item = (f32, f32)> + 'a) {
+        let s = &*self.scene;
+        let (cos_h, sin_h) = (pose.heading.cos(), pose.heading.sin());
+        let origin = (
+            (pose.x - s.origin.0) / s.cell_m,
+            (pose.y - s.origin.1) / s.cell_m,
+        );
+        let rays = self
+            .column_tan
+            .iter()
+            .map(move |&t| (cos_h - t * sin_h, sin_h + t * cos_h));
+        (origin, rays)
     }
 
     fn render_with(&self, pose: &Pose, out: &mut [u8], scratch: &mut Scratch) {
@@ -368,16 +378,10 @@ impl Renderer {
         let w = self.camera.width as usize;
         scratch.columns.resize(w, ColumnSpan::default());
         let (cos_h, sin_h) = (pose.heading.cos(), pose.heading.sin());
-        // Camera position in cell units.
-        let ox = (pose.x - s.origin.0) / s.cell_m;
-        let oy = (pose.y - s.origin.1) / s.cell_m;
+        let ((ox, oy), rays) = self.rays(pose);
         let hc = self.camera.height_m;
         let mut farthest_m = 0.0f32;
-        for (col, &t) in scratch.columns.iter_mut().zip(&self.column_tan) {
-            // Forward (cos, sin) plus t times left (-sin, cos): forward component exactly 1,
-            // so the ray parameter is the perpendicular distance.
-            let rdx = cos_h - t * sin_h;
-            let rdy = sin_h + t * cos_h;
+        for (col, (rdx, rdy)) in scratch.columns.iter_mut().zip(rays) {
             let hit = s.cast(&s.clearance, ox, oy, rdx, rdy);
             let d_m = (hit.distance_cells * s.cell_m).max(0.01);
             farthest_m = farthest_m.max(d_m);
