@@ -9,7 +9,8 @@
 //! - [`control`]: the loop over a camera, an agent and a base, with its run log;
 //! - devices: [`create2`] (codec, parser, odometry, driver), [`camera`] (frame sources);
 //! - [`map`]: occupancy grids, ROS maps and geodesics, for goals on a map;
-//! - [`config`]: the typed TOML config that picks the back end.
+//! - [`config`]: the typed TOML config that picks the back end;
+//! - [`input`]: bounded reads of the files we did not write.
 
 pub mod action;
 pub mod camera;
@@ -18,6 +19,7 @@ pub mod control;
 pub mod create2;
 pub mod executor;
 pub mod hal;
+pub mod input;
 pub mod map;
 #[cfg(feature = "mock")]
 pub mod mock;
