@@ -71,9 +71,11 @@ enum BenchCommand {
 enum Create2Command {
     #[cfg(feature = "lab")]
     /// Emulate a Create 2 on a pseudo-terminal (prints its path; runs until Ctrl-C or SIGTERM).
-    Emulate(cli::create2_emulate::Args),
+    Emulate(Box<cli::create2_emulate::Args>),
     /// Print what a Create 2 reports (mode, battery, bumpers, cliffs, encoders) as JSON lines.
     Probe(cli::create2_probe::Args),
+    /// Stop the wheels and leave the robot in Passive (run it after any exit of `vmsr run`).
+    Stop(cli::create2_stop::Args),
 }
 
 fn main() -> ExitCode {
@@ -101,14 +103,32 @@ fn main() -> ExitCode {
         #[cfg(feature = "lab")]
         Command::Bench(BenchCommand::Env(args)) => done(cli::bench_env::run(args)),
         #[cfg(feature = "lab")]
-        Command::Create2(Create2Command::Emulate(args)) => done(cli::create2_emulate::run(args)),
+        Command::Create2(Create2Command::Emulate(args)) => done(cli::create2_emulate::run(*args)),
         Command::Create2(Create2Command::Probe(args)) => done(cli::create2_probe::run(args)),
+        Command::Create2(Create2Command::Stop(args)) => done(cli::create2_stop::run(args)),
     };
     match result {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", message(&e));
             ExitCode::FAILURE
         }
     }
+}
+
+/// An error and its causes, each said once: a cause whose text is already in the message (a
+/// library error that prints its own source) is not repeated.
+fn message(e: &anyhow::Error) -> String {
+    let mut out = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if out.contains(text.as_str()) {
+            continue;
+        }
+        if !out.is_empty() {
+            out.push_str(": ");
+        }
+        out.push_str(&text);
+    }
+    out
 }

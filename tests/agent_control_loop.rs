@@ -152,3 +152,67 @@ fn a_base_error_stops_the_run_with_its_kind() {
     assert_eq!(control.base().executed().len(), 1);
     assert_eq!(control.base().stops(), 1, "stopped after the failed move");
 }
+
+/// A base whose every move asks the camera's writer for one frame mid-move and then takes a
+/// while to finish, as a robot's turn does while the camera streams.
+struct SlowBase {
+    during_move: std::sync::mpsc::Sender<()>,
+    moves: u32,
+}
+
+impl vmsr_runtime::hal::ErrorType for SlowBase {
+    type Error = std::convert::Infallible;
+}
+
+impl vmsr_runtime::hal::Base for SlowBase {
+    fn execute(&mut self, action: Action) -> Result<Outcome, Self::Error> {
+        self.moves += 1;
+        let _ = self.during_move.send(());
+        std::thread::sleep(std::time::Duration::from_millis(40));
+        Ok(obedient_outcome(action))
+    }
+    fn pose(&self) -> Option<vmsr_runtime::pose::Pose> {
+        None
+    }
+    fn stop(&mut self) -> Result<(), Self::Error> {
+        Ok(())
+    }
+}
+
+#[test]
+fn a_frame_from_during_the_move_is_never_decided_on() {
+    use std::io::Write;
+    use vmsr_runtime::camera::{CameraError, RawRgbSource};
+    let (reader, mut writer) = std::io::pipe().unwrap();
+    let (tx, rx) = std::sync::mpsc::channel();
+    // One frame before the first tick, then one during each move, and none after a move.
+    let producer = std::thread::spawn(move || {
+        let frame = vec![90u8; 32 * 24 * 3];
+        let _ = writer.write_all(&frame);
+        while rx.recv().is_ok() {
+            std::thread::sleep(std::time::Duration::from_millis(10));
+            if writer.write_all(&frame).is_err() {
+                return;
+            }
+        }
+    });
+    let deadline = std::time::Duration::from_millis(80);
+    let camera = RawRgbSource::new(reader, "pipe", 32, 24, deadline).unwrap();
+    let mut agent = agent(0);
+    let base = SlowBase {
+        during_move: tx,
+        moves: 0,
+    };
+    let mut control = ControlLoop::new(camera, base, &agent, (32, 24), 1.0);
+    let e = control
+        .run_episode(&mut agent, 5, &mut RunLog::new(std::io::sink()))
+        .unwrap_err();
+    assert!(
+        matches!(&e, LoopError::Camera(CameraError::Stale { .. })),
+        "the second tick must refuse the frame sent during the first move: {e}"
+    );
+    assert_eq!(e.kind(), ErrorKind::Timeout);
+    assert_eq!(control.base().moves, 1, "no decision after the first move");
+    drop(control);
+    producer.join().unwrap();
+}

@@ -346,3 +346,72 @@ fn missing_video_device_is_named() {
     let e = RobotCamera::open(&source, W, H).err().unwrap();
     assert!(e.to_string().contains("/dev/no-such-video"), "{e}");
 }
+
+#[test]
+fn dropping_a_command_source_ends_its_whole_process_group() {
+    let dir = temp_dir("group");
+    let pidfile = dir.join("grandchild.pid");
+    let script = format!(
+        "sleep 100 & echo $! > {}; exec sleep 100",
+        pidfile.display()
+    );
+    let cam = sh(&script, 50);
+    let start = Instant::now();
+    while std::fs::read_to_string(&pidfile).map_or(true, |s| !s.ends_with('\n')) {
+        assert!(
+            start.elapsed() < Duration::from_secs(5),
+            "the script never ran"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let pid = std::fs::read_to_string(&pidfile)
+        .unwrap()
+        .trim()
+        .to_string();
+    // Running, or a zombie waiting for a reaper that is not ours (a container's init).
+    let alive = || {
+        std::fs::read_to_string(format!("/proc/{pid}/stat"))
+            .ok()
+            .and_then(|s| s.rsplit(')').next().map(|r| r.trim().to_string()))
+            .is_some_and(|state| !state.starts_with('Z'))
+    };
+    assert!(alive(), "the grandchild runs while the source does");
+    drop(cam);
+    let start = Instant::now();
+    while alive() && start.elapsed() < Duration::from_secs(3) {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    assert!(!alive(), "grandchild {pid} outlived its camera source");
+}
+
+#[test]
+fn a_y4m_child_is_converted_and_a_wrong_size_is_refused_by_the_header() {
+    use vmsr_runtime::camera::StreamFormat;
+    let dir = temp_dir("y4m");
+    // 4x3 4:4:4, full range: Y 255 and neutral chroma is white.
+    let mut bytes = b"YUV4MPEG2 W4 H3 F10:1 Ip A1:1 C444 XCOLORRANGE=FULL\n".to_vec();
+    bytes.extend_from_slice(b"FRAME\n");
+    bytes.extend(std::iter::repeat_n(255u8, 12));
+    bytes.extend(std::iter::repeat_n(128u8, 24));
+    let file = dir.join("white.y4m");
+    std::fs::write(&file, &bytes).unwrap();
+    let args = vec![file.display().to_string()];
+    let deadline = Duration::from_millis(500);
+    let mut cam =
+        CommandSource::spawn_with_format("cat", &args, StreamFormat::Y4m, W, H, deadline).unwrap();
+    let mut frame = RgbImage::new(W, H);
+    cam.capture(&mut frame).unwrap();
+    assert!(
+        frame.pixels().all(|p| *p == Rgb([255, 255, 255])),
+        "{frame:?}"
+    );
+    let e = cam.capture(&mut frame).unwrap_err();
+    assert_eq!(e.kind(), ErrorKind::Disconnected, "{e}");
+    // The same stream, configured as 8x3: refused at the header, before any frame.
+    let mut cam =
+        CommandSource::spawn_with_format("cat", &args, StreamFormat::Y4m, 8, H, deadline).unwrap();
+    let e = cam.capture(&mut RgbImage::new(8, H)).unwrap_err();
+    assert_eq!(e.kind(), ErrorKind::Protocol, "{e}");
+    let msg = e.to_string();
+    assert!(msg.contains("4x3") && msg.contains("8x3"), "{msg}");
+}

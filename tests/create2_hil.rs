@@ -307,6 +307,32 @@ fn a_cliff_stops_and_reports_a_collision_and_a_wheel_drop_refuses_to_drive() {
 }
 
 #[test]
+fn a_cliff_that_stays_ends_the_run_after_the_limit_instead_of_backing_off_blind() {
+    use vmsr_runtime::create2::{DriverError, CLIFF_LIMIT};
+    let r = rig("cliff-limit", Pose::new(2.0, 1.5, 0.0));
+    let mut robot = connect(&r);
+    r.emulator.faults().set_cliffs([false, false, true, false]);
+    // A stay moves nothing but still sees the cliff: it counts too.
+    let actions = [Action::Left, Action::Stay, Action::Right, Action::Stay];
+    for &action in actions.iter().cycle().take(CLIFF_LIMIT as usize - 1) {
+        let want = if action == Action::Stay {
+            Outcome::Stayed
+        } else {
+            Outcome::Cliff
+        };
+        assert_eq!(robot.execute(action).unwrap(), want, "{action:?}");
+    }
+    let e = robot.execute(Action::Forward).unwrap_err();
+    assert!(
+        matches!(e, DriverError::Cliff { ticks, .. } if ticks == CLIFF_LIMIT),
+        "{e}"
+    );
+    assert_eq!(e.kind(), ErrorKind::Safety);
+    assert!(e.to_string().contains("in a row"), "{e}");
+    assert_stopped(&r);
+}
+
+#[test]
 fn firmware_that_reports_the_mode_one_too_high_still_works() {
     let r = rig("offbyone", Pose::new(1.0, 1.5, 0.0));
     r.emulator.faults().set_mode_off_by_one(true);

@@ -196,15 +196,15 @@ fn bad_input_is_refused_with_a_clear_message() {
     let out = dir.join("out");
     refused(
         &eval(&map, &out, &["--steps", "0"]),
-        "--steps must be at least 1",
+        "invalid value '0' for '--steps",
     );
     refused(
         &eval(&map, &out, &["--rollouts", "0"]),
-        "--rollouts must be at least 1",
+        "invalid value '0' for '--rollouts",
     );
     refused(
         &eval(&map, &out, &["--starts", "0"]),
-        "--starts must be at least 1",
+        "invalid value '0' for '--starts",
     );
     refused(
         &eval(&map, &out, &["--starts", "100000"]),

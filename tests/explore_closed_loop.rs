@@ -48,7 +48,7 @@ fn random_baseline(
     seed: u64,
     steps: u32,
 ) -> ExplorationMetrics {
-    let start = start_pose(building, config.robot.radius_m, seed);
+    let start = start_pose(building, config.robot.radius_m, seed).unwrap();
     let mut robot = SimRobot::new(Arc::clone(building), &config.robot, start, seed);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let (mut forwards, mut collisions) = (0, 0);
@@ -76,7 +76,7 @@ fn shipped_models_explore_far_and_collide_less_than_random() {
     let seed = 1;
     let steps = 400;
     let mut agent = agent(&models, seed);
-    let start = start_pose(&building, config.robot.radius_m, seed);
+    let start = start_pose(&building, config.robot.radius_m, seed).unwrap();
     let mut log = RunLog::new(std::io::sink());
     let run =
         run_sim_episode(&building, &config, &mut agent, start, seed, steps, &mut log).unwrap();
@@ -103,7 +103,7 @@ fn the_same_seed_gives_the_same_run_log_in_the_simulator() {
     let building = test_building();
     let log_of = |seed: u64| {
         let mut agent = agent(&models, seed);
-        let start = start_pose(&building, config.robot.radius_m, seed);
+        let start = start_pose(&building, config.robot.radius_m, seed).unwrap();
         let mut log = RunLog::new(Vec::new());
         let run =
             run_sim_episode(&building, &config, &mut agent, start, seed, 12, &mut log).unwrap();

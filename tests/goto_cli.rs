@@ -196,9 +196,10 @@ fn bad_goal_models_and_numbers_are_refused_clearly() {
         .args(["goto", "--models", "tests/fixtures/tiny", "--x", "inf"])
         .output()
         .unwrap();
-    assert_eq!(out.status.code(), Some(1));
+    // A usage error, clap's exit status 2, refused before anything loads.
+    assert_eq!(out.status.code(), Some(2));
     assert!(
-        text(&out).1.contains("--x must be a finite"),
+        text(&out).1.contains("invalid value 'inf' for '--x") && text(&out).1.contains("finite"),
         "{:?}",
         text(&out)
     );
@@ -215,7 +216,7 @@ fn bad_goal_models_and_numbers_are_refused_clearly() {
         .output()
         .unwrap();
     assert!(
-        text(&out).1.contains("--y must be a finite"),
+        text(&out).1.contains("invalid value 'NaN' for '--y"),
         "{:?}",
         text(&out)
     );

@@ -6,7 +6,7 @@ use std::sync::Arc;
 use vmsr_runtime::config::RobotConfig;
 use vmsr_runtime::hal::{Base, Outcome};
 use vmsr_runtime::{Action, Pose};
-use vmsr_sim::robot::{read_pose, try_random_free_pose};
+use vmsr_sim::robot::read_pose;
 use vmsr_sim::{random_free_pose, Building, OccupancyGrid, Region, RegionKind, SimRobot};
 
 /// A 4 m x 2 m room (walls one cell thick) with nothing in it.
@@ -134,14 +134,12 @@ fn random_free_pose_fits_the_disc_and_is_seeded() {
     let b = room();
     let mut rng = ChaCha8Rng::seed_from_u64(9);
     let poses: Vec<Pose> = (0..50)
-        .map(|_| random_free_pose(&b, 0.18, &mut rng))
+        .map(|_| random_free_pose(&b, 0.18, &mut rng).unwrap())
         .collect();
     assert!(poses.iter().all(|p| b.disc_is_free(p.x, p.y, 0.18)));
     let mut rng = ChaCha8Rng::seed_from_u64(9);
-    assert_eq!(poses[0], random_free_pose(&b, 0.18, &mut rng));
+    assert_eq!(poses[0], random_free_pose(&b, 0.18, &mut rng).unwrap());
     // A disc bigger than the room is refused by name.
-    let e = try_random_free_pose(&b, 1.5, &mut rng)
-        .unwrap_err()
-        .to_string();
+    let e = random_free_pose(&b, 1.5, &mut rng).unwrap_err().to_string();
     assert!(e.contains("box") && e.contains("1.5"), "{e}");
 }

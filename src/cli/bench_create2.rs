@@ -130,7 +130,7 @@ fn rss_kib() -> Option<u64> {
 
 fn soak(building: &str, seconds: f64) -> anyhow::Result<serde_json::Value> {
     let building = Arc::new(splits::building(building)?);
-    let start = start_pose(&building, 0.17, 0);
+    let start = start_pose(&building, 0.17, 0)?;
     let emulator = EmulatorHandle::spawn(Arc::clone(&building), EmulatorOptions::new(start))
         .context("cannot start the emulator")?;
     let port = SerialConnector::new(emulator.path().to_string_lossy(), 115_200);

@@ -23,13 +23,13 @@ pub struct Args {
     #[arg(long, default_value = "pointgoal")]
     pub task: String,
     /// Environments in the vector environment.
-    #[arg(long, default_value_t = 8)]
+    #[arg(long, default_value_t = 8, value_parser = super::arg::count::<usize>(super::arg::MAX_THREADS))]
     pub envs: usize,
     /// Frame width in pixels.
-    #[arg(long, default_value_t = 80)]
+    #[arg(long, default_value_t = 80, value_parser = super::arg::count::<u32>(super::arg::MAX_SIDE))]
     pub width: u32,
     /// Frame height in pixels.
-    #[arg(long, default_value_t = 60)]
+    #[arg(long, default_value_t = 60, value_parser = super::arg::count::<u32>(super::arg::MAX_SIDE))]
     pub height: u32,
     /// `paper` or `habitat`.
     #[arg(long, default_value = "paper")]
@@ -38,7 +38,7 @@ pub struct Args {
     #[arg(long, default_value = "test")]
     pub building: String,
     /// Seconds to keep stepping.
-    #[arg(long, default_value_t = 2.0)]
+    #[arg(long, default_value_t = 2.0, value_parser = super::arg::seconds)]
     pub seconds: f64,
     /// Print one JSON object instead of text.
     #[arg(long)]

@@ -13,19 +13,19 @@ const HABITAT_SIM_GPU_FPS_128: f64 = 4093.0;
 #[derive(clap::Args)]
 pub struct Args {
     /// Frame width in pixels.
-    #[arg(long, default_value_t = 128)]
+    #[arg(long, default_value_t = 128, value_parser = super::arg::count::<u32>(super::arg::MAX_SIDE))]
     pub width: u32,
     /// Frame height in pixels.
-    #[arg(long, default_value_t = 128)]
+    #[arg(long, default_value_t = 128, value_parser = super::arg::count::<u32>(super::arg::MAX_SIDE))]
     pub height: u32,
     /// Building to render (see `vmsr sim list`).
     #[arg(long, default_value = "test")]
     pub building: String,
     /// Seconds to keep rendering.
-    #[arg(long, default_value_t = 2.0)]
+    #[arg(long, default_value_t = 2.0, value_parser = super::arg::seconds)]
     pub seconds: f64,
     /// Distinct random poses rendered round robin.
-    #[arg(long, default_value_t = 512)]
+    #[arg(long, default_value_t = 512, value_parser = super::arg::count::<usize>(100_000))]
     pub poses: usize,
     /// Only poses that see furniture in at least a quarter of the frame's columns (the
     /// costlier case: those columns cast a second ray for the wall behind the piece).
@@ -55,7 +55,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Renderer::new(Arc::clone(&building), camera).context("cannot set up the renderer")?;
     let poses = if args.furniture_in_view {
         // Draw candidates until enough see furniture; a floor without any is an error.
-        let candidates = bench_poses(&building, args.poses * 50, 0);
+        let candidates = bench_poses(&building, args.poses * 50, 0)?;
         let wanted = args.width as usize / 4;
         let poses: Vec<_> = candidates
             .into_iter()
@@ -72,7 +72,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         poses
     } else {
-        bench_poses(&building, args.poses, 0)
+        bench_poses(&building, args.poses, 0)?
     };
     let result = bench_render(
         &building.name,

@@ -2,27 +2,33 @@
 //! tick — preprocess a camera frame, run α, run π with h fed back — on the shipped models.
 //! `tools/bench_ort.py` times the same work under onnxruntime for comparison.
 
+use crate::cli::arg::{count, count_from};
 use std::path::PathBuf;
 use std::time::Instant;
 use vmsr_runtime::control::Preprocessor;
 use vmsr_runtime::nets::{self, Affordance, Subroutine};
+
+/// Most timed (or warm-up) ticks: the timings are kept, 32 bytes a tick.
+const MAX_TICKS: u64 = 1_000_000;
+/// Largest camera frame side, as `camera.width` and `camera.height` allow.
+const MAX_FRAME_SIDE: u64 = 4096;
 
 #[derive(clap::Args)]
 pub struct Args {
     /// Folder holding affordance.onnx and subroutine.onnx.
     #[arg(long, default_value = "models")]
     pub models: PathBuf,
-    /// Timed ticks.
-    #[arg(long, default_value_t = 2000)]
+    /// Timed ticks (1..=1000000; each keeps four timings).
+    #[arg(long, default_value_t = 2000, value_parser = count::<usize>(MAX_TICKS))]
     pub ticks: usize,
-    /// Untimed ticks first.
-    #[arg(long, default_value_t = 100)]
+    /// Untimed ticks first (0..=1000000).
+    #[arg(long, default_value_t = 100, value_parser = count_from::<usize>(0, MAX_TICKS))]
     pub warmup: usize,
-    /// Camera frame width (resized to the model's if different).
-    #[arg(long, default_value_t = 80)]
+    /// Camera frame width (resized to the model's if different; 8..=4096, as a config's).
+    #[arg(long, default_value_t = 80, value_parser = count_from::<u32>(8, MAX_FRAME_SIDE))]
     pub width: u32,
-    /// Camera frame height.
-    #[arg(long, default_value_t = 60)]
+    /// Camera frame height (8..=4096).
+    #[arg(long, default_value_t = 60, value_parser = count_from::<u32>(8, MAX_FRAME_SIDE))]
     pub height: u32,
     /// Print one JSON object instead of text.
     #[arg(long)]
@@ -30,10 +36,15 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    anyhow::ensure!(args.ticks >= 1, "--ticks must be at least 1");
+    // clap bounds each count; checked again for callers that build `Args` themselves.
     anyhow::ensure!(
-        args.width >= 1 && args.height >= 1,
-        "--width and --height must be at least 1"
+        (1..=MAX_TICKS as usize).contains(&args.ticks) && args.warmup <= MAX_TICKS as usize,
+        "--ticks must be 1..={MAX_TICKS} and --warmup 0..={MAX_TICKS}"
+    );
+    anyhow::ensure!(
+        (8..=MAX_FRAME_SIDE as u32).contains(&args.width)
+            && (8..=MAX_FRAME_SIDE as u32).contains(&args.height),
+        "--width and --height must be 8..={MAX_FRAME_SIDE}"
     );
     let [_, aff_path, sub_path] = nets::model_paths(&args.models);
     let mut affordance = Affordance::load(&aff_path, 1)?;

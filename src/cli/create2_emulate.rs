@@ -1,6 +1,10 @@
 //! `vmsr create2 emulate`: an emulated Create 2 on a pseudo-terminal, for drivers and clients
 //! to be tested without a robot. Runs until SIGINT or SIGTERM, then closes the pty and removes
-//! the link (a SIGKILL leaves the link dangling; the next run replaces it).
+//! the link (a SIGKILL leaves the link dangling; the next run replaces it). `--link` replaces
+//! only a dangling symlink or one to a terminal, never a file or folder of someone else's.
+//!
+//! The fault switches of `vmsr_sim::emulator::Faults` are options: byte faults as
+//! probabilities, conditions and triggers at an emulated time (seconds since start).
 
 use anyhow::{bail, Context};
 use rand::SeedableRng;
@@ -26,22 +30,267 @@ pub struct Args {
     /// A symlink to keep pointing at the pseudo-terminal (re-pointed after a hang-up).
     #[arg(long)]
     pub link: Option<PathBuf>,
-    /// Emulated seconds per real second.
-    #[arg(long, default_value_t = 1.0)]
+    /// Emulated seconds per real second, in (0, 1000].
+    #[arg(long, default_value_t = 1.0, value_parser = time_scale, allow_negative_numbers = true)]
     pub time_scale: f64,
     /// Seeds the random start pose and the byte faults.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
     pub seed: u64,
     /// Start pose `X,Y,HEADING` (metres, metres, degrees counter-clockwise from east);
     /// default: a random free pose from the seed.
     #[arg(long, allow_hyphen_values = true)]
     pub start: Option<String>,
-    /// The body's disc radius, metres.
-    #[arg(long, default_value_t = 0.17)]
+    /// The body's disc radius, metres, in [0.05, 1].
+    #[arg(long, default_value_t = 0.17, value_parser = radius, allow_negative_numbers = true)]
     pub radius: f32,
     /// Seconds between status lines on stderr (0: none).
-    #[arg(long, default_value_t = 5.0)]
+    #[arg(long, default_value_t = 5.0, value_parser = status_seconds, allow_negative_numbers = true)]
     pub status_every: f64,
+    #[command(flatten)]
+    pub faults: FaultArgs,
+}
+
+/// The fault switches. Probabilities are in [0, 1]; times S are emulated seconds since start
+/// (0: from the start), in [0, 86400]; byte faults act on what the robot sends.
+#[derive(clap::Args, Debug, Default)]
+#[command(next_help_heading = "Faults")]
+pub struct FaultArgs {
+    /// Each byte the robot sends is lost with this probability.
+    #[arg(long, value_name = "P", value_parser = probability, allow_negative_numbers = true)]
+    pub drop: Option<f64>,
+    /// Each byte the robot sends goes out twice with this probability.
+    #[arg(long, value_name = "P", value_parser = probability, allow_negative_numbers = true)]
+    pub duplicate: Option<f64>,
+    /// Each byte the robot sends has one bit flipped with this probability.
+    #[arg(long, value_name = "P", value_parser = probability, allow_negative_numbers = true)]
+    pub corrupt: Option<f64>,
+    /// ASCII text sent before every stream frame, as firmware chatter (at most 128 bytes).
+    #[arg(long, value_name = "TEXT", value_parser = chatter)]
+    pub text: Option<String>,
+    /// From S emulated seconds after start, send nothing (the robot still runs).
+    #[arg(long, value_name = "S", value_parser = event_time, allow_negative_numbers = true)]
+    pub silence_at: Option<f64>,
+    /// End the silence after S more seconds (default: it never ends).
+    #[arg(long, value_name = "S", requires = "silence_at", value_parser = duration, allow_negative_numbers = true)]
+    pub silence_for: Option<f64>,
+    /// At S emulated seconds, close the pseudo-terminal and serve a new one (an unplugged
+    /// cable).
+    #[arg(long, value_name = "S", value_parser = event_time, allow_negative_numbers = true)]
+    pub hang_up_at: Option<f64>,
+    /// At S emulated seconds, drop from Safe or Full to Passive (as on a charger).
+    #[arg(long, value_name = "S", value_parser = event_time, allow_negative_numbers = true)]
+    pub force_passive_at: Option<f64>,
+    /// From S emulated seconds, the cliff sensors of `--cliff-sensors` report a cliff.
+    #[arg(long, value_name = "S", value_parser = event_time, allow_negative_numbers = true)]
+    pub cliff_at: Option<f64>,
+    /// Which cliff sensors `--cliff-at` sets: a comma list of left, front-left, front-right,
+    /// right (default: front-left,front-right).
+    #[arg(long, value_name = "LIST", requires = "cliff_at", value_parser = cliff_sensors)]
+    pub cliff_sensors: Option<[bool; 4]>,
+    /// From S emulated seconds, a wheel reports dropped.
+    #[arg(long, value_name = "S", value_parser = event_time, allow_negative_numbers = true)]
+    pub wheel_drop_at: Option<f64>,
+    /// Which wheel `--wheel-drop-at` drops.
+    #[arg(
+        long,
+        value_name = "SIDE",
+        requires = "wheel_drop_at",
+        value_enum,
+        default_value = "both"
+    )]
+    pub wheel_drop_side: WheelSide,
+    /// Report the OI mode one too high in packet 35, as some 600-series firmware does.
+    #[arg(long)]
+    pub mode_off_by_one: bool,
+}
+
+#[derive(Clone, Copy, Debug, Default, clap::ValueEnum)]
+pub enum WheelSide {
+    Left,
+    Right,
+    #[default]
+    Both,
+}
+
+/// Longest `--text`: more than a frame's worth of chatter is no longer a fault of the link.
+const MAX_TEXT: usize = 128;
+
+fn finite(s: &str) -> Result<f64, String> {
+    let v: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{s}` is not a number"))?;
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(format!("`{s}` is not a finite number"))
+    }
+}
+
+fn probability(s: &str) -> Result<f64, String> {
+    let v = finite(s)?;
+    if (0.0..=1.0).contains(&v) {
+        Ok(v)
+    } else {
+        Err(format!("{v} is not a probability in [0, 1]"))
+    }
+}
+
+fn event_time(s: &str) -> Result<f64, String> {
+    let v = finite(s)?;
+    if (0.0..=86_400.0).contains(&v) {
+        Ok(v)
+    } else {
+        Err(format!("{v} s is not in [0, 86400]"))
+    }
+}
+
+fn duration(s: &str) -> Result<f64, String> {
+    let v = finite(s)?;
+    if v > 0.0 && v <= 86_400.0 {
+        Ok(v)
+    } else {
+        Err(format!("{v} s is not in (0, 86400]"))
+    }
+}
+
+fn status_seconds(s: &str) -> Result<f64, String> {
+    event_time(s)
+}
+
+fn time_scale(s: &str) -> Result<f64, String> {
+    let v = finite(s)?;
+    if v > 0.0 && v <= 1000.0 {
+        Ok(v)
+    } else {
+        Err(format!(
+            "{v} is not in (0, 1000] emulated seconds per second"
+        ))
+    }
+}
+
+fn radius(s: &str) -> Result<f32, String> {
+    let v = finite(s)?;
+    if (0.05..=1.0).contains(&v) {
+        Ok(v as f32)
+    } else {
+        Err(format!("{v} m is not in [0.05, 1] m"))
+    }
+}
+
+fn chatter(s: &str) -> Result<String, String> {
+    if s.len() > MAX_TEXT {
+        return Err(format!("{} bytes is more than {MAX_TEXT}", s.len()));
+    }
+    if !s.is_ascii() {
+        return Err("firmware chatter is ASCII text".into());
+    }
+    Ok(s.to_string())
+}
+
+fn cliff_sensors(s: &str) -> Result<[bool; 4], String> {
+    let mut on = [false; 4];
+    for name in s.split(',').map(str::trim) {
+        let k = match name {
+            "left" => 0,
+            "front-left" => 1,
+            "front-right" => 2,
+            "right" => 3,
+            other => {
+                return Err(format!(
+                    "`{other}` is not a cliff sensor (left, front-left, front-right, right)"
+                ))
+            }
+        };
+        on[k] = true;
+    }
+    Ok(on)
+}
+
+/// The timed faults, fired once each as emulated time passes them.
+struct Schedule {
+    silence: Option<(f64, Option<f64>)>,
+    silenced: bool,
+    unsilenced: bool,
+    hang_up: Option<f64>,
+    force_passive: Option<f64>,
+    cliff: Option<(f64, [bool; 4])>,
+    wheel_drop: Option<(f64, WheelSide)>,
+}
+
+impl Schedule {
+    /// Sets the standing switches and returns the schedule of the timed ones.
+    fn start(f: &FaultArgs, faults: &vmsr_sim::emulator::Faults) -> Schedule {
+        if let Some(p) = f.drop {
+            faults.set_drop_probability(p);
+        }
+        if let Some(p) = f.duplicate {
+            faults.set_duplicate_probability(p);
+        }
+        if let Some(p) = f.corrupt {
+            faults.set_corrupt_probability(p);
+        }
+        faults.set_text_between_frames(f.text.as_deref());
+        faults.set_mode_off_by_one(f.mode_off_by_one);
+        Schedule {
+            silence: f.silence_at.map(|t| (t, f.silence_for)),
+            silenced: false,
+            unsilenced: false,
+            hang_up: f.hang_up_at,
+            force_passive: f.force_passive_at,
+            cliff: f
+                .cliff_at
+                .map(|t| (t, f.cliff_sensors.unwrap_or([false, true, true, false]))),
+            wheel_drop: f.wheel_drop_at.map(|t| (t, f.wheel_drop_side)),
+        }
+    }
+
+    /// Fires what is due at emulated time `t`.
+    fn fire(&mut self, t: f64, faults: &vmsr_sim::emulator::Faults) {
+        if let Some((at, length)) = self.silence {
+            if !self.silenced && t >= at {
+                self.silenced = true;
+                faults.set_silence(true);
+                eprintln!("fault: silence at {t:.1} s");
+            }
+            if let Some(length) = length {
+                if self.silenced && !self.unsilenced && t >= at + length {
+                    self.unsilenced = true;
+                    faults.set_silence(false);
+                    eprintln!("fault: silence ends at {t:.1} s");
+                }
+            }
+        }
+        if self.hang_up.is_some_and(|at| t >= at) {
+            self.hang_up = None;
+            faults.hang_up();
+            eprintln!("fault: hang-up at {t:.1} s");
+        }
+        if self.force_passive.is_some_and(|at| t >= at) {
+            self.force_passive = None;
+            faults.force_passive();
+            eprintln!("fault: forced Passive at {t:.1} s");
+        }
+        if let Some((at, sensors)) = self.cliff {
+            if t >= at {
+                self.cliff = None;
+                faults.set_cliffs(sensors);
+                eprintln!("fault: cliff at {t:.1} s");
+            }
+        }
+        if let Some((at, side)) = self.wheel_drop {
+            if t >= at {
+                self.wheel_drop = None;
+                let (l, r) = match side {
+                    WheelSide::Left => (true, false),
+                    WheelSide::Right => (false, true),
+                    WheelSide::Both => (true, true),
+                };
+                faults.set_wheel_drops(l, r);
+                eprintln!("fault: wheel drop at {t:.1} s");
+            }
+        }
+    }
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -52,7 +301,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             &building,
             args.radius,
             &mut ChaCha8Rng::seed_from_u64(args.seed),
-        ),
+        )?,
     };
     let options = EmulatorOptions {
         start,
@@ -64,6 +313,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     let emulator = EmulatorHandle::spawn(Arc::clone(&building), options)
         .context("cannot start the Create 2 emulator")?;
+    let mut schedule = Schedule::start(&args.faults, emulator.faults());
+    schedule.fire(0.0, emulator.faults());
+    // Before the lines a script waits for: a SIGTERM right after them must still stop cleanly
+    // (and remove the link).
+    stop_on_signals()?;
     println!("pty {}", emulator.stats().pty.display());
     if let Some(link) = &args.link {
         println!("link {}", link.display());
@@ -77,11 +331,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         start.heading.to_degrees(),
         args.time_scale
     );
-    stop_on_signals()?;
     let every = Duration::try_from_secs_f64(args.status_every).unwrap_or(Duration::ZERO);
     let mut last = Instant::now();
     while !STOP.load(Ordering::Relaxed) {
-        std::thread::sleep(Duration::from_millis(50));
+        std::thread::sleep(Duration::from_millis(20));
+        schedule.fire(emulator.stats().emulated_s, emulator.faults());
         if every.is_zero() || last.elapsed() < every {
             continue;
         }
@@ -89,10 +343,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let s = emulator.stats();
         let p = read_pose(&emulator.pose_handle());
         eprintln!(
-            "t {:.1} s  mode {:?}  wheels {:.0}/{:.0} mm/s  pose ({:.2}, {:.2}, {:.0}°)  \
+            "t {:.1} s  mode {}  wheels {:.0}/{:.0} mm/s  pose ({:.2}, {:.2}, {:.0}°)  \
              in {} B  out {} B  commands {}  frames {}  hang-ups {}  pty {}",
             s.emulated_s,
-            s.mode.unwrap_or(vmsr_runtime::create2::OiMode::Off),
+            s.mode
+                .map_or_else(|| "unknown".to_string(), |m| m.to_string()),
             s.wheel_speeds_mm_s.0,
             s.wheel_speeds_mm_s.1,
             p.x,

@@ -14,14 +14,29 @@ pub struct Args {
     /// Serial port of the robot (or the emulator's pty / link).
     #[arg(long)]
     pub port: String,
-    #[arg(long, default_value_t = 115_200)]
+    /// The Create 2's baud rate: 115200 (its default) or 19200 (after the baud-rate button).
+    #[arg(long, default_value_t = 115_200, value_parser = baud, allow_negative_numbers = true)]
     pub baud: u32,
     /// Lines to print, then exit (0: until Ctrl-C).
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
     pub count: u64,
-    /// Milliseconds between lines.
-    #[arg(long, default_value_t = 200)]
+    /// Milliseconds between lines, 15 (one stream frame) to 60000.
+    #[arg(long, default_value_t = 200, allow_negative_numbers = true,
+          value_parser = clap::value_parser!(u64).range(15..=60_000))]
     pub every_ms: u64,
+}
+
+/// The only two rates the Create 2's Open Interface speaks.
+pub const BAUD_RATES: [u32; 2] = [115_200, 19_200];
+
+/// A baud rate the robot can speak (`--baud`).
+pub fn baud(s: &str) -> Result<u32, String> {
+    match s.trim().parse::<u32>() {
+        Ok(b) if BAUD_RATES.contains(&b) => Ok(b),
+        _ => Err(format!(
+            "`{s}` is not a Create 2 baud rate (115200, or 19200)"
+        )),
+    }
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -39,7 +54,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut stdout = std::io::stdout().lock();
     let mut printed = 0;
     while args.count == 0 || printed < args.count {
-        let until = Instant::now() + Duration::from_millis(args.every_ms.max(15));
+        let until = Instant::now() + Duration::from_millis(args.every_ms);
         while Instant::now() < until {
             robot.poll(Duration::from_millis(15))?;
             if flag.load(std::sync::atomic::Ordering::Relaxed) {
@@ -48,7 +63,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         anyhow::ensure!(
             robot.frame_age() < Duration::from_secs(1),
-            "{}: no valid sensor frame for {:.1} s ({:?})",
+            "{}: no valid sensor frame for {:.1} s (parser: {})",
             args.port,
             robot.frame_age().as_secs_f64(),
             robot.stats().parser

@@ -1,9 +1,15 @@
 //! `vmsr dataset interact|walks|index`: make the training datasets (see `vmsr_sim::dataset`
 //! for the format, sharding and crash safety).
+//!
+//! Every count has a range, checked by clap before anything is made (the library checks the
+//! same ranges, and that an episode's frames fit in memory).
 
+use super::arg::{count, count_from};
 use anyhow::Context;
 use std::path::PathBuf;
-use vmsr_sim::dataset::{self, DatasetKind, DatasetSpec, RunOptions, ShardSelection};
+use vmsr_sim::dataset::{
+    self, DatasetKind, DatasetSpec, RunOptions, ShardSelection, MAX_EPISODES, MAX_JOBS, MAX_STEPS,
+};
 
 /// Walk clips in the paper's video dataset (217K clips), for the time estimate.
 const PAPER_WALK_CLIPS: f64 = 217_000.0;
@@ -26,11 +32,11 @@ pub struct InteractArgs {
     /// Split whose buildings are used.
     #[arg(long, default_value = "train-inverse")]
     pub split: String,
-    /// Random start locations (episodes).
-    #[arg(long, default_value_t = 1500)]
+    /// Random start locations (episodes), 1..=10000000.
+    #[arg(long, default_value_t = 1500, value_parser = count::<usize>(MAX_EPISODES as u64))]
     pub starts: usize,
-    /// Actions per start (an episode has steps + 1 frames).
-    #[arg(long, default_value_t = 30)]
+    /// Actions per start (an episode has steps + 1 frames), 1..=100000.
+    #[arg(long, default_value_t = 30, value_parser = count::<usize>(MAX_STEPS as u64))]
     pub steps: usize,
     #[command(flatten)]
     pub common: CommonArgs,
@@ -41,11 +47,11 @@ pub struct WalksArgs {
     /// Split whose buildings are used.
     #[arg(long, default_value = "train-video")]
     pub split: String,
-    /// Number of walk clips (episodes).
-    #[arg(long)]
+    /// Number of walk clips (episodes), 1..=10000000.
+    #[arg(long, value_parser = count::<usize>(MAX_EPISODES as u64))]
     pub clips: usize,
-    /// Moves per clip (a clip has len + 1 frames).
-    #[arg(long, default_value_t = 40)]
+    /// Moves per clip (a clip has len + 1 frames), 1..=100000.
+    #[arg(long, default_value_t = 40, value_parser = count::<usize>(MAX_STEPS as u64))]
     pub len: usize,
     #[command(flatten)]
     pub common: CommonArgs,
@@ -62,20 +68,20 @@ pub struct CommonArgs {
     /// Make only shards k with k % n == i (several processes or machines share one dataset).
     #[arg(long, default_value = "0/1")]
     pub shard: ShardSelection,
-    /// Worker threads on this machine; 0 = all cores.
-    #[arg(long, default_value_t = 0)]
+    /// Worker threads on this machine, 0..=256; 0 = all cores.
+    #[arg(long, default_value_t = 0, value_parser = count_from::<usize>(0, MAX_JOBS as u64))]
     pub jobs: usize,
-    /// Frame width in pixels (the models' input size).
-    #[arg(long, default_value_t = 80)]
+    /// Frame width in pixels (the models' input size), 8..=4096.
+    #[arg(long, default_value_t = 80, value_parser = count_from::<u32>(8, 4096))]
     pub width: u32,
-    /// Frame height in pixels.
-    #[arg(long, default_value_t = 60)]
+    /// Frame height in pixels, 8..=4096.
+    #[arg(long, default_value_t = 60, value_parser = count_from::<u32>(8, 4096))]
     pub height: u32,
-    /// Horizontal field of view, degrees.
-    #[arg(long, default_value_t = 60.0)]
+    /// Horizontal field of view, degrees, 10..=170.
+    #[arg(long, default_value_t = 60.0, value_parser = hfov)]
     pub hfov: f32,
-    /// Episodes per shard.
-    #[arg(long, default_value_t = 100)]
+    /// Episodes per shard, 1..=1000000.
+    #[arg(long, default_value_t = 100, value_parser = count::<usize>(1_000_000))]
     pub per_shard: usize,
     /// Replace a complete dataset, or shards of a different one, in the output folder.
     #[arg(long)]
@@ -85,13 +91,25 @@ pub struct CommonArgs {
     pub quiet: bool,
 }
 
+/// A field of view in 10..=170 degrees (NaN and infinities refused by name here, not later).
+fn hfov(s: &str) -> Result<f32, String> {
+    let v: f32 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{s}` is not a number"))?;
+    if !(10.0..=170.0).contains(&v) {
+        return Err(format!("{s}: expected 10..=170 degrees"));
+    }
+    Ok(v)
+}
+
 pub fn run(cmd: Command) -> anyhow::Result<()> {
     match cmd {
         Command::Interact(a) => make(DatasetKind::Interact, a.split, a.starts, a.steps, a.common),
         Command::Walks(a) => make(DatasetKind::Walks, a.split, a.clips, a.len, a.common),
         Command::Index { dir } => {
-            let manifest = dataset::index(&dir)
-                .with_context(|| format!("cannot index dataset {}", dir.display()))?;
+            // Every error names the folder or file at fault.
+            let manifest = dataset::index(&dir)?;
             println!(
                 "{}: {} {} episodes in {} shards; wrote {}",
                 dir.display(),
@@ -129,13 +147,9 @@ fn make(
         force: c.force,
         progress: !c.quiet,
     };
-    let report = dataset::generate(&c.out, &spec, &options).with_context(|| {
-        format!(
-            "cannot make the {} dataset in {}",
-            kind.name(),
-            c.out.display()
-        )
-    })?;
+    // The errors name the folder or file at fault; the context says what was being done.
+    let report = dataset::generate(&c.out, &spec, &options)
+        .with_context(|| format!("cannot make the {} dataset", kind.name()))?;
     let secs = report.seconds.max(1e-9);
     println!(
         "{}: {} shards written, {} already done; {} episodes, {} frames in {:.1} s \

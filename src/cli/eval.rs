@@ -4,6 +4,7 @@
 //! `results.json` (all figures; the same seed gives the same bytes), `coverage-<method>.png`,
 //! `affordance-entropy.png`, `consistency.json` and `timing.json`.
 
+use super::output;
 use anyhow::{bail, Context};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
@@ -27,6 +28,16 @@ pub enum Command {
     Goto(super::eval_goto::Args),
 }
 
+/// What `eval explore` writes into its folder (and one coverage picture per method).
+const RESULTS: &[&str] = &[
+    "table.md",
+    "paired.md",
+    "results.json",
+    "affordance-entropy.png",
+    "consistency.json",
+    "timing.json",
+];
+
 #[derive(clap::Args)]
 pub struct ExploreArgs {
     /// Config file (robot, camera, models).
@@ -43,19 +54,19 @@ pub struct ExploreArgs {
     #[arg(long, value_enum, default_value_t = ProtocolArg::PaperCode)]
     pub protocol: ProtocolArg,
     /// Distinct start locations.
-    #[arg(long, default_value_t = 100)]
+    #[arg(long, default_value_t = 100, value_parser = super::arg::count::<usize>(100_000))]
     pub starts: usize,
     /// Rollouts per start.
-    #[arg(long, default_value_t = 5)]
+    #[arg(long, default_value_t = 5, value_parser = super::arg::count::<usize>(1000))]
     pub rollouts: usize,
     /// Steps per rollout; default: floor(sqrt(traversable 5 cm cells)) for the paper code,
     /// 408 for the paper text.
-    #[arg(long)]
+    #[arg(long, value_parser = super::arg::count::<u32>(super::arg::MAX_STEPS))]
     pub steps: Option<u32>,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Threads (default: all cores). The results do not depend on it.
-    #[arg(long)]
+    #[arg(long, value_parser = super::arg::count::<usize>(super::arg::MAX_THREADS))]
     pub jobs: Option<usize>,
     /// Model folder; default: the config's `[agent] models`.
     #[arg(long)]
@@ -67,16 +78,16 @@ pub struct ExploreArgs {
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Starts of the consistency study (at most --starts).
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = 10, value_parser = super::arg::count::<usize>(100_000))]
     pub consistency_starts: usize,
     /// Rollouts per subroutine and start in the consistency study (split in two halves).
-    #[arg(long, default_value_t = 8)]
+    #[arg(long, default_value_t = 8, value_parser = super::arg::count_from::<usize>(2, 1000))]
     pub consistency_rollouts: usize,
     /// Steps per consistency rollout.
-    #[arg(long, default_value_t = 40)]
+    #[arg(long, default_value_t = 40, value_parser = super::arg::count::<u32>(super::arg::MAX_STEPS))]
     pub consistency_steps: u32,
     /// Lattice spacing of the affordance entropy picture, metres.
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 1.0, value_parser = super::arg::positive_metres)]
     pub entropy_spacing: f32,
 }
 
@@ -114,14 +125,6 @@ fn explore(args: ExploreArgs) -> anyhow::Result<()> {
             config.backend
         );
     }
-    anyhow::ensure!(args.starts >= 1, "--starts must be at least 1, found 0");
-    anyhow::ensure!(args.rollouts >= 1, "--rollouts must be at least 1, found 0");
-    anyhow::ensure!(args.steps != Some(0), "--steps must be at least 1, found 0");
-    anyhow::ensure!(
-        args.entropy_spacing.is_finite() && args.entropy_spacing > 0.0,
-        "--entropy-spacing must be a positive number of metres, found {}",
-        args.entropy_spacing
-    );
     let models = args.models.clone().unwrap_or(config.agent.models.clone());
     anyhow::ensure!(
         models.is_dir(),
@@ -138,10 +141,26 @@ fn explore(args: ExploreArgs) -> anyhow::Result<()> {
     let out = args.out.clone().unwrap_or_else(|| {
         PathBuf::from(format!("runs/eval-explore-{}-{}", building.name, args.seed))
     });
+    let mut inputs: Vec<&Path> = vec![&models, &args.config];
+    inputs.extend(args.map.as_deref());
+    output::not_an_input("--out", &out, &inputs)?;
+    if let Some(json) = &args.json {
+        output::not_an_input("--json", json, &inputs)?;
+    }
+    // An earlier run's results go first: a run that fails leaves none of them behind.
+    let mut earlier: Vec<String> = RESULTS.iter().map(|s| s.to_string()).collect();
+    earlier.extend(
+        Method::ALL
+            .iter()
+            .map(|m| format!("coverage-{}.png", m.slug())),
+    );
+    output::run_folder(
+        &out,
+        &earlier.iter().map(String::as_str).collect::<Vec<_>>(),
+    )?;
     let jobs = args
         .jobs
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
-        .max(1);
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let protocol = Protocol::from(args.protocol);
     let horizon = paper_horizon(&building, config.robot.radius_m);
     let steps = match (args.steps, protocol) {
@@ -184,7 +203,6 @@ fn explore(args: ExploreArgs) -> anyhow::Result<()> {
 
     let rows = table::summarise(&results, args.seed);
     let md = table::markdown(&rows);
-    std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     write(&out.join("table.md"), md.as_bytes())?;
     let claims = table::ours_beats_baselines(&rows);
     let paired = table::paired_differences(&rows, args.seed);
@@ -248,9 +266,7 @@ fn explore(args: ExploreArgs) -> anyhow::Result<()> {
             .map(|r| r.poses.as_slice())
             .collect();
         let png = out.join(format!("coverage-{}.png", m.slug()));
-        pictures::coverage(&building, &tracks)
-            .save(&png)
-            .with_context(|| format!("cannot write {}", png.display()))?;
+        output::save_png(&png, &pictures::coverage(&building, &tracks))?;
     }
     let batch = STARTS_PER_UNIT.min(args.starts) * args.rollouts;
     let mut agent = BatchedAgent::load(&models, batch, &building, &config)
@@ -266,9 +282,10 @@ fn explore(args: ExploreArgs) -> anyhow::Result<()> {
     let entropy_mean =
         samples.iter().map(|(_, e)| f64::from(*e)).sum::<f64>() / samples.len().max(1) as f64;
     let png = out.join("affordance-entropy.png");
-    pictures::entropy_map(&building, &samples, args.entropy_spacing)
-        .save(&png)
-        .with_context(|| format!("cannot write {}", png.display()))?;
+    output::save_png(
+        &png,
+        &pictures::entropy_map(&building, &samples, args.entropy_spacing),
+    )?;
     let by_place = pictures::entropy_by_place(&building, &samples);
     let consistency_starts = &results.starts[..args.consistency_starts.min(results.starts.len())];
     // The study over one subroutine period (T steps) and over --consistency-steps.
@@ -278,14 +295,14 @@ fn explore(args: ExploreArgs) -> anyhow::Result<()> {
             &building,
             &config,
             consistency_starts,
-            args.consistency_rollouts.max(2),
+            args.consistency_rollouts,
             steps,
             args.seed,
         )?;
         Ok(consistency::score(&tracks, steps))
     };
     let one_subroutine = study(results.subroutine_length.max(1) as u32)?;
-    let report = study(args.consistency_steps.max(1))?;
+    let report = study(args.consistency_steps)?;
     let consistency_json = serde_json::json!({
         "consistency": report,
         "consistency_one_subroutine": one_subroutine,
@@ -371,5 +388,5 @@ pub(crate) fn write(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
         std::fs::create_dir_all(parent)
             .with_context(|| format!("cannot create {}", parent.display()))?;
     }
-    std::fs::write(path, bytes).with_context(|| format!("cannot write {}", path.display()))
+    output::write_whole(path, bytes)
 }

@@ -22,17 +22,17 @@ pub struct Args {
     #[arg(long, default_value = "test")]
     pub building: String,
     /// Episodes to evaluate.
-    #[arg(long, default_value_t = 200)]
+    #[arg(long, default_value_t = 200, value_parser = super::arg::count::<usize>(1_000_000))]
     pub episodes: usize,
     /// Environments stepped together (the trainer's `--envs`); they decide which episodes
     /// are drawn, so keep it equal to the trainer's to compare.
-    #[arg(long, default_value_t = 32)]
+    #[arg(long, default_value_t = 32, value_parser = super::arg::count::<usize>(vmsr_sim::tasks::vec_env::MAX_ENVS as u64))]
     pub envs: usize,
     /// Seed of the episodes (environment i gets seed + i), the sampling and the intervals.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Steps per episode (default: PointGoal's 50).
-    #[arg(long)]
+    #[arg(long, value_parser = super::arg::count::<u32>(super::arg::MAX_STEPS))]
     pub budget: Option<u32>,
     /// Sample z and actions from the softmaxes (as trained), or take the argmax.
     #[arg(long, value_enum, default_value_t = ActionArg::Sample)]
@@ -43,17 +43,6 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    anyhow::ensure!(args.episodes >= 1, "--episodes must be at least 1, found 0");
-    anyhow::ensure!(
-        (1..=vmsr_sim::tasks::vec_env::MAX_ENVS).contains(&args.envs),
-        "--envs must be 1..={}, found {}",
-        vmsr_sim::tasks::vec_env::MAX_ENVS,
-        args.envs
-    );
-    anyhow::ensure!(
-        args.budget != Some(0),
-        "--budget must be at least 1 step, found 0"
-    );
     let agent = load_goal_agent(&args.models, args.action.into(), args.seed)?;
     let option_length = agent.subroutine_length();
     let producer = agent

@@ -4,6 +4,7 @@
 //! folder whose path it prints. Defaults come from the config (`firmware_config/sim.toml`).
 
 use super::backend::{load_agent, load_map};
+use super::output;
 use anyhow::{bail, Context};
 use std::io::BufWriter;
 use std::path::PathBuf;
@@ -26,7 +27,7 @@ pub struct Args {
     #[arg(long, conflicts_with = "building")]
     pub map: Option<PathBuf>,
     /// Episode length; default: the config's `[agent] steps` (408).
-    #[arg(long)]
+    #[arg(long, value_parser = super::arg::count::<u32>(super::arg::MAX_STEPS))]
     pub steps: Option<u32>,
     /// Seed for the start pose and the agent's sampling; default: the config's `[agent] seed`.
     #[arg(long)]
@@ -38,6 +39,9 @@ pub struct Args {
     #[arg(long)]
     pub models: Option<PathBuf>,
 }
+
+/// What a run writes besides its log; an earlier run's are removed before a new one starts.
+const RESULTS: &[&str] = &["summary.json", "trajectory.png"];
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let config = Config::load(&args.config)?;
@@ -59,8 +63,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .unwrap_or_else(|| PathBuf::from(format!("runs/explore-{}-{seed}", building.name)));
 
     let mut agent = load_agent(&models, &config, seed)?;
-    let start = start_pose(&building, config.robot.radius_m, seed);
-    std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+    let start = start_pose(&building, config.robot.radius_m, seed)?;
+    output::not_an_input("--out", &out, &[&models, &args.config])?;
+    output::run_folder(&out, RESULTS)?;
     let log_path = out.join("run.jsonl");
     let log_file = std::fs::File::create(&log_path)
         .with_context(|| format!("cannot create {}", log_path.display()))?;
@@ -74,9 +79,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
     let picture = topdown::draw(&building, &[&rollout.report.poses]);
     let png = out.join("trajectory.png");
-    picture
-        .save(&png)
-        .with_context(|| format!("cannot write {}", png.display()))?;
+    output::save_png(&png, &picture)?;
     let summary = serde_json::json!({
         "building": building.name,
         "seed": seed,
@@ -94,8 +97,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "software": format!("vmsr {}", env!("CARGO_PKG_VERSION")),
     });
     let summary_path = out.join("summary.json");
-    std::fs::write(&summary_path, format!("{summary:#}\n"))
-        .with_context(|| format!("cannot write {}", summary_path.display()))?;
+    output::write_whole(&summary_path, format!("{summary:#}\n").as_bytes())?;
 
     println!(
         "explored {} for {} steps (seed {seed})",

@@ -31,10 +31,10 @@ pub const EXIT_BUDGET_SPENT: u8 = 3;
 )]
 pub struct Args {
     /// Goal: metres ahead of the robot's start pose (negative: behind).
-    #[arg(long, allow_hyphen_values = true)]
+    #[arg(long, allow_hyphen_values = true, value_parser = super::arg::metres)]
     pub x: f32,
     /// Goal: metres to the left of the robot's start pose (negative: to the right).
-    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true, value_parser = super::arg::metres)]
     pub y: f32,
     /// Config file: backend (sim, or create2 with a port or "emulator"), robot, camera.
     #[arg(long, default_value = "firmware_config/sim.toml")]
@@ -43,10 +43,10 @@ pub struct Args {
     #[arg(long, default_value = "models/pointgoal")]
     pub models: PathBuf,
     /// Steps before giving up (default: the PointGoal task's, 50).
-    #[arg(long)]
+    #[arg(long, value_parser = super::arg::count::<u32>(super::arg::MAX_STEPS))]
     pub budget: Option<u32>,
     /// Success within this distance of the goal, metres (default: the robot's step_m).
-    #[arg(long)]
+    #[arg(long, value_parser = super::arg::positive_metres)]
     pub radius: Option<f32>,
     /// Seed for the sampling (and, simulated, the start pose); default: the config's.
     #[arg(long)]
@@ -61,13 +61,13 @@ pub struct Args {
     #[arg(long)]
     pub json: bool,
     /// Simulated start x, metres in the building (default: a random free pose from the seed).
-    #[arg(long, allow_hyphen_values = true, requires = "start_y")]
+    #[arg(long, allow_hyphen_values = true, requires = "start_y", value_parser = super::arg::metres)]
     pub start_x: Option<f32>,
     /// Simulated start y, metres in the building.
-    #[arg(long, allow_hyphen_values = true, requires = "start_x")]
+    #[arg(long, allow_hyphen_values = true, requires = "start_x", value_parser = super::arg::metres)]
     pub start_y: Option<f32>,
     /// Simulated start heading, degrees counter-clockwise from the building's +x axis.
-    #[arg(long, allow_hyphen_values = true)]
+    #[arg(long, allow_hyphen_values = true, value_parser = super::arg::degrees)]
     pub start_heading: Option<f32>,
 }
 
@@ -87,15 +87,8 @@ impl From<ActionArg> for ActionMode {
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    for (name, v) in [("--x", args.x), ("--y", args.y)] {
-        anyhow::ensure!(
-            v.is_finite(),
-            "{name} must be a finite number of metres, found {v}"
-        );
-    }
     let config = Config::load(&args.config)?;
     let budget = args.budget.unwrap_or(GoalTask::PointGoal.default_budget());
-    anyhow::ensure!(budget >= 1, "--budget must be at least 1 step, found 0");
     let radius = args.radius.unwrap_or(config.robot.step_m);
     anyhow::ensure!(
         radius.is_finite() && radius > 0.0,
@@ -205,17 +198,13 @@ pub(crate) fn load_goal_agent(
 /// seed's random free pose, as `vmsr explore` and `vmsr run` pick it.
 fn start(args: &Args, building: &Building, config: &Config, seed: u64) -> anyhow::Result<Pose> {
     #[cfg(feature = "lab")]
-    let mut pose = vmsr_sim::eval::start_pose(building, config.robot.radius_m, seed);
+    let mut pose = vmsr_sim::eval::start_pose(building, config.robot.radius_m, seed)?;
     #[cfg(not(feature = "lab"))]
     let mut pose = {
         let _ = seed;
         Pose::default()
     };
     if let (Some(x), Some(y)) = (args.start_x, args.start_y) {
-        anyhow::ensure!(
-            x.is_finite() && y.is_finite(),
-            "--start-x/--start-y must be finite, found {x}, {y}"
-        );
         anyhow::ensure!(
             building.disc_is_free(x, y, config.robot.radius_m),
             "start ({x}, {y}) is not free for the robot's {} m disc in building `{}`",
@@ -225,7 +214,6 @@ fn start(args: &Args, building: &Building, config: &Config, seed: u64) -> anyhow
         pose = Pose::new(x, y, pose.heading);
     }
     if let Some(h) = args.start_heading {
-        anyhow::ensure!(h.is_finite(), "--start-heading must be finite, found {h}");
         pose = Pose::new(pose.x, pose.y, h.to_radians());
     }
     Ok(pose)

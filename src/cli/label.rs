@@ -3,23 +3,39 @@
 //! walks dataset folder (has `manifest.json`). The output is u8 pseudo-actions: [N-1] for a
 //! video, [episodes, L] for a dataset (episodes in manifest shard order); `--probs` writes
 //! ψ's softmax as f32 with a trailing axis of 4. Frame pairs go through ψ `--batch` at a time.
+//!
+//! Inputs are checked before the model runs: an output that is one of the files read (or a
+//! file of the dataset being read), or `--out` and `--probs` on one path, is refused. Both
+//! outputs are written under temporary names and renamed into place only once both are
+//! complete, so a failure leaves neither a half-written file nor new labels beside old
+//! probabilities.
 
+use super::arg::count;
+use super::output::{resolved, same_place};
 use anyhow::{bail, ensure, Context};
 use npyz::WriterBuilder;
-use serde::Deserialize;
-use std::io::{BufReader, BufWriter};
+use std::io::{BufWriter, Read};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use vmsr_runtime::control::Preprocessor;
 use vmsr_runtime::executor::{argmax, softmax};
+use vmsr_runtime::input::{self, IMAGE_LIMIT};
 use vmsr_runtime::nets::{self, Inverse};
 use vmsr_runtime::Action;
+use vmsr_sim::dataset::{self, Manifest};
+use vmsr_sim::npy::{NpyFile, U8Data};
+
+/// Most frame pairs per ψ call: ψ's input tensors are made at this batch size before the
+/// first pair is read.
+const MAX_BATCH: u64 = 1024;
+/// Largest frame side of an `.npy` video, pixels (frames are resized to the model's input).
+const MAX_VIDEO_SIDE: usize = 8192;
 
 #[derive(clap::Args)]
 pub struct Args {
     /// A folder of images, an .npy u8 [N,H,W,3] video, or a walks dataset folder.
     pub input: PathBuf,
-    /// Where to write the u8 pseudo-actions (.npy).
+    /// Where to write the u8 pseudo-actions (.npy); not one of the inputs.
     #[arg(long)]
     pub out: PathBuf,
     /// Also write ψ's softmax probabilities here (.npy f32, trailing axis 4).
@@ -28,37 +44,40 @@ pub struct Args {
     /// Folder holding inverse.onnx.
     #[arg(long, default_value = "models")]
     pub models: PathBuf,
-    /// Frame pairs per ψ call. tract runs the small shipped CNNs fastest one pair at a time
-    /// (measured: 1330 pairs/s at 1, 1070 at 4, 800 at 64, 80x60, one thread), hence 1.
-    #[arg(long, default_value_t = 1)]
+    /// Frame pairs per ψ call, 1..=1024. tract runs the small shipped CNNs fastest one pair at
+    /// a time (measured: 1330 pairs/s at 1, 1070 at 4, 800 at 64, 80x60, one thread), hence 1.
+    #[arg(long, default_value_t = 1, value_parser = count::<usize>(MAX_BATCH))]
     pub batch: usize,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    ensure!(args.batch >= 1, "--batch must be at least 1");
+    ensure!(
+        (1..=MAX_BATCH as usize).contains(&args.batch),
+        "--batch {}: expected 1..={MAX_BATCH}",
+        args.batch
+    );
+    let input = Input::resolve(&args.input)?;
+    check_outputs(&input, &args.out, args.probs.as_deref())?;
     let model_path = args.models.join(nets::INVERSE_FILE);
     let inverse = Inverse::load(&model_path, args.batch)?;
     let mut labeler = Labeler::new(inverse);
     let started = Instant::now();
-    let shape = if args.input.join("manifest.json").is_file() {
-        label_dataset(&args.input, &mut labeler)?
-    } else if args.input.is_dir() {
-        label_image_folder(&args.input, &mut labeler)?
-    } else if args.input.extension().is_some_and(|e| e == "npy") {
-        label_npy_video(&args.input, &mut labeler)?
-    } else {
-        bail!(
-            "{}: expected a folder of images, an .npy video or a dataset folder",
-            args.input.display()
-        );
+    let shape = match &input {
+        Input::Dataset { dir, manifest } => label_dataset(dir, manifest, &mut labeler)?,
+        Input::Images { paths } => label_images(paths, &mut labeler)?,
+        Input::Video { path } => label_npy_video(path, &mut labeler)?,
     };
     let (actions, probs) = labeler.finish()?;
     let seconds = started.elapsed().as_secs_f64();
-    write_npy(&args.out, &shape, actions.iter().copied())?;
+    let mut outputs = vec![Staged::write(&args.out, &shape, actions.iter().copied())?];
     if let Some(p) = &args.probs {
         let mut prob_shape = shape.clone();
         prob_shape.push(Action::COUNT as u64);
-        write_npy(p, &prob_shape, probs.iter().copied())?;
+        outputs.push(Staged::write(p, &prob_shape, probs.iter().copied())?);
+    }
+    // Both are complete: only now does either replace what was there.
+    for staged in outputs {
+        staged.commit()?;
     }
     let pairs = actions.len();
     println!(
@@ -66,6 +85,122 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         pairs as f64 / seconds.max(1e-9),
         args.out.display()
     );
+    Ok(())
+}
+
+/// What INPUT is, with the files labelling will read.
+enum Input {
+    Dataset { dir: PathBuf, manifest: Manifest },
+    Images { paths: Vec<PathBuf> },
+    Video { path: PathBuf },
+}
+
+impl Input {
+    fn resolve(path: &Path) -> anyhow::Result<Input> {
+        let meta = std::fs::metadata(path)
+            .with_context(|| format!("cannot read input {}", path.display()))?;
+        if meta.is_dir() {
+            if path.join("manifest.json").exists() {
+                let manifest = dataset::read_manifest(path)?;
+                return Ok(Input::Dataset {
+                    dir: path.to_owned(),
+                    manifest,
+                });
+            }
+            if path.join("shard-00000.json").exists() {
+                bail!(
+                    "{}: a dataset folder without manifest.json: not complete (`vmsr dataset \
+                     index {}` names what is missing)",
+                    path.display(),
+                    path.display()
+                );
+            }
+            return Ok(Input::Images {
+                paths: image_paths(path)?,
+            });
+        }
+        if path.extension().is_some_and(|e| e == "npy") {
+            return Ok(Input::Video {
+                path: path.to_owned(),
+            });
+        }
+        bail!(
+            "{}: expected a folder of images, an .npy video or a dataset folder",
+            path.display()
+        )
+    }
+
+    /// Whether writing `out` would replace a file this input is made of: one of the files
+    /// read, or for a dataset any of its own files (manifest, sidecars, shard arrays).
+    fn owns(&self, out: &Path) -> anyhow::Result<bool> {
+        let any_of = |paths: &mut dyn Iterator<Item = PathBuf>| -> anyhow::Result<bool> {
+            for p in paths {
+                if same_place(out, &p)? {
+                    return Ok(true);
+                }
+            }
+            Ok(false)
+        };
+        match self {
+            Input::Video { path } => same_place(out, path),
+            Input::Images { paths } => any_of(&mut paths.iter().cloned()),
+            Input::Dataset { dir, manifest } => {
+                let read = std::iter::once(dir.join("manifest.json")).chain(
+                    manifest
+                        .shards
+                        .iter()
+                        .map(|s| dir.join(format!("{}-frames.npy", s.name))),
+                );
+                if any_of(&mut read.into_iter())? {
+                    return Ok(true);
+                }
+                // Any other file of the dataset's own: its sidecars and other shard arrays.
+                let (Some(parent), Some(name)) = (out.parent(), out.file_name()) else {
+                    return Ok(false);
+                };
+                let parent = if parent.as_os_str().is_empty() {
+                    Path::new(".")
+                } else {
+                    parent
+                };
+                let name = name.to_string_lossy();
+                let shard_file = manifest.shards.iter().any(|s| {
+                    name.strip_prefix(s.name.as_str())
+                        .is_some_and(|rest| rest.starts_with(['-', '.']))
+                });
+                Ok(shard_file && same_place(parent, dir)?)
+            }
+        }
+    }
+}
+
+/// Refuses outputs that would destroy an input, two outputs on one path, and outputs that are
+/// folders or in folders that do not exist, before any work is done.
+fn check_outputs(input: &Input, out: &Path, probs: Option<&Path>) -> anyhow::Result<()> {
+    for (flag, path) in std::iter::once(("--out", out)).chain(probs.map(|p| ("--probs", p))) {
+        if path.is_dir() {
+            bail!(
+                "{flag} {}: is a folder, expected a file name",
+                path.display()
+            );
+        }
+        resolved(path).map_err(|e| anyhow::anyhow!("{flag} {e:#}"))?;
+        if input.owns(path)? {
+            bail!(
+                "{flag} {}: is one of the input's files; writing it would destroy the input \
+                 (choose another path)",
+                path.display()
+            );
+        }
+    }
+    if let Some(p) = probs {
+        ensure!(
+            !same_place(out, p)?,
+            "--out {} and --probs {} name the same file",
+            out.display(),
+            p.display()
+        );
+    }
     Ok(())
 }
 
@@ -95,14 +230,18 @@ impl Labeler {
     /// Queues the pair (a → b) of raw RGB frames; runs ψ when the batch is full.
     fn push(&mut self, a: &[u8], b: &[u8], width: u32, height: u32) -> anyhow::Result<()> {
         let row = self.pending * self.frame_len..(self.pending + 1) * self.frame_len;
-        self.preprocessor.write_rgb(
-            a,
-            width,
-            height,
-            &mut self.inverse.obs_t_mut()?[row.clone()],
-        )?;
-        self.preprocessor
-            .write_rgb(b, width, height, &mut self.inverse.obs_next_mut()?[row])?;
+        let obs_t = self
+            .inverse
+            .obs_t_mut()?
+            .get_mut(row.clone())
+            .context("ψ's input is smaller than its batch")?;
+        self.preprocessor.write_rgb(a, width, height, obs_t)?;
+        let obs_next = self
+            .inverse
+            .obs_next_mut()?
+            .get_mut(row)
+            .context("ψ's input is smaller than its batch")?;
+        self.preprocessor.write_rgb(b, width, height, obs_next)?;
         self.pending += 1;
         if self.pending == self.inverse.model().batch() {
             self.flush()?;
@@ -131,97 +270,76 @@ impl Labeler {
     }
 }
 
-/// The parts of a dataset `manifest.json` labelling needs (other keys are ignored).
-#[derive(Deserialize)]
-struct Manifest {
-    format: String,
-    version: u32,
-    kind: String,
-    image: ImageSize,
-    steps: u64,
-    episodes: u64,
-    shards: Vec<ShardEntry>,
-}
-
-#[derive(Deserialize)]
-struct ImageSize {
-    height: u64,
-    width: u64,
-}
-
-#[derive(Deserialize)]
-struct ShardEntry {
-    name: String,
-    episodes: u64,
-}
-
-fn label_dataset(dir: &Path, labeler: &mut Labeler) -> anyhow::Result<Vec<u64>> {
-    let manifest_path = dir.join("manifest.json");
-    let text = std::fs::read_to_string(&manifest_path)
-        .with_context(|| format!("cannot read {}", manifest_path.display()))?;
-    let m: Manifest = serde_json::from_str(&text)
-        .with_context(|| format!("{}: not a vmsr dataset manifest", manifest_path.display()))?;
-    ensure!(
-        m.format == "vmsr-dataset" && m.version == 1,
-        "{}: format `{}` version {}, expected `vmsr-dataset` version 1",
-        manifest_path.display(),
-        m.format,
-        m.version
-    );
-    ensure!(
-        m.kind == "walks" || m.kind == "interact",
-        "{}: kind `{}`, expected `walks` or `interact`",
-        manifest_path.display(),
-        m.kind
-    );
-    let listed: u64 = m.shards.iter().map(|s| s.episodes).sum();
-    ensure!(
-        listed == m.episodes,
-        "{}: shards hold {listed} episodes, `episodes` says {}",
-        manifest_path.display(),
-        m.episodes
-    );
-    let (h, w, steps) = (m.image.height, m.image.width, m.steps);
-    for shard in &m.shards {
-        let path = dir.join(format!("{}-frames.npy", shard.name));
-        let (shape, frames) = read_u8_npy(&path)?;
-        let expected = [shard.episodes, steps + 1, h, w, 3];
-        ensure!(
-            shape == expected,
-            "{}: shape {shape:?}, expected {expected:?} (manifest: {} episodes, {steps} steps, {w}x{h})",
-            path.display(),
-            shard.episodes
-        );
-        let frame_len = (h * w * 3) as usize;
-        for episode in frames.chunks_exact(frame_len * (steps as usize + 1)) {
-            for pair in 0..steps as usize {
-                let a = &episode[pair * frame_len..(pair + 1) * frame_len];
-                let b = &episode[(pair + 1) * frame_len..(pair + 2) * frame_len];
-                labeler.push(a, b, w as u32, h as u32)?;
-            }
+/// Labels every (frame, next frame) pair of `count` episodes of `frames + 1` frames each,
+/// reading one frame at a time.
+fn label_episodes(
+    data: &mut U8Data,
+    path: &Path,
+    (episodes, frames): (usize, usize),
+    (width, height): (u32, u32),
+    labeler: &mut Labeler,
+) -> anyhow::Result<()> {
+    let frame_len = width as usize * height as usize * 3;
+    let mut prev = vec![0u8; frame_len];
+    let mut next = vec![0u8; frame_len];
+    let mut read = |buf: &mut [u8]| {
+        data.read_exact(buf)
+            .with_context(|| format!("cannot read {} (cut short while reading?)", path.display()))
+    };
+    for _ in 0..episodes {
+        read(&mut prev)?;
+        for _ in 1..frames {
+            read(&mut next)?;
+            labeler.push(&prev, &next, width, height)?;
+            std::mem::swap(&mut prev, &mut next);
         }
     }
-    Ok(vec![m.episodes, steps])
+    Ok(())
+}
+
+fn label_dataset(dir: &Path, m: &Manifest, labeler: &mut Labeler) -> anyhow::Result<Vec<u64>> {
+    let (h, w) = (m.image.height, m.image.width);
+    for shard in &m.shards {
+        let path = dir.join(format!("{}-frames.npy", shard.name));
+        let npy = NpyFile::open(&path)?;
+        let expected = m.frames_shape(shard);
+        ensure!(
+            npy.header.shape == expected,
+            "{}: shape {:?}, expected {expected:?} (manifest: {} episodes, {} steps, {w}x{h})",
+            path.display(),
+            npy.header.shape,
+            shard.episodes,
+            m.steps
+        );
+        let mut data = npy.u8_data()?;
+        label_episodes(
+            &mut data,
+            &path,
+            (shard.episodes, m.steps + 1),
+            (w, h),
+            labeler,
+        )?;
+    }
+    Ok(vec![m.episodes as u64, m.steps as u64])
 }
 
 fn label_npy_video(path: &Path, labeler: &mut Labeler) -> anyhow::Result<Vec<u64>> {
-    let (shape, frames) = read_u8_npy(path)?;
+    let npy = NpyFile::open(path)?;
+    let shape = npy.header.shape.clone();
+    let sane = |d: usize| (1..=MAX_VIDEO_SIDE).contains(&d);
     ensure!(
-        shape.len() == 4 && shape[3] == 3 && shape[0] >= 2 && shape[1] > 0 && shape[2] > 0,
-        "{}: shape {shape:?}, expected u8 [N,H,W,3] with N >= 2",
+        shape.len() == 4 && shape[3] == 3 && shape[0] >= 2 && sane(shape[1]) && sane(shape[2]),
+        "{}: shape {shape:?}, expected u8 [N,H,W,3] with N >= 2 and sides of 1..={MAX_VIDEO_SIDE}",
         path.display()
     );
-    let (n, h, w) = (shape[0] as usize, shape[1] as u32, shape[2] as u32);
-    let frame_len = (h * w * 3) as usize;
-    for i in 0..n - 1 {
-        let a = &frames[i * frame_len..(i + 1) * frame_len];
-        let b = &frames[(i + 1) * frame_len..(i + 2) * frame_len];
-        labeler.push(a, b, w, h)?;
-    }
+    let (n, h, w) = (shape[0], shape[1] as u32, shape[2] as u32);
+    let mut data = npy.u8_data()?;
+    label_episodes(&mut data, path, (1, n), (w, h), labeler)?;
     Ok(vec![n as u64 - 1])
 }
 
-fn label_image_folder(dir: &Path, labeler: &mut Labeler) -> anyhow::Result<Vec<u64>> {
+/// The images of a folder, sorted by name.
+fn image_paths(dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
     let mut paths: Vec<PathBuf> = std::fs::read_dir(dir)
         .with_context(|| format!("cannot list {}", dir.display()))?
         .filter_map(|e| e.ok().map(|e| e.path()))
@@ -238,14 +356,30 @@ fn label_image_folder(dir: &Path, labeler: &mut Labeler) -> anyhow::Result<Vec<u
         dir.display(),
         paths.len()
     );
-    let load = |p: &Path| -> anyhow::Result<image::RgbImage> {
-        Ok(image::open(p)
-            .with_context(|| format!("cannot read image {}", p.display()))?
-            .to_rgb8())
+    Ok(paths)
+}
+
+/// One image, read through the bounded reader (a FIFO or device named `x.png` is refused) and
+/// decoded under the image crate's default memory limits.
+fn load_image(p: &Path) -> anyhow::Result<image::RgbImage> {
+    // The error's message already states its cause: kept as text so it is printed once.
+    let bytes =
+        input::read_bounded(p, IMAGE_LIMIT, "an image").map_err(|e| anyhow::anyhow!("{e}"))?;
+    let decoded = image::ImageReader::new(std::io::Cursor::new(bytes))
+        .with_guessed_format()
+        .with_context(|| format!("cannot read image {}", p.display()))?
+        .decode()
+        .with_context(|| format!("cannot decode image {}", p.display()))?;
+    Ok(decoded.to_rgb8())
+}
+
+fn label_images(paths: &[PathBuf], labeler: &mut Labeler) -> anyhow::Result<Vec<u64>> {
+    let Some((first, rest)) = paths.split_first() else {
+        bail!("no images to label");
     };
-    let mut prev = load(&paths[0])?;
-    for p in &paths[1..] {
-        let next = load(p)?;
+    let mut prev = load_image(first)?;
+    for p in rest {
+        let next = load_image(p)?;
         // Pairs of different sizes are each resized to the model's size.
         if prev.dimensions() == next.dimensions() {
             labeler.push(prev.as_raw(), next.as_raw(), next.width(), next.height())?;
@@ -263,42 +397,89 @@ fn label_image_folder(dir: &Path, labeler: &mut Labeler) -> anyhow::Result<Vec<u
     Ok(vec![paths.len() as u64 - 1])
 }
 
-/// Reads a u8 .npy file whole: (shape, values).
-fn read_u8_npy(path: &Path) -> anyhow::Result<(Vec<u64>, Vec<u8>)> {
-    let file =
-        std::fs::File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
-    let npy = npyz::NpyFile::new(BufReader::new(file))
-        .with_context(|| format!("{}: not a readable .npy file", path.display()))?;
-    let shape = npy.shape().to_vec();
-    let dtype = npy.dtype();
-    let values: Vec<u8> = npy.into_vec().with_context(|| {
-        format!(
-            "{}: cannot read as u8 (dtype {dtype:?}, shape {shape:?}; truncated?)",
-            path.display()
-        )
-    })?;
-    Ok((shape, values))
+/// An output written in full under a hidden temporary name beside its destination; removed on
+/// drop unless committed (every error path, a panic included).
+struct Staged {
+    temp: PathBuf,
+    dest: PathBuf,
+    committed: bool,
 }
 
-/// Writes an .npy file via a temporary name, so a reader never sees half a file.
-fn write_npy<T: npyz::AutoSerialize>(
-    path: &Path,
-    shape: &[u64],
-    values: impl IntoIterator<Item = T>,
-) -> anyhow::Result<()> {
-    let tmp = path.with_extension("npy.tmp");
-    let write = || -> std::io::Result<()> {
-        let file = std::fs::File::create(&tmp)?;
-        let mut w = npyz::WriteOptions::new()
-            .default_dtype()
-            .shape(shape)
-            .writer(BufWriter::new(file))
-            .begin_nd()?;
-        w.extend(values)?;
-        w.finish()
+impl Staged {
+    fn write<T: npyz::AutoSerialize>(
+        dest: &Path,
+        shape: &[u64],
+        values: impl IntoIterator<Item = T>,
+    ) -> anyhow::Result<Staged> {
+        let name = dest
+            .file_name()
+            .with_context(|| format!("{}: not a file name", dest.display()))?;
+        let temp = dest.with_file_name(format!(
+            ".{}.{}.tmp",
+            name.to_string_lossy(),
+            std::process::id()
+        ));
+        remove_stale_temps(dest, &name.to_string_lossy());
+        let staged = Staged {
+            temp,
+            dest: dest.to_owned(),
+            committed: false,
+        };
+        let write = || -> std::io::Result<()> {
+            let file = std::fs::File::create(&staged.temp)?;
+            let mut w = npyz::WriteOptions::new()
+                .default_dtype()
+                .shape(shape)
+                .writer(BufWriter::new(file))
+                .begin_nd()?;
+            w.extend(values)?;
+            w.finish()
+        };
+        write().with_context(|| format!("cannot write {}", dest.display()))?;
+        Ok(staged)
+    }
+
+    fn commit(mut self) -> anyhow::Result<()> {
+        std::fs::rename(&self.temp, &self.dest).with_context(|| {
+            format!(
+                "cannot move {} to {}",
+                self.temp.display(),
+                self.dest.display()
+            )
+        })?;
+        self.committed = true;
+        Ok(())
+    }
+}
+
+/// Removes `.NAME.PID.tmp` beside `dest` left by a `label` run that was killed (its process is
+/// gone), so a re-run leaves only what it writes.
+fn remove_stale_temps(dest: &Path, name: &str) {
+    let dir = match dest.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
     };
-    write().with_context(|| format!("cannot write {}", tmp.display()))?;
-    std::fs::rename(&tmp, path)
-        .with_context(|| format!("cannot move {} to {}", tmp.display(), path.display()))?;
-    Ok(())
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    let prefix = format!(".{name}.");
+    for entry in entries.flatten() {
+        let file = entry.file_name();
+        let pid = file
+            .to_str()
+            .and_then(|f| f.strip_prefix(&prefix))
+            .and_then(|f| f.strip_suffix(".tmp"))
+            .and_then(|p| p.parse::<u32>().ok());
+        if pid.is_some_and(|p| p != std::process::id() && !dataset::process_running(p)) {
+            let _ = std::fs::remove_file(entry.path());
+        }
+    }
+}
+
+impl Drop for Staged {
+    fn drop(&mut self) {
+        if !self.committed {
+            let _ = std::fs::remove_file(&self.temp);
+        }
+    }
 }

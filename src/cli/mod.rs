@@ -1,11 +1,14 @@
 //! One file per subcommand: argument struct and `run`. The robot's commands are always built;
 //! the laboratory's only with the `lab` feature (the default).
 
+pub mod arg;
 pub(crate) mod backend;
 pub mod bench_tick;
 pub mod check_models;
 pub mod create2_probe;
+pub mod create2_stop;
 pub mod goto;
+pub mod output;
 pub mod run;
 
 #[cfg(feature = "lab")]

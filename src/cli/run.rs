@@ -6,6 +6,7 @@
 //! Ctrl-C stops the wheels and leaves the robot in Passive.
 
 use super::backend::{self, load_agent, Job};
+use super::output;
 use anyhow::Context;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
@@ -22,7 +23,7 @@ pub struct Args {
     #[arg(long, default_value = "firmware_config/create2.toml")]
     pub config: PathBuf,
     /// Ticks to run; default: the config's `[agent] steps`.
-    #[arg(long)]
+    #[arg(long, value_parser = super::arg::count::<u32>(super::arg::MAX_STEPS))]
     pub steps: Option<u32>,
     /// Seed for the agent's sampling (and, simulated, the start pose).
     #[arg(long)]
@@ -34,6 +35,9 @@ pub struct Args {
     #[arg(long)]
     pub models: Option<PathBuf>,
 }
+
+/// What a run writes besides its log; an earlier run's are removed before a new one starts.
+const RESULTS: &[&str] = &["summary.json", "trajectory.png"];
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let config = Config::load(&args.config)?;
@@ -47,7 +51,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from(format!("runs/run-{label}-{seed}")));
-    std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+    output::not_an_input("--out", &out, &[&models, &args.config])?;
+    output::run_folder(&out, RESULTS)?;
     let started = Instant::now();
     let mut explore = Explore {
         agent,
@@ -56,7 +61,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         out: &out,
     };
     #[cfg(feature = "lab")]
-    let start = |b: &Building| Ok(vmsr_sim::eval::start_pose(b, config.robot.radius_m, seed));
+    let start = |b: &Building| Ok(vmsr_sim::eval::start_pose(b, config.robot.radius_m, seed)?);
     #[cfg(not(feature = "lab"))]
     let start = |_: &Building| Ok(vmsr_runtime::Pose::default());
     let (report, world) = backend::run_on(&config, &args.config, seed, start, &mut explore)?;
@@ -106,13 +111,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             summary["odometry_drift_m"] = drift.into();
         }
         let png = out.join("trajectory.png");
-        vmsr_sim::topdown::draw(&building, &[&rollout.report.poses])
-            .save(&png)
-            .with_context(|| format!("cannot write {}", png.display()))?;
+        output::save_png(
+            &png,
+            &vmsr_sim::topdown::draw(&building, &[&rollout.report.poses]),
+        )?;
     }
     let path = out.join("summary.json");
-    std::fs::write(&path, format!("{summary:#}\n"))
-        .with_context(|| format!("cannot write {}", path.display()))?;
+    output::write_whole(&path, format!("{summary:#}\n").as_bytes())?;
     println!("wrote {}", out.display());
     Ok(())
 }

@@ -2,7 +2,7 @@
 //! ROS map) and `vmsr sim list`.
 
 use anyhow::{bail, Context};
-use rand::SeedableRng;
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -38,18 +38,18 @@ pub struct ViewArgs {
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Camera position, metres (with --y); default: a random free pose.
-    #[arg(long, requires = "y", allow_hyphen_values = true)]
+    #[arg(long, requires = "y", allow_hyphen_values = true, value_parser = super::arg::metres)]
     pub x: Option<f32>,
-    #[arg(long, requires = "x", allow_hyphen_values = true)]
+    #[arg(long, requires = "x", allow_hyphen_values = true, value_parser = super::arg::metres)]
     pub y: Option<f32>,
     /// Heading, degrees counter-clockwise from east.
-    #[arg(long, allow_hyphen_values = true)]
+    #[arg(long, allow_hyphen_values = true, value_parser = super::arg::degrees)]
     pub heading: Option<f32>,
     /// Width of the large first-person picture (the model-size frame is also written).
-    #[arg(long, default_value_t = 320)]
+    #[arg(long, default_value_t = 320, value_parser = super::arg::count::<u32>(super::arg::MAX_SIDE))]
     pub width: u32,
     /// Height of the large first-person picture.
-    #[arg(long, default_value_t = 240)]
+    #[arg(long, default_value_t = 240, value_parser = super::arg::count::<u32>(super::arg::MAX_SIDE))]
     pub height: u32,
 }
 
@@ -69,7 +69,7 @@ fn view(args: ViewArgs) -> anyhow::Result<()> {
             .with_context(|| format!("cannot make building `{}`", args.building))?,
     });
     let mut rng = ChaCha8Rng::seed_from_u64(args.seed);
-    let random = random_free_pose(&building, config.robot.radius_m, &mut rng);
+    let heading = |random: f32| args.heading.map_or(random, f32::to_radians);
     let pose = match (args.x, args.y) {
         (Some(x), Some(y)) => {
             if !building.disc_is_free(x, y, 0.0) {
@@ -79,13 +79,13 @@ fn view(args: ViewArgs) -> anyhow::Result<()> {
                     building.size_m()
                 );
             }
-            Pose::new(x, y, args.heading.map_or(random.heading, f32::to_radians))
+            let random: f32 = rng.random_range(-std::f32::consts::PI..std::f32::consts::PI);
+            Pose::new(x, y, heading(random))
         }
-        _ => Pose::new(
-            random.x,
-            random.y,
-            args.heading.map_or(random.heading, f32::to_radians),
-        ),
+        _ => {
+            let random = random_free_pose(&building, config.robot.radius_m, &mut rng)?;
+            Pose::new(random.x, random.y, heading(random.heading))
+        }
     };
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create output folder {}", args.out.display()))?;
@@ -99,8 +99,7 @@ fn view(args: ViewArgs) -> anyhow::Result<()> {
     let mut frame = image::RgbImage::new(1, 1);
     let save = |name: &str, img: &image::RgbImage| -> anyhow::Result<PathBuf> {
         let path = args.out.join(name);
-        img.save(&path)
-            .with_context(|| format!("cannot write {}", path.display()))?;
+        super::output::save_png(&path, img)?;
         Ok(path)
     };
     renderer.render(&pose, &mut frame);

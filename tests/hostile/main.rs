@@ -4,6 +4,10 @@
 //! no hang, and no file destroyed or left half-written. One module per principle of the input
 //! rules (README, "Hostile input").
 
+mod cli;
+mod data;
+mod files;
 mod harness;
+mod robot;
 
 // Modules per principle are added beside this file.

@@ -10,11 +10,9 @@ use std::path::{Path, PathBuf};
 /// Why a config file was refused.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
-    #[error("cannot read config {path}: {source}")]
-    Read {
-        path: PathBuf,
-        source: std::io::Error,
-    },
+    /// Not a regular file (a FIFO, a device, a folder), too large, or not UTF-8.
+    #[error(transparent)]
+    Input(#[from] crate::input::InputError),
     #[error("config {path}: {message}")]
     Parse { path: PathBuf, message: String },
     #[error("config {path}: key `{key}` = {value}: {expected}")]
@@ -24,7 +22,18 @@ pub enum ConfigError {
         value: String,
         expected: &'static str,
     },
+    /// A key that only another backend reads: it would be silently ignored here.
+    #[error("config {path}: key `{key}`: {why}")]
+    NotUsed {
+        path: PathBuf,
+        key: &'static str,
+        why: &'static str,
+    },
 }
+
+/// Most steps of one episode (`agent.steps`), as `--steps` allows: about 18 days of a robot at
+/// 1.6 s a move; the run's track is preallocated from it.
+pub const MAX_STEPS: u32 = 1_000_000;
 
 /// Which world the control loop runs against.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -236,15 +245,15 @@ impl Default for AgentConfig {
 impl Config {
     /// Reads, parses and validates a config file.
     pub fn load(path: &Path) -> Result<Config, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
-            path: path.to_owned(),
-            source,
-        })?;
+        // Bounded, regular files only: a FIFO or /dev/zero as a config is refused, not read.
+        let text = crate::input::read_text(path, crate::input::TEXT_LIMIT, "a config")?;
         Config::parse(&text, path)
     }
 
     /// Parses and validates config text; `path` is only used in messages.
     pub fn parse(text: &str, path: &Path) -> Result<Config, ConfigError> {
+        // A byte-order mark (Windows editors write one) is not part of the text.
+        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
         let config: Config = toml::from_str(text).map_err(|e| ConfigError::Parse {
             path: path.to_owned(),
             message: e.to_string().trim_end().to_string(),
@@ -324,11 +333,42 @@ impl Config {
             "expected 8..=4096 pixels",
         )?;
         check(
-            self.agent.steps > 0,
+            (1..=MAX_STEPS).contains(&self.agent.steps),
             "agent.steps",
             self.agent.steps.into(),
-            "expected at least 1 step",
+            "expected 1..=1000000 steps",
         )?;
+        let not_used = |key: &'static str, why: &'static str| {
+            Err(ConfigError::NotUsed {
+                path: path.to_owned(),
+                key,
+                why,
+            })
+        };
+        // Keys another backend reads are refused, not ignored: a robot camera named in a
+        // simulator config would otherwise silently be replaced by the renderer.
+        if self.backend == Backend::Sim {
+            if !matches!(c.source, crate::camera::CameraSource::Sim {}) {
+                return not_used(
+                    "camera.source",
+                    "backend = \"sim\" renders its own frames; a camera source is read only with backend = \"create2\" (remove it, or set kind = \"sim\")",
+                );
+            }
+            if self.create2.is_some() {
+                return not_used(
+                    "create2",
+                    "backend = \"sim\" has no serial port; the [create2] section is read only with backend = \"create2\"",
+                );
+            }
+        }
+        if let Some(k) = self.create2.as_ref().filter(|k| !k.is_emulator()) {
+            if k.time_scale != 1.0 {
+                return not_used(
+                    "create2.time_scale",
+                    "only the emulator (port = \"emulator\") runs faster than real time; a real robot does not",
+                );
+            }
+        }
         if let Err(e) = c.source.validate() {
             return Err(ConfigError::Parse {
                 path: path.to_owned(),
@@ -466,8 +506,20 @@ height = 60
 
     #[test]
     fn create2_keys_are_checked_by_name() {
-        let base = format!("{GOOD}\n[create2]\nport = \"/dev/ttyUSB0\"\n");
+        let robot = GOOD.replace("backend = \"sim\"", "backend = \"create2\"");
+        let base = format!("{robot}\n[create2]\nport = \"/dev/ttyUSB0\"\n");
         Config::parse(&base, Path::new("x.toml")).unwrap();
+        // The same section in a simulator config is refused, not ignored.
+        let e = Config::parse(
+            &format!("{GOOD}\n[create2]\nport = \"/dev/ttyUSB0\"\n"),
+            Path::new("x.toml"),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("`create2`") && e.contains("backend = \"sim\""),
+            "{e}"
+        );
         for (bad, key) in [
             ("speed_mm_s = 900", "create2.speed_mm_s"),
             ("frame_timeout_ms = 5", "create2.frame_timeout_ms"),
@@ -479,7 +531,7 @@ height = 60
                 .to_string();
             assert!(e.contains(key), "{bad}: {e}");
         }
-        let no_port = format!("{GOOD}\n[create2]\nbaud = 115200\n");
+        let no_port = format!("{robot}\n[create2]\nbaud = 115200\n");
         let e = Config::parse(&no_port, Path::new("x.toml"))
             .unwrap_err()
             .to_string();

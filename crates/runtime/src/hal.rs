@@ -50,11 +50,31 @@ impl<T: ErrorType + ?Sized> ErrorType for &mut T {
 /// the camera may resize the frame to its own resolution.
 pub trait Camera: ErrorType {
     fn capture(&mut self, frame: &mut image::RgbImage) -> Result<(), Self::Error>;
+
+    /// A frame captured at or after `not_before` (the end of the last move), so no decision
+    /// is made on a picture from before or during a move; a camera that cannot get one within
+    /// its deadline reports a `Timeout`. The default suits cameras that capture on demand
+    /// (a renderer, a folder replay): their frame is always taken now.
+    fn capture_after(
+        &mut self,
+        frame: &mut image::RgbImage,
+        not_before: Instant,
+    ) -> Result<(), Self::Error> {
+        let _ = not_before;
+        self.capture(frame)
+    }
 }
 
 impl<T: Camera + ?Sized> Camera for &mut T {
     fn capture(&mut self, frame: &mut image::RgbImage) -> Result<(), Self::Error> {
         T::capture(self, frame)
+    }
+    fn capture_after(
+        &mut self,
+        frame: &mut image::RgbImage,
+        not_before: Instant,
+    ) -> Result<(), Self::Error> {
+        T::capture_after(self, frame, not_before)
     }
 }
 

@@ -19,10 +19,11 @@ pub const MODEL_LIMIT: u64 = 512 << 20;
 /// Why a file could not be read.
 #[derive(Debug, thiserror::Error)]
 pub enum InputError {
-    #[error("cannot read {}: {source}", path.display())]
+    /// The cause is in the message, not a `source`, so a chain prints it once.
+    #[error("cannot read {}: {cause}", path.display())]
     Io {
         path: PathBuf,
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     #[error("{}: is {kind}, not a regular file", path.display())]
     NotAFile { path: PathBuf, kind: FileKind },
@@ -90,9 +91,9 @@ fn kind_of(meta: &std::fs::Metadata) -> Option<FileKind> {
 /// Reads a regular file whole, refusing anything else and anything over `limit` bytes.
 /// `what` names the kind of file in the error ("a config", "a model").
 pub fn read_bounded(path: &Path, limit: u64, what: &'static str) -> Result<Vec<u8>, InputError> {
-    let io = |source| InputError::Io {
+    let io = |cause| InputError::Io {
         path: path.to_owned(),
-        source,
+        cause,
     };
     // Checked before opening: opening a FIFO for reading blocks until a writer appears.
     let meta = std::fs::metadata(path).map_err(io)?;

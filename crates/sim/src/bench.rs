@@ -6,6 +6,7 @@
 
 use crate::render::Renderer;
 use crate::robot::random_free_pose;
+use crate::SimError;
 use image::RgbImage;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -33,7 +34,7 @@ pub struct RenderBench {
 }
 
 /// `poses` distinct random free poses in `building` (radius 0.18 m), seeded.
-pub fn bench_poses(building: &Building, count: usize, seed: u64) -> Vec<Pose> {
+pub fn bench_poses(building: &Building, count: usize, seed: u64) -> Result<Vec<Pose>, SimError> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     (0..count)
         .map(|_| random_free_pose(building, 0.18, &mut rng))

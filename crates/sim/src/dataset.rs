@@ -13,12 +13,22 @@
 //! same dataset. `manifest.json` is written last, atomically, by whichever process finds every
 //! shard done, so a folder with a manifest always holds a whole dataset. A rerun skips shards
 //! already done, so an interrupted run resumes.
+//!
+//! Files we did not write are checked before they are trusted. A shard is done only if every
+//! array's `.npy` header (dtype, order, shape) and size on disk match what its sidecar
+//! records and the spec implies: a truncated shard is remade on resume and refused by
+//! `index`. Before anything is written, every sidecar already in the folder must describe this
+//! dataset (else the run is refused, naming the setting that differs, unless `--force`).
+//! Temporary files of writers that are gone (a killed run) are removed on the next run and
+//! when the manifest is written. Manifests are read bounded and checked field by field
+//! ([`Manifest::check`]): shard names are plain file names, sizes are non-zero and bounded.
 
 use crate::error::SimError;
 use crate::expert::{
     sample_video_camera, ExpertPlanner, ExpertSettings, VIDEO_CAMERA_HEIGHT_M,
     VIDEO_CAMERA_PITCH_DEG, VIDEO_STEPS_M, VIDEO_TURNS_DEG,
 };
+use crate::npy::{NpyFile, NpyFileError};
 use crate::render::{CameraModel, RenderError, Renderer};
 use crate::robot::{random_free_pose, SimRobot};
 use crate::splits;
@@ -37,6 +47,7 @@ use std::sync::{Arc, Mutex, PoisonError};
 use vmsr_runtime::action::Action;
 use vmsr_runtime::config::RobotConfig;
 use vmsr_runtime::hal::{Base, Outcome};
+use vmsr_runtime::input::{self, InputError};
 use vmsr_runtime::map::Building;
 use vmsr_runtime::pose::Pose;
 
@@ -52,6 +63,23 @@ pub const INTERACT_CAMERA_HEIGHT_M: (f32, f32) = (0.9, 1.5);
 pub const INTERACT_CAMERA_PITCH_DEG: (f32, f32) = (-25.0, 5.0);
 /// The actions random interaction draws from, uniformly.
 pub const INTERACT_ACTIONS: [Action; 3] = [Action::Left, Action::Right, Action::Forward];
+
+/// Most episodes a dataset may have (the paper's video dataset has 217K clips).
+pub const MAX_EPISODES: usize = 10_000_000;
+/// Most shards a dataset may have (each is a handful of files and a sidecar).
+pub const MAX_SHARDS: usize = 100_000;
+/// Most frame bytes one episode may take: an episode is held in memory while it is made.
+pub const MAX_EPISODE_FRAME_BYTES: u64 = 1 << 30;
+/// Most worker threads (`--jobs`): more than any machine here has cores, and few enough that
+/// starting them cannot exhaust the process.
+pub const MAX_JOBS: usize = 256;
+/// Largest image side a manifest may declare, pixels (as for making a dataset).
+pub const MAX_IMAGE_SIDE: u32 = 4096;
+/// Most actions per episode.
+pub const MAX_STEPS: usize = 100_000;
+/// A temporary file left by a process that is still running but has not written for this
+/// long is stale (a writer appends every few seconds).
+const STALE_PARTIAL: std::time::Duration = std::time::Duration::from_secs(600);
 
 const MANIFEST: &str = "manifest.json";
 const PREVIEW: &str = "preview.png";
@@ -87,6 +115,25 @@ pub enum DatasetError {
         path: PathBuf,
         source: std::io::Error,
     },
+    /// A bounded read refused (FIFO, device, oversized); its message names the file and cause.
+    #[error("{0}")]
+    Input(InputError),
+    /// A shard array that does not match its recorded shape; the message names the file.
+    #[error("{0}")]
+    Npy(NpyFileError),
+    #[error("{dir}: {what}")]
+    Folder { dir: PathBuf, what: &'static str },
+    #[error(
+        "{dir} holds no finished dataset shards (no shard-00000.json, nor any other shard's \
+         sidecar); make them with `vmsr dataset interact|walks --out {dir}`"
+    )]
+    NoShards { dir: PathBuf },
+    /// `problem` names the file (`path`) itself.
+    #[error(
+        "{problem}; the shard is damaged: rerun the command that made it (it remakes damaged \
+         shards)"
+    )]
+    Damaged { path: PathBuf, problem: String },
     #[error("{path}: {message}")]
     Parse { path: PathBuf, message: String },
     #[error(
@@ -172,13 +219,13 @@ impl DatasetSpec {
         };
         splits::buildings_in(&self.split)?;
         check(
-            self.episodes >= 1,
+            (1..=MAX_EPISODES).contains(&self.episodes),
             "episodes",
             self.episodes.to_string(),
-            "expected at least 1 episode",
+            "expected 1..=10000000 episodes",
         )?;
         check(
-            (1..=100_000).contains(&self.steps),
+            (1..=MAX_STEPS).contains(&self.steps),
             "steps",
             self.steps.to_string(),
             "expected 1..=100000 steps per episode",
@@ -206,6 +253,25 @@ impl DatasetSpec {
             "per-shard",
             self.per_shard.to_string(),
             "expected 1..=1000000 episodes per shard",
+        )?;
+        check(
+            self.shard_count() <= MAX_SHARDS,
+            "per-shard",
+            self.per_shard.to_string(),
+            "too few episodes per shard: at most 100000 shards (raise --per-shard)",
+        )?;
+        let frame_bytes = (self.steps as u64 + 1) * self.width as u64 * self.height as u64 * 3;
+        check(
+            frame_bytes <= MAX_EPISODE_FRAME_BYTES,
+            "steps",
+            format!(
+                "{} at {}x{} ({} MB of frames per episode)",
+                self.steps,
+                self.width,
+                self.height,
+                frame_bytes >> 20
+            ),
+            "an episode is held in memory: at most 1024 MB of frames per episode",
         )
     }
 
@@ -486,38 +552,70 @@ pub fn generate_with(
             expected: "the split the buildings were loaded for",
         });
     }
+    if options.jobs > MAX_JOBS {
+        return Err(DatasetError::Setting {
+            key: "jobs",
+            value: options.jobs.to_string(),
+            expected: "expected 0..=256 worker threads (0 = all cores)",
+        });
+    }
     let started = std::time::Instant::now();
     std::fs::create_dir_all(dir).map_err(|source| DatasetError::CreateDir {
         path: dir.to_owned(),
         source,
     })?;
     let manifest_path = dir.join(MANIFEST);
-    if manifest_path.exists() {
-        if !options.force {
-            return Err(DatasetError::AlreadyComplete {
-                dir: dir.to_owned(),
-            });
+    if manifest_path.exists() && !options.force {
+        return Err(DatasetError::AlreadyComplete {
+            dir: dir.to_owned(),
+        });
+    }
+    // Every shard already in the folder, ours or another process's, must be of this dataset:
+    // refused before anything is written (with --force, a different one's are removed).
+    let mut done = Vec::new();
+    for k in sidecars_in(dir)? {
+        let sidecar = match read_sidecar(dir, k) {
+            Ok(Some(s)) if s.spec == *spec => s,
+            Ok(None) => continue,
+            Ok(Some(s)) if !options.force => {
+                return Err(DatasetError::Mismatch {
+                    path: sidecar_path(dir, k),
+                    difference: spec_difference(&s.spec, spec, "this run wants"),
+                })
+            }
+            Err(e) if !options.force => return Err(e),
+            Ok(Some(s)) => {
+                remove_shard(dir, k, Some(&s))?;
+                continue;
+            }
+            Err(_) => {
+                remove_shard(dir, k, None)?;
+                continue;
+            }
+        };
+        if !options.shards.includes(k) || k >= spec.shard_count() {
+            continue;
         }
+        if options.force || verify_shard(dir, k, &sidecar, spec).is_err() {
+            // Remade: a damaged shard (a truncated array) is not done, whatever its sidecar.
+            remove_shard(dir, k, None)?;
+        } else {
+            done.push(k);
+        }
+    }
+    if manifest_path.exists() {
         std::fs::remove_file(&manifest_path).map_err(|source| DatasetError::Write {
             path: manifest_path.clone(),
             source,
         })?;
     }
+    remove_stale_partials(dir)?;
     // Which of our shards still need making.
-    let mut todo = Vec::new();
-    let mut skipped = 0;
-    for k in (0..spec.shard_count()).filter(|&k| options.shards.includes(k)) {
-        match read_sidecar(dir, k)? {
-            Some(sidecar) if sidecar.spec == *spec && !options.force => skipped += 1,
-            Some(sidecar) if !options.force => {
-                return Err(DatasetError::Mismatch {
-                    path: sidecar_path(dir, k),
-                    difference: spec_difference(&sidecar.spec, spec),
-                })
-            }
-            _ => todo.push(k),
-        }
-    }
+    done.sort_unstable();
+    let todo: Vec<usize> = (0..spec.shard_count())
+        .filter(|&k| options.shards.includes(k) && done.binary_search(&k).is_err())
+        .collect();
+    let skipped = done.len();
     check_free_space(dir, todo.iter().map(|&k| spec.shard_episodes(k)), spec)?;
     check_writable(dir)?;
 
@@ -557,6 +655,7 @@ pub fn generate_with(
     let manifest_written = match build_manifest(dir) {
         Ok(manifest) => {
             write_manifest(dir, &manifest)?;
+            remove_stale_partials(dir)?;
             true
         }
         Err(DatasetError::Incomplete { .. }) => false,
@@ -577,30 +676,116 @@ pub fn generate_with(
 pub fn index(dir: &Path) -> Result<Manifest, DatasetError> {
     let manifest = build_manifest(dir)?;
     write_manifest(dir, &manifest)?;
+    remove_stale_partials(dir)?;
     Ok(manifest)
 }
 
-/// Reads and checks a dataset's manifest.
+/// Reads and checks a dataset's manifest (every field: see [`Manifest::check`]).
 pub fn read_manifest(dir: &Path) -> Result<Manifest, DatasetError> {
     let path = dir.join(MANIFEST);
-    let text = std::fs::read_to_string(&path).map_err(|source| DatasetError::Read {
-        path: path.clone(),
-        source,
-    })?;
+    let text = input::read_text(&path, input::TEXT_LIMIT, "a dataset manifest")
+        .map_err(DatasetError::Input)?;
     let manifest: Manifest = serde_json::from_str(&text).map_err(|e| DatasetError::Parse {
         path: path.clone(),
-        message: e.to_string(),
+        message: format!("not a vmsr dataset manifest: {e}"),
     })?;
-    if manifest.format != "vmsr-dataset" || manifest.version != 1 {
-        return Err(DatasetError::Parse {
-            path,
-            message: format!(
-                "format `{}` version {}: expected `vmsr-dataset` version 1",
-                manifest.format, manifest.version
-            ),
-        });
-    }
+    manifest
+        .check()
+        .map_err(|message| DatasetError::Parse { path, message })?;
     Ok(manifest)
+}
+
+impl Manifest {
+    /// Refuses a manifest that cannot describe a readable dataset: the format and version, an
+    /// image size of 1..=4096 pixels a side, 1..=100000 steps, shard names that are plain file
+    /// names (no path separators, no `..`, no leading dot), each used once, each shard with at
+    /// least one episode, and episode counts that add up. The message names the key.
+    pub fn check(&self) -> Result<(), String> {
+        if self.format != "vmsr-dataset" || self.version != 1 {
+            return Err(format!(
+                "format `{}` version {}: expected `vmsr-dataset` version 1",
+                self.format, self.version
+            ));
+        }
+        for (key, v) in [
+            ("image.height", self.image.height),
+            ("image.width", self.image.width),
+        ] {
+            if !(1..=MAX_IMAGE_SIDE).contains(&v) {
+                return Err(format!("`{key}` = {v}: expected 1..=4096 pixels"));
+            }
+        }
+        if !(1..=MAX_STEPS).contains(&self.steps) {
+            return Err(format!(
+                "`steps` = {}: expected 1..=100000 actions per episode",
+                self.steps
+            ));
+        }
+        if self.shards.is_empty() {
+            return Err("`shards` is empty".into());
+        }
+        if self.shards.len() > MAX_SHARDS {
+            return Err(format!(
+                "`shards` lists {} shards: at most 100000",
+                self.shards.len()
+            ));
+        }
+        let mut names = std::collections::HashSet::new();
+        let mut listed = 0usize;
+        for (i, shard) in self.shards.iter().enumerate() {
+            check_shard_name(&shard.name)
+                .map_err(|why| format!("`shards[{i}].name` = {:?}: {why}", shard.name))?;
+            if !names.insert(shard.name.as_str()) {
+                return Err(format!(
+                    "`shards[{i}].name` = {:?} is listed twice",
+                    shard.name
+                ));
+            }
+            if !(1..=MAX_EPISODES).contains(&shard.episodes) {
+                return Err(format!(
+                    "`shards[{i}].episodes` = {}: expected 1..=10000000",
+                    shard.episodes
+                ));
+            }
+            listed += shard.episodes;
+        }
+        if listed != self.episodes {
+            return Err(format!(
+                "shards hold {listed} episodes, `episodes` says {}",
+                self.episodes
+            ));
+        }
+        Ok(())
+    }
+
+    /// Shape of a shard's `frames` array: [episodes, steps + 1, height, width, 3].
+    pub fn frames_shape(&self, shard: &ShardEntry) -> [usize; 5] {
+        [
+            shard.episodes,
+            self.steps + 1,
+            self.image.height as usize,
+            self.image.width as usize,
+            3,
+        ]
+    }
+}
+
+/// A shard name is used as a file name prefix inside the dataset folder: refuse anything that
+/// could name a file elsewhere (separators, `..`, absolute paths) or a hidden one.
+fn check_shard_name(name: &str) -> Result<(), &'static str> {
+    if name.is_empty() || name.len() > 200 {
+        return Err("expected 1..=200 characters");
+    }
+    if name.starts_with('.') || name.contains("..") {
+        return Err("a shard name may not start with `.` or contain `..`");
+    }
+    if !name
+        .bytes()
+        .all(|b| b.is_ascii_alphanumeric() || matches!(b, b'-' | b'_' | b'.'))
+    {
+        return Err("expected letters, digits, `-`, `_` and `.` only (no path separators)");
+    }
+    Ok(())
 }
 
 fn camera_for(spec: &DatasetSpec, height_m: f32, pitch_deg: f32) -> CameraModel {
@@ -668,7 +853,7 @@ fn interact_episode(
         turn_deg,
         noise: 0.0,
     };
-    let start = random_free_pose(&loaded.building, ROBOT_RADIUS_M, &mut rng);
+    let start = random_free_pose(&loaded.building, ROBOT_RADIUS_M, &mut rng)?;
     let mut robot = SimRobot::new(
         Arc::clone(&loaded.building),
         &robot_config,
@@ -968,6 +1153,13 @@ fn write_shard(
     let seed = shard_seed(spec.seed, k);
     // The buildings this shard visits (round robin by global episode index).
     let count = buildings.names().len();
+    if count == 0 {
+        return Err(DatasetError::Setting {
+            key: "split",
+            value: buildings.split().to_string(),
+            expected: "a split with at least one building",
+        });
+    }
     let mut loaded: Vec<Option<Arc<LoadedBuilding>>> = vec![None; count];
     for e in 0..n {
         let b = (k * spec.per_shard + e) % count;
@@ -1087,10 +1279,12 @@ fn sidecar_path(dir: &Path, k: usize) -> PathBuf {
 /// The shard's sidecar, if there is one.
 fn read_sidecar(dir: &Path, k: usize) -> Result<Option<Sidecar>, DatasetError> {
     let path = sidecar_path(dir, k);
-    let text = match std::fs::read_to_string(&path) {
+    let text = match input::read_text(&path, input::TEXT_LIMIT, "a shard sidecar") {
         Ok(t) => t,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
-        Err(source) => return Err(DatasetError::Read { path, source }),
+        Err(InputError::Io { cause, .. }) if cause.kind() == std::io::ErrorKind::NotFound => {
+            return Ok(None)
+        }
+        Err(e) => return Err(DatasetError::Input(e)),
     };
     let sidecar: Sidecar = serde_json::from_str(&text).map_err(|e| DatasetError::Parse {
         path: path.clone(),
@@ -1108,8 +1302,202 @@ fn read_sidecar(dir: &Path, k: usize) -> Result<Option<Sidecar>, DatasetError> {
     Ok(Some(sidecar))
 }
 
-/// Names the first field in which two specs differ.
-fn spec_difference(found: &DatasetSpec, wanted: &DatasetSpec) -> String {
+/// Indices of the shard sidecars (`shard-<digits>.json`) in `dir`, in no particular order.
+fn sidecars_in(dir: &Path) -> Result<Vec<usize>, DatasetError> {
+    let entries = std::fs::read_dir(dir).map_err(|source| DatasetError::Read {
+        path: dir.to_owned(),
+        source,
+    })?;
+    let mut found = Vec::new();
+    for entry in entries.flatten() {
+        let name = entry.file_name();
+        let Some(digits) = name
+            .to_str()
+            .and_then(|n| n.strip_prefix("shard-"))
+            .and_then(|n| n.strip_suffix(".json"))
+        else {
+            continue;
+        };
+        if !digits.is_empty() && digits.bytes().all(|b| b.is_ascii_digit()) {
+            if let Ok(k) = digits.parse::<usize>() {
+                if shard_name(k) == format!("shard-{digits}") {
+                    found.push(k);
+                }
+            }
+        }
+    }
+    Ok(found)
+}
+
+/// Forgets shard `k`: its sidecar first (so it no longer counts as done), then the arrays its
+/// sidecar lists, when given (a different dataset's shard being replaced under --force).
+fn remove_shard(dir: &Path, k: usize, sidecar: Option<&Sidecar>) -> Result<(), DatasetError> {
+    let remove = |path: PathBuf| match std::fs::remove_file(&path) {
+        Ok(()) => Ok(()),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
+        Err(source) => Err(DatasetError::Write { path, source }),
+    };
+    remove(sidecar_path(dir, k))?;
+    let prefix = format!("{}-", shard_name(k));
+    for (file, _) in sidecar.map(|s| s.files.as_slice()).unwrap_or_default() {
+        // Only this shard's own plain file names; a sidecar naming anything else is not ours.
+        if file.starts_with(&prefix) && check_shard_name(file).is_ok() {
+            remove(dir.join(file))?;
+        }
+    }
+    Ok(())
+}
+
+/// The arrays a shard of `spec` with `n` episodes holds: (file name, shape, dtype), in the
+/// order the sidecar records them.
+fn shard_layout(spec: &DatasetSpec, k: usize) -> Vec<(String, Vec<u64>, &'static str)> {
+    let name = shard_name(k);
+    let (n, l) = (spec.shard_episodes(k) as u64, spec.steps as u64);
+    let (h, w) = (spec.height as u64, spec.width as u64);
+    let file = |suffix: &str| format!("{name}-{suffix}.npy");
+    let mut files = vec![
+        (file("frames"), vec![n, l + 1, h, w, 3], "|u1"),
+        (file("poses"), vec![n, l + 1, 3], "<f4"),
+        (file("camera"), vec![n, 2], "<f4"),
+    ];
+    match spec.kind {
+        DatasetKind::Interact => {
+            files.push((file("actions"), vec![n, l], "|u1"));
+            files.push((file("collided"), vec![n, l], "|u1"));
+        }
+        DatasetKind::Walks => {
+            files.push((file("expert"), vec![n, l], "|u1"));
+            files.push((file("moves"), vec![n, l, 2], "<f4"));
+        }
+    }
+    files
+}
+
+/// Checks a done shard against `spec`: its sidecar's entry, the files it records and each
+/// array's header (dtype, order, shape) and size on disk. A shard truncated by a full disk or
+/// a copy cut short fails here, so it is neither listed in a manifest nor skipped on resume.
+fn verify_shard(
+    dir: &Path,
+    k: usize,
+    sidecar: &Sidecar,
+    spec: &DatasetSpec,
+) -> Result<(), DatasetError> {
+    let damaged = |path: PathBuf, problem: String| DatasetError::Damaged {
+        problem: format!("{}: {problem}", path.display()),
+        path,
+    };
+    let expected_entry = ShardEntry {
+        name: shard_name(k),
+        episodes: spec.shard_episodes(k),
+        seed: shard_seed(spec.seed, k),
+    };
+    if sidecar.shard != expected_entry {
+        return Err(damaged(
+            sidecar_path(dir, k),
+            format!(
+                "records shard {:?}, expected {:?}",
+                sidecar.shard, expected_entry
+            ),
+        ));
+    }
+    let layout = shard_layout(spec, k);
+    let recorded: Vec<_> = layout
+        .iter()
+        .map(|(f, s, _)| (f.clone(), s.clone()))
+        .collect();
+    if sidecar.files != recorded {
+        return Err(damaged(
+            sidecar_path(dir, k),
+            format!("records files {:?}, expected {:?}", sidecar.files, recorded),
+        ));
+    }
+    for (file, shape, descr) in &layout {
+        let path = dir.join(file);
+        let npy = NpyFile::open(&path).map_err(|e| DatasetError::Damaged {
+            path: path.clone(),
+            problem: e.to_string(),
+        })?;
+        let h = &npy.header;
+        let found: Vec<u64> = h.shape.iter().map(|&d| d as u64).collect();
+        if h.descr != *descr || h.fortran_order || found != *shape {
+            return Err(damaged(
+                path,
+                format!(
+                    "holds dtype `{}` shape {found:?}{}, the shard records `{descr}` {shape:?}",
+                    h.descr,
+                    if h.fortran_order {
+                        " in Fortran order"
+                    } else {
+                        ""
+                    },
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Removes the temporary files (`.NAME.PID.partial`) of writers that are gone: a process
+/// killed mid-shard leaves them, and nothing else would. A file counts as stale when the
+/// process that named it is not running on this machine, or when it has not been written to
+/// for ten minutes (a writer on another machine sharing the folder appends every few
+/// seconds).
+fn remove_stale_partials(dir: &Path) -> Result<(), DatasetError> {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Ok(());
+    };
+    let own = std::process::id();
+    for entry in entries.flatten() {
+        let name = entry.file_name();
+        let Some(name) = name.to_str() else { continue };
+        let Some(stem) = name
+            .strip_prefix('.')
+            .and_then(|n| n.strip_suffix(".partial"))
+        else {
+            continue;
+        };
+        let pid = stem
+            .rsplit_once('.')
+            .and_then(|(_, p)| p.parse::<u32>().ok());
+        if pid == Some(own) {
+            continue;
+        }
+        let old = entry
+            .metadata()
+            .ok()
+            .and_then(|m| m.modified().ok())
+            .and_then(|t| t.elapsed().ok())
+            .is_some_and(|age| age > STALE_PARTIAL);
+        let gone = pid.is_some_and(|p| !process_running(p));
+        if old || gone {
+            let path = entry.path();
+            match std::fs::remove_file(&path) {
+                Ok(()) => {}
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+                Err(source) => return Err(DatasetError::Write { path, source }),
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Whether a process with this id runs on this machine (signal 0 checks without sending):
+/// whether a temporary file named by it may still be being written.
+pub fn process_running(pid: u32) -> bool {
+    let Ok(pid) = libc::pid_t::try_from(pid) else {
+        return false;
+    };
+    if pid <= 0 {
+        return false;
+    }
+    // SAFETY: kill with signal 0 sends nothing; it only reports whether the process exists.
+    let r = unsafe { libc::kill(pid, 0) };
+    r == 0 || std::io::Error::last_os_error().raw_os_error() == Some(libc::EPERM)
+}
+
+/// Names the first field in which two specs differ: `found` is the folder's, `wanted` is
+/// described by `wanted_by` ("this run wants").
+fn spec_difference(found: &DatasetSpec, wanted: &DatasetSpec, wanted_by: &str) -> String {
     let (a, b) = (
         serde_json::to_value(found).unwrap_or_default(),
         serde_json::to_value(wanted).unwrap_or_default(),
@@ -1118,36 +1506,66 @@ fn spec_difference(found: &DatasetSpec, wanted: &DatasetSpec) -> String {
         for (key, va) in a {
             if b.get(key) != Some(va) {
                 let vb = b.get(key).cloned().unwrap_or_default();
-                return format!("{key}: found {va}, this run wants {vb}");
+                return format!("{key}: found {va}, {wanted_by} {vb}");
             }
         }
     }
     "settings differ".into()
 }
 
-/// The manifest, if shard 0's spec is shared by every shard's sidecar and every file exists.
+/// The manifest, if shard 0's spec is shared by every shard's sidecar and every shard's
+/// arrays match what its sidecar records (headers and sizes on disk).
 fn build_manifest(dir: &Path) -> Result<Manifest, DatasetError> {
-    let first = read_sidecar(dir, 0)?.ok_or_else(|| DatasetError::Incomplete {
-        dir: dir.to_owned(),
-        missing: shard_name(0),
-    })?;
+    match std::fs::metadata(dir) {
+        Ok(m) if m.is_dir() => {}
+        Ok(_) => {
+            return Err(DatasetError::Folder {
+                dir: dir.to_owned(),
+                what: "is not a folder",
+            })
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            return Err(DatasetError::Folder {
+                dir: dir.to_owned(),
+                what: "no such folder",
+            })
+        }
+        Err(source) => {
+            return Err(DatasetError::Read {
+                path: dir.to_owned(),
+                source,
+            })
+        }
+    }
+    let Some(first) = read_sidecar(dir, 0)? else {
+        if sidecars_in(dir)?.is_empty() {
+            return Err(DatasetError::NoShards {
+                dir: dir.to_owned(),
+            });
+        }
+        return Err(DatasetError::Incomplete {
+            dir: dir.to_owned(),
+            missing: shard_name(0),
+        });
+    };
     let spec = first.spec.clone();
+    // The spec is read from a file: checked before it sizes anything.
+    spec.validate().map_err(|e| DatasetError::Parse {
+        path: sidecar_path(dir, 0),
+        message: e.to_string(),
+    })?;
     let mut shards = Vec::with_capacity(spec.shard_count());
     let mut missing = Vec::new();
     for k in 0..spec.shard_count() {
         match read_sidecar(dir, k)? {
             Some(s) if s.spec == spec => {
-                for (file, _) in &s.files {
-                    if !dir.join(file).is_file() {
-                        missing.push(format!("{} (no {file})", shard_name(k)));
-                    }
-                }
+                verify_shard(dir, k, &s, &spec)?;
                 shards.push(s.shard);
             }
             Some(s) => {
                 return Err(DatasetError::Mismatch {
                     path: sidecar_path(dir, k),
-                    difference: spec_difference(&s.spec, &spec),
+                    difference: spec_difference(&s.spec, &spec, "shard-00000.json says"),
                 })
             }
             None => missing.push(shard_name(k)),

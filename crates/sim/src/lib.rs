@@ -6,7 +6,8 @@
 //!   ([`camera`]);
 //! - [`emulator`]: a byte-level Create 2 on a pseudo-terminal whose wheels move the simulated
 //!   robot (hardware in the loop);
-//! - [`dataset`]: interaction and walks datasets for the training tools;
+//! - [`dataset`]: interaction and walks datasets for the training tools, and [`npy`], the
+//!   checked `.npy` reader for arrays we did not write;
 //! - [`tasks`]: goal tasks, their scoring and the vector environment;
 //! - [`eval`]: the exploration protocol of Table 1 and the goal-task evaluation.
 
@@ -19,6 +20,7 @@ pub mod error;
 pub mod eval;
 pub mod expert;
 pub mod furniture;
+pub mod npy;
 pub mod render;
 pub mod robot;
 pub mod splits;

@@ -154,20 +154,9 @@ impl Base for SimRobot {
 /// Tries before [`random_free_pose`] gives up on uniform sampling and scans the grid.
 const SAMPLE_TRIES: usize = 20_000;
 
-/// A uniformly random pose whose disc of `radius` fits, with a uniform heading.
-///
-/// Never fails for the buildings the generator makes (they always have room for a robot); on a
-/// grid with no room for the disc it returns a random free cell's centre (or the grid centre if
-/// nothing is free). Use [`try_random_free_pose`] to be told instead.
-pub fn random_free_pose(building: &Building, radius: f32, rng: &mut impl Rng) -> Pose {
-    match try_random_free_pose(building, radius, rng) {
-        Ok(p) => p,
-        Err(_) => fallback_pose(building, rng),
-    }
-}
-
-/// As [`random_free_pose`], but an error when no cell has room for the disc.
-pub fn try_random_free_pose(
+/// A uniformly random pose whose disc of `radius` fits, with a uniform heading; an error
+/// where the disc fits nowhere (never a pose it does not fit).
+pub fn random_free_pose(
     building: &Building,
     radius: f32,
     rng: &mut impl Rng,
@@ -217,16 +206,4 @@ fn no_room(building: &Building, radius: f32) -> SimError {
         building: building.name.clone(),
         message: format!("no free place fits a robot disc of radius {radius} m"),
     }
-}
-
-fn fallback_pose(building: &Building, rng: &mut impl Rng) -> Pose {
-    let g = &building.grid;
-    let free = building.free_cells();
-    let (i, j) = if free.is_empty() {
-        (g.width() as i64 / 2, g.height() as i64 / 2)
-    } else {
-        free[rng.random_range(0..free.len())]
-    };
-    let (x, y) = g.centre_of(i, j);
-    Pose::new(x, y, 0.0)
 }

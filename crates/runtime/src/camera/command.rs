@@ -2,14 +2,16 @@
 //! -i /dev/video0 -pix_fmt rgb24 -s 80x60 -f rawvideo -`), read by a [`RawRgbSource`].
 //!
 //! The child's stderr is kept in a small ring so that, when it dies, the error says why
-//! (exit status and the last lines it printed) instead of only "end of stream". The child is
-//! killed and reaped when the source drops, so no camera process outlives a run.
+//! (exit status and the last lines it printed) instead of only "end of stream". The child
+//! runs in its own process group, and the whole group is killed when the source drops, so no
+//! camera process outlives a run: not even the grandchildren of a `sh -c` pipeline.
 
-use super::{CameraError, RawRgbSource};
+use super::{CameraError, RawRgbSource, StreamFormat};
 use crate::hal::{Camera, ErrorType};
 use image::RgbImage;
 use std::collections::VecDeque;
 use std::io::Read;
+use std::os::unix::process::CommandExt;
 use std::process::{Child, Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
@@ -33,10 +35,31 @@ pub struct CommandSource {
 }
 
 impl CommandSource {
-    /// Spawns `program args...` (no shell) with stdin closed, stdout piped, stderr captured.
+    /// Spawns `program args...` (no shell) writing raw RGB24 frames; see
+    /// [`CommandSource::spawn_with_format`].
     pub fn spawn(
         program: &str,
         args: &[String],
+        width: u32,
+        height: u32,
+        deadline: Duration,
+    ) -> Result<CommandSource, CameraError> {
+        CommandSource::spawn_with_format(
+            program,
+            args,
+            StreamFormat::Rgb24,
+            width,
+            height,
+            deadline,
+        )
+    }
+
+    /// Spawns `program args...` (no shell, its own process group) with stdin closed, stdout
+    /// piped and read as `format`, stderr captured.
+    pub fn spawn_with_format(
+        program: &str,
+        args: &[String],
+        format: StreamFormat,
         width: u32,
         height: u32,
         deadline: Duration,
@@ -45,6 +68,8 @@ impl CommandSource {
         super::frame_len(width, height)?;
         let mut child = Command::new(program)
             .args(args)
+            // Its own group (pgid = its pid): `killpg` then reaches everything it starts.
+            .process_group(0)
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
@@ -66,7 +91,8 @@ impl CommandSource {
                 source,
             })
             .and_then(|reader| {
-                let raw = RawRgbSource::new(stdout, program, width, height, deadline)?;
+                let raw =
+                    RawRgbSource::with_format(stdout, format, program, width, height, deadline)?;
                 Ok((raw, reader))
             });
         match raw {
@@ -77,8 +103,7 @@ impl CommandSource {
                 stderr_reader,
             }),
             Err(e) => {
-                let _ = child.kill();
-                let _ = child.wait();
+                end_group(&mut child);
                 Err(e)
             }
         }
@@ -148,14 +173,46 @@ impl Camera for CommandSource {
             other => other,
         }
     }
+
+    fn capture_after(
+        &mut self,
+        frame: &mut RgbImage,
+        not_before: Instant,
+    ) -> Result<(), CameraError> {
+        match self.raw.capture_after(frame, not_before) {
+            Err(CameraError::Disconnected {
+                source_name,
+                frames,
+                reason,
+            }) => Err(CameraError::Disconnected {
+                source_name,
+                frames,
+                reason: self.explain(reason),
+            }),
+            other => other,
+        }
+    }
 }
 
 impl Drop for CommandSource {
     fn drop(&mut self) {
-        // Already exited is fine: kill then reports an error we have no use for.
-        let _ = self.child.kill();
-        let _ = self.child.wait();
+        end_group(&mut self.child);
     }
+}
+
+/// Kills the child's whole process group, then reaps the child. The group outlives the
+/// child's exit while any member lives (a `sh -c` pipeline's grandchildren), so it is
+/// signalled even when the child is gone; the kernel hands out no pid equal to the id of a
+/// group that still has members, so the id cannot name someone else's group.
+fn end_group(child: &mut Child) {
+    if let Ok(pgid) = libc::pid_t::try_from(child.id()) {
+        // SAFETY: killpg takes plain integers; an empty group only returns ESRCH.
+        unsafe {
+            libc::killpg(pgid, libc::SIGKILL);
+        }
+    }
+    let _ = child.kill();
+    let _ = child.wait();
 }
 
 /// Keeps the last `STDERR_TAIL` bytes of `pipe` until it closes.

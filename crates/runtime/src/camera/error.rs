@@ -41,6 +41,22 @@ pub enum CameraError {
         frames: u64,
     },
 
+    /// Frames came, but none whose first byte arrived after the last move ended.
+    #[error("{source_name}: no frame captured after the last move ended within {deadline_ms} ms ({skipped} older frames skipped)")]
+    Stale {
+        source_name: String,
+        deadline_ms: u64,
+        skipped: u64,
+    },
+
+    /// The bytes are not a valid stream of the configured format and size.
+    #[error("{source_name}: bad stream after {frames} frames: {reason}")]
+    BadStream {
+        source_name: String,
+        frames: u64,
+        reason: String,
+    },
+
     /// The stream ended (EOF, read error, child exited); `reason` says how.
     #[error("{source_name} disconnected after {frames} frames: {reason}")]
     Disconnected {
@@ -92,11 +108,13 @@ pub enum CameraError {
 impl crate::hal::Error for CameraError {
     fn kind(&self) -> ErrorKind {
         match self {
-            CameraError::Timeout { .. } => ErrorKind::Timeout,
+            CameraError::Timeout { .. } | CameraError::Stale { .. } => ErrorKind::Timeout,
             CameraError::Disconnected { .. } | CameraError::ReplayFinished { .. } => {
                 ErrorKind::Disconnected
             }
-            CameraError::PartialFrame { .. } | CameraError::Decode { .. } => ErrorKind::Protocol,
+            CameraError::PartialFrame { .. }
+            | CameraError::BadStream { .. }
+            | CameraError::Decode { .. } => ErrorKind::Protocol,
             CameraError::Config { .. }
             | CameraError::SimSource
             | CameraError::FeatureMissing { .. }

@@ -78,17 +78,52 @@ fn is_image(path: &Path) -> bool {
         .any(|known| ext.eq_ignore_ascii_case(known))
 }
 
+/// Largest replayed image, pixels per side: far above any camera, and with [`MAX_PIXELS`]
+/// a bound on what one decode allocates whatever the header claims.
+const MAX_SIDE: u32 = 16_384;
+/// Largest replayed image in all (64 megapixels).
+const MAX_PIXELS: u64 = 1 << 26;
+
 /// Reads and decodes one file; the format is sniffed from its bytes, not trusted from its name.
+/// The file is read size-bounded (a FIFO or device put in the folder since it was listed is
+/// refused), and the header's size is checked before decoding.
 fn decode(path: &Path) -> Result<RgbImage, CameraError> {
     let decode_err = |message: String| CameraError::Decode {
         path: path.to_owned(),
         message,
     };
-    let image = image::ImageReader::open(path)
-        .map_err(|e| decode_err(e.to_string()))?
-        .with_guessed_format()
-        .map_err(|e| decode_err(e.to_string()))?
-        .decode()
+    let bytes = crate::input::read_bounded(path, crate::input::IMAGE_LIMIT, "a camera image")
+        .map_err(|e| match e {
+            crate::input::InputError::Io { cause, .. } => decode_err(cause.to_string()),
+            other => decode_err(other.to_string()),
+        })?;
+    let reader = || {
+        image::ImageReader::new(std::io::Cursor::new(&bytes[..]))
+            .with_guessed_format()
+            .map_err(|e| decode_err(e.to_string()))
+    };
+    // The header alone, without the decoder's own limits: the size is refused here, by name.
+    let mut header = reader()?;
+    header.no_limits();
+    let (w, h) = header
+        .into_dimensions()
+        .map_err(|e| decode_err(e.to_string()))?;
+    if w == 0 || h == 0 || w > MAX_SIDE || h > MAX_SIDE || u64::from(w) * u64::from(h) > MAX_PIXELS
+    {
+        return Err(decode_err(format!(
+            "image is {w} x {h} pixels; expected 1..={MAX_SIDE} per side and at most {MAX_PIXELS} in all"
+        )));
+    }
+    let mut reader = reader()?;
+    let mut limits = image::Limits::default();
+    limits.max_image_width = Some(w);
+    limits.max_image_height = Some(h);
+    // A 16-bit RGBA decode of the largest image, and its 8-bit RGB copy.
+    limits.max_alloc = Some(8 * MAX_PIXELS + 3 * MAX_PIXELS);
+    reader.limits(limits);
+    // A decoder's panic on hostile bytes is a refused frame, not a crash.
+    let image = crate::nets::model::guarded(|| reader.decode())
+        .map_err(decode_err)?
         .map_err(|e| decode_err(e.to_string()))?;
     Ok(image.into_rgb8())
 }

@@ -4,6 +4,10 @@
 //! The loop ticks slower than a camera streams; a queue would hand it frames seconds old, so
 //! each new frame replaces the one before. Three buffers rotate (the producer's, the slot's,
 //! the consumer's), swapped under the lock, so nothing is allocated per frame after start.
+//!
+//! Every frame carries the time its first byte arrived, so a capture can refuse a frame that
+//! was on its way before a given instant (the end of the last move): the robot must decide
+//! on what it sees now, not on a picture taken while it was still turning.
 
 use super::{fit_frame, frame_len, CameraError};
 use image::RgbImage;
@@ -17,6 +21,8 @@ pub(crate) enum End {
     Eof,
     /// The stream ended `got` bytes into a frame.
     Partial { got: usize },
+    /// The bytes are not a valid stream (a y4m header or frame marker); the text says why.
+    Bad(String),
     /// A read or device error; the text says which.
     Failed(String),
 }
@@ -25,6 +31,8 @@ struct Slot {
     frame: Vec<u8>,
     /// Whole frames published so far; the frame in `frame` is number `seq`.
     seq: u64,
+    /// When the first byte of the frame in `frame` arrived.
+    stamp: Instant,
     end: Option<End>,
     /// Set when the consumer is dropped, so the producer stops at its next frame.
     closed: bool,
@@ -48,15 +56,22 @@ pub(crate) struct Publisher {
 }
 
 impl Publisher {
-    /// Swaps a filled `buf` (of the frame length) into the slot; `buf` gets a free buffer back.
-    /// False once the consumer is gone: the producer should stop.
+    /// Swaps a filled `buf` (of the frame length) into the slot, stamped now; `buf` gets a
+    /// free buffer back. False once the consumer is gone: the producer should stop.
+    #[cfg_attr(not(feature = "v4l2"), allow(dead_code))]
     pub(crate) fn publish(&self, buf: &mut Vec<u8>) -> bool {
+        self.publish_at(buf, Instant::now())
+    }
+
+    /// As [`Publisher::publish`], for a frame whose first byte arrived at `stamp`.
+    pub(crate) fn publish_at(&self, buf: &mut Vec<u8>, stamp: Instant) -> bool {
         let mut slot = self.shared.lock();
         if slot.closed {
             return false;
         }
         std::mem::swap(&mut slot.frame, buf);
         slot.seq += 1;
+        slot.stamp = stamp;
         drop(slot);
         self.shared.ready.notify_all();
         true
@@ -91,6 +106,8 @@ pub(crate) struct Latest {
     shared: Arc<Shared>,
     spare: Vec<u8>,
     last_seq: u64,
+    /// Frames skipped as too old since the last one delivered (for the error's message).
+    stale: u64,
     width: u32,
     height: u32,
     deadline: Duration,
@@ -110,6 +127,7 @@ impl Latest {
             slot: Mutex::new(Slot {
                 frame: vec![0; len],
                 seq: 0,
+                stamp: Instant::now(),
                 end: None,
                 closed: false,
             }),
@@ -122,6 +140,7 @@ impl Latest {
             shared,
             spare: vec![0; len],
             last_seq: 0,
+            stale: 0,
             width,
             height,
             deadline,
@@ -150,12 +169,30 @@ impl Latest {
     /// Copies the newest unseen frame into `frame` (resized to the slot's size if it differs),
     /// waiting at most the deadline. Frames already published are delivered before the end.
     pub(crate) fn capture(&mut self, frame: &mut RgbImage) -> Result<(), CameraError> {
+        self.capture_after(frame, None)
+    }
+
+    /// As [`Latest::capture`], but only a frame whose first byte arrived at or after
+    /// `not_before`: older ones are skipped, and if no newer one comes within the deadline
+    /// the error is a [`CameraError::Stale`] timeout (so too on a retry, until a frame is
+    /// delivered).
+    pub(crate) fn capture_after(
+        &mut self,
+        frame: &mut RgbImage,
+        not_before: Option<Instant>,
+    ) -> Result<(), CameraError> {
         let start = Instant::now();
         let mut slot = self.shared.lock();
         loop {
             if slot.seq > self.last_seq {
+                if not_before.is_some_and(|t| slot.stamp < t) {
+                    self.stale += slot.seq - self.last_seq;
+                    self.last_seq = slot.seq;
+                    continue;
+                }
                 std::mem::swap(&mut slot.frame, &mut self.spare);
                 self.last_seq = slot.seq;
+                self.stale = 0;
                 break;
             }
             if let Some(end) = &slot.end {
@@ -163,10 +200,19 @@ impl Latest {
             }
             let waited = start.elapsed();
             if waited >= self.deadline {
-                return Err(CameraError::Timeout {
-                    source_name: self.name.clone(),
-                    deadline_ms: self.deadline.as_millis() as u64,
-                    frames: slot.seq,
+                let deadline_ms = self.deadline.as_millis() as u64;
+                return Err(if self.stale > 0 {
+                    CameraError::Stale {
+                        source_name: self.name.clone(),
+                        deadline_ms,
+                        skipped: self.stale,
+                    }
+                } else {
+                    CameraError::Timeout {
+                        source_name: self.name.clone(),
+                        deadline_ms,
+                        frames: slot.seq,
+                    }
                 });
             }
             slot = self
@@ -197,6 +243,11 @@ impl Latest {
                 expected: self.spare.len(),
                 width: self.width,
                 height: self.height,
+            },
+            End::Bad(why) => CameraError::BadStream {
+                source_name: self.name.clone(),
+                frames,
+                reason: why.clone(),
             },
             End::Failed(why) => CameraError::Disconnected {
                 source_name: self.name.clone(),
@@ -234,6 +285,22 @@ mod tests {
         assert_eq!(frame.as_raw(), &vec![3; 6]);
         let e = latest.capture(&mut frame).unwrap_err();
         assert_eq!(e.kind(), ErrorKind::Timeout, "{e}");
+    }
+
+    #[test]
+    fn a_frame_from_before_the_instant_is_skipped() {
+        let (mut latest, publisher) = slot(60);
+        let old = Instant::now();
+        std::thread::sleep(Duration::from_millis(2));
+        let moved = Instant::now();
+        assert!(publisher.publish_at(&mut vec![1; 6], old));
+        let mut frame = RgbImage::new(2, 1);
+        let e = latest.capture_after(&mut frame, Some(moved)).unwrap_err();
+        assert!(matches!(e, CameraError::Stale { skipped: 1, .. }), "{e}");
+        assert_eq!(e.kind(), ErrorKind::Timeout);
+        assert!(publisher.publish(&mut vec![2; 6]));
+        latest.capture_after(&mut frame, Some(moved)).unwrap();
+        assert_eq!(frame.as_raw(), &vec![2; 6]);
     }
 
     #[test]

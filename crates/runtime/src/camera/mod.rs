@@ -3,22 +3,30 @@
 //!
 //! A source is chosen by configuration (`[camera.source]`), not by code, so the same binary
 //! runs against a USB camera, a recorded folder or a test pipe:
-//! - `stdin`: raw RGB24 frames on standard input (`ffmpeg ... -f rawvideo - | vmsr ...`);
-//! - `command`: a child process writing raw RGB24 frames to its stdout;
+//! - `stdin`: frames on standard input (`ffmpeg ... -f yuv4mpegpipe - | vmsr ...`);
+//! - `command`: a child process writing frames to its stdout, in its own process group
+//!   (ended with the source);
 //! - `folder`: PNG/JPEG images replayed in file-name order, optionally looped;
 //! - `v4l2`: a Video4Linux2 device, with the cargo feature `v4l2`;
 //! - `sim`: the simulator's renderer, which needs the world and the robot's pose, so the caller
 //!   builds it (`vmsr_sim::camera::SimCamera`); [`RobotCamera::open`] refuses it.
 //!
 //! Frame size comes from `[camera] width`/`height`; every source delivers exactly that size.
-//! Streamed sources keep only the newest frame, so a slow tick never reads a stale one.
+//! Streamed sources keep only the newest frame, so a slow tick never reads a stale one, and
+//! the control loop takes only a frame that began arriving after the last move ended.
+//!
+//! A stream's `format` is `y4m` (YUV4MPEG2, recommended: it states its size, checked against
+//! the config, and marks every frame, so a wrong size or a lost byte is an error) or `rgb24`
+//! (raw, the default for old configs: no framing, so a source of the wrong size cannot be told
+//! from a right one).
 //!
 //! ```toml
 //! [camera.source]
 //! kind = "command"
 //! program = "ffmpeg"
-//! args = ["-f", "v4l2", "-i", "/dev/video0", "-pix_fmt", "rgb24", "-s", "80x60",
-//!         "-f", "rawvideo", "-"]
+//! args = ["-f", "v4l2", "-i", "/dev/video0", "-pix_fmt", "yuv420p", "-s", "80x60",
+//!         "-f", "yuv4mpegpipe", "-"]
+//! format = "y4m"
 //! deadline_ms = 200
 //! ```
 
@@ -30,6 +38,7 @@ mod raw;
 mod robot;
 #[cfg(feature = "v4l2")]
 mod v4l2;
+mod y4m;
 
 pub use command::CommandSource;
 pub use error::CameraError;
@@ -57,6 +66,17 @@ fn default_device() -> PathBuf {
     "/dev/video0".into()
 }
 
+/// How a streamed source's bytes are framed (`format` under `[camera.source]`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum StreamFormat {
+    /// Raw RGB24, `width * height * 3` bytes a frame, no header (`ffmpeg -f rawvideo`).
+    #[default]
+    Rgb24,
+    /// YUV4MPEG2 (`ffmpeg -f yuv4mpegpipe`): sized, marked frames. Recommended.
+    Y4m,
+}
+
 /// Where camera frames come from (`[camera.source]`, tagged by `kind`).
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
@@ -64,13 +84,16 @@ pub enum CameraSource {
     /// The simulator's renderer (built by the caller, see the module doc); the default.
     /// A struct variant, not a unit one, so serde refuses unknown keys beside `kind = "sim"`.
     Sim {},
-    /// Raw RGB24 frames of `width * height * 3` bytes on standard input.
+    /// Frames on standard input, y4m or raw RGB24.
     Stdin {
         /// How long `capture` waits for a new frame before a `Timeout` error.
         #[serde(default = "default_deadline_ms")]
         deadline_ms: u64,
+        #[serde(default)]
+        format: StreamFormat,
     },
-    /// A child process writing raw RGB24 frames to its stdout; killed when the camera drops.
+    /// A child process writing frames to its stdout; its process group is killed when the
+    /// camera drops.
     Command {
         /// The program to run (looked up on `PATH`), without a shell.
         program: String,
@@ -78,6 +101,8 @@ pub enum CameraSource {
         args: Vec<String>,
         #[serde(default = "default_deadline_ms")]
         deadline_ms: u64,
+        #[serde(default)]
+        format: StreamFormat,
     },
     /// PNG/JPEG images replayed in file-name (byte) order, resized to the frame size.
     Folder {
@@ -116,7 +141,7 @@ impl CameraSource {
     /// The frame deadline of a streamed source; `None` for `sim` and `folder`, which never wait.
     pub fn deadline(&self) -> Option<Duration> {
         match self {
-            CameraSource::Stdin { deadline_ms }
+            CameraSource::Stdin { deadline_ms, .. }
             | CameraSource::Command { deadline_ms, .. }
             | CameraSource::V4l2 { deadline_ms, .. } => Some(Duration::from_millis(*deadline_ms)),
             CameraSource::Sim {} | CameraSource::Folder { .. } => None,
@@ -127,7 +152,7 @@ impl CameraSource {
     pub fn validate(&self) -> Result<(), CameraError> {
         match self {
             CameraSource::Sim {} => Ok(()),
-            CameraSource::Stdin { deadline_ms } => check_deadline(*deadline_ms),
+            CameraSource::Stdin { deadline_ms, .. } => check_deadline(*deadline_ms),
             CameraSource::Command {
                 program,
                 deadline_ms,
@@ -223,7 +248,8 @@ mod tests {
             CameraSource::Command {
                 program: "cat".into(),
                 args: vec![],
-                deadline_ms: DEFAULT_DEADLINE_MS
+                deadline_ms: DEFAULT_DEADLINE_MS,
+                format: StreamFormat::Rgb24,
             }
         );
         assert_eq!(

@@ -5,6 +5,7 @@
 use super::{CameraError, CameraSource, CommandSource, FolderSource, RawRgbSource};
 use crate::hal::{Camera, ErrorType};
 use image::RgbImage;
+use std::time::Instant;
 
 /// The camera built from a [`CameraSource`]; captures delegate to the concrete source.
 pub enum RobotCamera {
@@ -32,13 +33,16 @@ impl RobotCamera {
         let deadline = source.deadline().unwrap_or_default();
         match source {
             CameraSource::Sim {} => Err(CameraError::SimSource),
-            CameraSource::Stdin { .. } => {
-                RawRgbSource::stdin(width, height, deadline).map(RobotCamera::Stdin)
+            CameraSource::Stdin { format, .. } => {
+                RawRgbSource::stdin(*format, width, height, deadline).map(RobotCamera::Stdin)
             }
-            CameraSource::Command { program, args, .. } => {
-                CommandSource::spawn(program, args, width, height, deadline)
-                    .map(RobotCamera::Command)
-            }
+            CameraSource::Command {
+                program,
+                args,
+                format,
+                ..
+            } => CommandSource::spawn_with_format(program, args, *format, width, height, deadline)
+                .map(RobotCamera::Command),
             CameraSource::Folder { path, looped } => {
                 FolderSource::open(path, *looped, width, height).map(RobotCamera::Folder)
             }
@@ -67,6 +71,20 @@ impl Camera for RobotCamera {
             RobotCamera::Folder(s) => s.capture(frame),
             #[cfg(feature = "v4l2")]
             RobotCamera::V4l2(s) => s.capture(frame),
+        }
+    }
+
+    fn capture_after(
+        &mut self,
+        frame: &mut RgbImage,
+        not_before: Instant,
+    ) -> Result<(), CameraError> {
+        match self {
+            RobotCamera::Stdin(s) => s.capture_after(frame, not_before),
+            RobotCamera::Command(s) => s.capture_after(frame, not_before),
+            RobotCamera::Folder(s) => s.capture_after(frame, not_before),
+            #[cfg(feature = "v4l2")]
+            RobotCamera::V4l2(s) => s.capture_after(frame, not_before),
         }
     }
 }

@@ -121,6 +121,15 @@ impl Camera for V4l2Source {
     fn capture(&mut self, frame: &mut RgbImage) -> Result<(), CameraError> {
         self.latest.capture(frame)
     }
+
+    /// Only a frame dequeued at or after `not_before`.
+    fn capture_after(
+        &mut self,
+        frame: &mut RgbImage,
+        not_before: std::time::Instant,
+    ) -> Result<(), CameraError> {
+        self.latest.capture_after(frame, Some(not_before))
+    }
 }
 
 /// The capture thread. `_dev` keeps the device open as long as the stream uses it.

@@ -143,6 +143,8 @@ pub struct ControlLoop<C: Camera, B: Base> {
     /// Log wall-clock time instead (a real robot); nominal time keeps simulated logs
     /// byte-identical between runs.
     wall_clock: bool,
+    /// When the last move ended: the next decision needs a frame captured after it.
+    moved_at: Option<std::time::Instant>,
 }
 
 impl<C: Camera, B: Base> ControlLoop<C, B> {
@@ -161,6 +163,7 @@ impl<C: Camera, B: Base> ControlLoop<C, B> {
             preprocessor: Preprocessor::new(agent.input_spec()),
             tick_s,
             wall_clock: false,
+            moved_at: None,
         }
     }
 
@@ -214,13 +217,17 @@ impl<C: Camera, B: Base> ControlLoop<C, B> {
         result
     }
 
-    /// A frame, asking again (wheels stopped) after a camera that timed out, up to
-    /// [`CAPTURE_RETRIES`] times: a late frame is worth a wait, every other kind of camera
-    /// error ends the run.
+    /// A frame captured after the last move ended (a stale one is skipped and waited past),
+    /// asking again (wheels stopped) after a camera that timed out, up to [`CAPTURE_RETRIES`]
+    /// times: a late frame is worth a wait, every other kind of camera error ends the run.
     fn capture(&mut self) -> Result<(), LoopError<C::Error, B::Error>> {
         let mut retries = 0;
         loop {
-            match self.camera.capture(&mut self.frame) {
+            let got = match self.moved_at {
+                Some(t) => self.camera.capture_after(&mut self.frame, t),
+                None => self.camera.capture(&mut self.frame),
+            };
+            match got {
                 Ok(()) => return Ok(()),
                 Err(e) if e.kind() == ErrorKind::Timeout && retries < CAPTURE_RETRIES => {
                     retries += 1;
@@ -238,10 +245,10 @@ impl<C: Camera, B: Base> ControlLoop<C, B> {
         self.capture()?;
         self.preprocessor.write(&self.frame, agent.frame_mut()?)?;
         let decision = agent.step()?;
-        let outcome = self
-            .base
-            .execute(decision.action)
-            .map_err(LoopError::Base)?;
+        let outcome = self.base.execute(decision.action);
+        // Also after a failed move: whatever the wheels did, a later frame must follow it.
+        self.moved_at = Some(std::time::Instant::now());
+        let outcome = outcome.map_err(LoopError::Base)?;
         Ok(Tick {
             decision,
             outcome,

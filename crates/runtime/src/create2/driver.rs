@@ -4,6 +4,7 @@
 //! Synchronous by design: the driver reads the stream only while it acts, and drains what
 //! queued up in between, so there is no thread to share state with. Safety rules (from
 //! DESIGN.md and create2-oi.md): a bump, cliff or wheel drop stops the wheels and backs off;
+//! a cliff on [`CLIFF_LIMIT`] actions in a row stops the wheels and ends with an error;
 //! no valid frame for `frame_timeout` stops the wheels and reconnects; a drop to Passive
 //! re-enters Safe; dropping the driver leaves the robot stopped and in Passive.
 
@@ -26,6 +27,11 @@ use std::time::Duration;
 /// charge, capacity, OI mode, encoders, light bumper. 19 data bytes + 13 ids + 3 = 35 bytes a
 /// frame, far under the 172 a 15 ms frame allows at 115200 baud.
 pub const STREAM_IDS: [u8; 13] = [7, 9, 10, 11, 12, 21, 22, 23, 25, 26, 35, 43, 44];
+
+/// Actions in a row that may end on a cliff before the driver stops for good. A cliff makes
+/// every move a short back-off, and a robot that keeps sensing one (a stair edge all around,
+/// a dirty or failed sensor) would otherwise reverse blind for the whole run.
+pub const CLIFF_LIMIT: u32 = 3;
 
 /// How the driver moves and when it gives up (from `[create2]` in the config).
 #[derive(Clone, Debug)]
@@ -135,6 +141,8 @@ pub struct Create2<C: Connector, K: Clock = SystemClock> {
     settings: DriverSettings,
     stats: DriverStats,
     events: Events,
+    /// Actions in a row that ended on a cliff (see [`CLIFF_LIMIT`]).
+    cliff_ticks: u32,
     interrupt: Arc<AtomicBool>,
     buf: [u8; 1024],
 }
@@ -201,6 +209,7 @@ impl<C: Connector, K: Clock> Create2<C, K> {
             settings,
             stats: DriverStats::default(),
             events: Events::default(),
+            cliff_ticks: 0,
             interrupt: Arc::new(AtomicBool::new(false)),
             buf: [0; 1024],
         })
@@ -299,7 +308,7 @@ impl<C: Connector, K: Clock> Create2<C, K> {
         if any {
             return Err(DriverError::NotSafe {
                 port: self.port.clone(),
-                mode: format!("{:?}", self.mode()),
+                mode: mode_name(self.mode()),
             });
         }
         Err(DriverError::NoFrames {
@@ -518,6 +527,7 @@ impl<C: Connector, K: Clock> Create2<C, K> {
         let (min, accel, limit) = (s.min_speed_mm_s, s.accel_mm_s2, s.action_timeout);
         let half_base = s.geometry.wheel_base_mm / 2.0;
         let started = self.clock.now();
+        let stats0 = self.parser.stats();
         loop {
             self.fresh_frame(mv.name())?;
             let (l, r) = self.odometry.travel_mm();
@@ -557,11 +567,20 @@ impl<C: Connector, K: Clock> Create2<C, K> {
             }
             if self.clock.now().saturating_sub(started) > limit {
                 self.drive((0, 0))?;
+                let stats = self.parser.stats();
+                let lossy = stats.bad_frames() > stats0.bad_frames()
+                    || stats.skipped_bytes > stats0.skipped_bytes;
                 return Err(DriverError::Stuck {
                     port: self.port.clone(),
                     action: mv.name(),
                     limit_s: limit.as_secs_f64(),
                     progress: format!("{done:.0} of {target:.0} mm of wheel travel"),
+                    stats: Box::new(StatsLine(stats)),
+                    hint: if lossy {
+                        "frames were damaged or lost during the move: check the cable and the baud rate"
+                    } else {
+                        "wheels stuck?"
+                    },
                 });
             }
             let v = motion::ramp_speed(done, remaining, cruise, min, accel);
@@ -653,6 +672,18 @@ impl<C: Connector, K: Clock> Base for Create2<C, K> {
             Action::Right => self.run_move(Move::Turn(-self.settings.turn_rad))?,
             Action::Forward => self.run_move(Move::Forward(self.settings.step_mm))?,
         };
+        // A stay reads no move's frames: the newest frame says whether the cliff is still there.
+        let cliff = outcome == Outcome::Cliff
+            || (action == Action::Stay && self.latest.any_cliff() == Some(true));
+        self.cliff_ticks = if cliff { self.cliff_ticks + 1 } else { 0 };
+        if self.cliff_ticks >= CLIFF_LIMIT {
+            self.drive((0, 0))?;
+            return Err(DriverError::Cliff {
+                port: self.port.clone(),
+                ticks: self.cliff_ticks,
+                limit: CLIFF_LIMIT,
+            });
+        }
         if outcome.is_collision() {
             self.back_off()?;
         }
@@ -666,6 +697,38 @@ impl<C: Connector, K: Clock> Base for Create2<C, K> {
     fn stop(&mut self) -> Result<(), DriverError> {
         self.drive((0, 0))
     }
+}
+
+/// Stops the wheels and leaves the robot in Passive, with no handshake and no stream: for a
+/// service manager to run after the run process ended however it ended (a SIGKILL or the OOM
+/// killer leaves no time to park, and the OI has no watchdog: the wheels would turn on at the
+/// last command). Sends Drive Direct 0/0, pauses any stream, then Start (→ Passive).
+pub fn stop_robot<C: Connector>(connector: &mut C) -> Result<(), DriverError> {
+    let port = connector.name();
+    let mut link = connector.connect().map_err(|source| DriverError::Open {
+        port: port.clone(),
+        source,
+    })?;
+    for (cmd, during) in [
+        (Command::drive_direct(0, 0)?, "sending Drive Direct 0/0"),
+        (Command::PauseStream(false), "pausing the stream"),
+        (Command::Start, "returning to Passive"),
+    ] {
+        let bytes = cmd.encode()?;
+        link.write_all(&bytes)
+            .and_then(|_| link.flush())
+            .map_err(|source| DriverError::Io {
+                port: port.clone(),
+                during,
+                source,
+            })?;
+    }
+    Ok(())
+}
+
+/// A mode for messages: its name, or what stood in its place.
+fn mode_name(mode: Option<OiMode>) -> String {
+    mode.map_or_else(|| "no valid mode".to_string(), |m| m.to_string())
 }
 
 #[cfg(test)]

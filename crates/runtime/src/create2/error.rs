@@ -28,12 +28,24 @@ pub enum DriverError {
     NotSafe { port: String, mode: String },
     #[error("{port}: a wheel is dropped (robot lifted?); refusing to drive")]
     WheelDrop { port: String },
-    #[error("{port}: {action} not done after {limit_s:.1} s ({progress}); wheels stuck?")]
+    #[error(
+        "{port}: {action} not done after {limit_s:.1} s ({progress}; parser: {stats}); {hint}"
+    )]
     Stuck {
         port: String,
         action: &'static str,
         limit_s: f64,
         progress: String,
+        /// Boxed: the error stays small enough to return by value everywhere.
+        stats: Box<StatsLine>,
+        /// What the counters suggest: a damaged link, or the wheels.
+        hint: &'static str,
+    },
+    #[error("{port}: a cliff sensed on {ticks} actions in a row (limit {limit}); wheels stopped, refusing to back off blind")]
+    Cliff {
+        port: String,
+        ticks: u32,
+        limit: u32,
     },
     #[error("{port}: reconnect failed after {attempts} attempts: {last}")]
     ReconnectFailed {
@@ -53,12 +65,7 @@ pub struct StatsLine(pub ParserStats);
 
 impl std::fmt::Display for StatsLine {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        let s = self.0;
-        write!(
-            f,
-            "{} good frames, {} bad checksums, {} bad lengths, {} bad layouts, {} stray bytes",
-            s.frames, s.bad_checksum, s.bad_length, s.bad_layout, s.skipped_bytes
-        )
+        self.0.fmt(f)
     }
 }
 
@@ -67,9 +74,45 @@ impl crate::hal::Error for DriverError {
         match self {
             DriverError::Open { .. } | DriverError::Io { .. } => ErrorKind::Disconnected,
             DriverError::NoFrames { .. } | DriverError::Stuck { .. } => ErrorKind::Timeout,
-            DriverError::NotSafe { .. } | DriverError::WheelDrop { .. } => ErrorKind::Safety,
+            DriverError::NotSafe { .. }
+            | DriverError::WheelDrop { .. }
+            | DriverError::Cliff { .. } => ErrorKind::Safety,
             DriverError::ReconnectFailed { last, .. } => last.kind(),
             DriverError::Interrupted | DriverError::Command(_) => ErrorKind::Other,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_stuck_move_shows_the_link_counters_in_words() {
+        let stats = ParserStats {
+            frames: 40,
+            bad_checksum: 7,
+            bad_length: 2,
+            bad_layout: 0,
+            skipped_bytes: 310,
+        };
+        let e = DriverError::Stuck {
+            port: "/dev/ttyUSB0".into(),
+            action: "forward step",
+            limit_s: 10.0,
+            progress: "120 of 400 mm of wheel travel".into(),
+            stats: Box::new(StatsLine(stats)),
+            hint: "frames were damaged or lost during the move: check the cable and the baud rate",
+        };
+        let text = e.to_string();
+        for part in [
+            "/dev/ttyUSB0",
+            "40 good frames",
+            "7 bad checksums",
+            "310 stray bytes",
+        ] {
+            assert!(text.contains(part), "{text}");
+        }
+        assert!(!text.contains('{') && !text.contains("Some("), "{text}");
     }
 }

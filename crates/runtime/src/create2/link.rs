@@ -51,6 +51,24 @@ impl Connector for SerialConnector {
     type Link = Box<dyn serialport::SerialPort>;
 
     fn connect(&mut self) -> io::Result<Self::Link> {
+        // A file, folder or FIFO named as the port is no serial line: say so before open().
+        if let Ok(meta) = std::fs::metadata(&self.port) {
+            use std::os::unix::fs::FileTypeExt;
+            let t = meta.file_type();
+            if !t.is_char_device() {
+                let what = if t.is_dir() {
+                    "a folder"
+                } else if t.is_file() {
+                    "a regular file"
+                } else {
+                    "a FIFO, socket or block device"
+                };
+                return Err(io::Error::new(
+                    io::ErrorKind::InvalidInput,
+                    format!("not a serial port ({what})"),
+                ));
+            }
+        }
         // serialport puts the line in raw mode before we write: on a pty, 0x13 (the stream
         // header) would otherwise be XOFF and 0x03 an interrupt.
         serialport::new(&self.port, self.baud)
@@ -61,6 +79,15 @@ impl Connector for SerialConnector {
             .timeout(Duration::from_millis(20))
             .open()
             .map_err(io::Error::from)
+            .map_err(|e| {
+                // ENOTTY (serialport keeps only its text, "Not a typewriter") from a
+                // character device that is no terminal, such as /dev/null.
+                if e.to_string().contains("Not a typewriter") {
+                    io::Error::new(e.kind(), "not a serial port or terminal")
+                } else {
+                    e
+                }
+            })
     }
 
     fn name(&self) -> String {

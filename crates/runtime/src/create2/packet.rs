@@ -96,6 +96,18 @@ impl OiMode {
     }
 }
 
+/// The mode's name in messages ("Passive"), as the OI spec writes it.
+impl std::fmt::Display for OiMode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            OiMode::Off => "Off",
+            OiMode::Passive => "Passive",
+            OiMode::Safe => "Safe",
+            OiMode::Full => "Full",
+        })
+    }
+}
+
 /// Raw values of single packets 7..=58 as the wire carries them, plus which ones were set.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct SensorValues {

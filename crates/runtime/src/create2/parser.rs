@@ -29,6 +29,17 @@ pub struct ParserStats {
     pub skipped_bytes: u64,
 }
 
+/// One line for messages: every counter, named, so a lossy link shows as what it is.
+impl std::fmt::Display for ParserStats {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} good frames, {} bad checksums, {} bad lengths, {} bad layouts, {} stray bytes",
+            self.frames, self.bad_checksum, self.bad_length, self.bad_layout, self.skipped_bytes
+        )
+    }
+}
+
 impl ParserStats {
     /// Candidate frames refused for any reason.
     pub fn bad_frames(&self) -> u64 {

@@ -6,11 +6,9 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum MapError {
-    #[error("cannot read {path}: {source}")]
-    Read {
-        path: PathBuf,
-        source: std::io::Error,
-    },
+    /// The YAML or image is not a regular file, or is over its size limit.
+    #[error(transparent)]
+    Input(#[from] crate::input::InputError),
 
     /// The map YAML is not the flat `key: value` file map_server writes.
     #[error("{path}:{line}: {message}")]

@@ -40,7 +40,21 @@ pub struct MapSpec {
 }
 
 /// Largest grid a map may become, cells per side (a 1 km floor at 5 cm).
-const MAX_SIDE_CELLS: usize = 20_000;
+pub const MAX_SIDE_CELLS: usize = 20_000;
+/// Largest grid a map may become in all: 2^24 cells, a 204.8 m x 204.8 m floor at 5 cm. The
+/// loader keeps several per-cell fields (occupancy, regions, clearance, labels), a few hundred
+/// megabytes at this size; a larger claim (a small image at a coarse `resolution`) is refused
+/// before any of it is allocated.
+pub const MAX_CELLS: usize = 1 << 24;
+/// Largest map image, pixels per side.
+pub const MAX_SIDE_PIXELS: u64 = 100_000;
+/// Largest map image in all: 2^27 pixels (an 11585-pixel square; 580 m at 5 cm/pixel).
+pub const MAX_PIXELS: u64 = 1 << 27;
+/// Farthest map origin from (0, 0), metres: world coordinates are f32, and beyond this their
+/// step exceeds a millimetre.
+pub const MAX_ORIGIN_M: f64 = 10_000.0;
+/// Finest and coarsest resolutions accepted, metres per pixel.
+pub const RESOLUTION_RANGE: std::ops::RangeInclusive<f64> = 0.001..=10.0;
 /// Free slivers narrower than about twice this are removed (morphological opening), metres.
 const OPENING_RADIUS_M: f32 = 0.1;
 /// Free space where the clearance is at least this is a room's core; narrower parts (doors,
@@ -51,19 +65,36 @@ const MIN_CORE_AREA_M2: f32 = 1.0;
 /// Wall cells within this many cells of a cut between two regions are door frames.
 const DOOR_FRAME_CELLS: i64 = 2;
 
-/// Loads a map_server map as a building named after the YAML file's stem.
+/// Loads a map_server map as a building named after the YAML file's stem. Both files are read
+/// size-bounded and as regular files only (a FIFO or a device is refused, not read).
 pub fn load(yaml: &Path) -> Result<Building, MapError> {
-    let text = std::fs::read_to_string(yaml).map_err(|source| MapError::Read {
-        path: yaml.to_owned(),
-        source,
-    })?;
+    let text = crate::input::read_text(yaml, crate::input::TEXT_LIMIT, "a map YAML")?;
     let spec = parse_yaml(&text, yaml)?;
-    let image_path = if spec.image.is_absolute() {
+    let image_path = image_path(yaml, &spec);
+    let bytes = crate::input::read_bounded(&image_path, crate::input::IMAGE_LIMIT, "a map image")?;
+    from_parts(yaml, &spec, &decode_image(&bytes, &image_path)?)
+}
+
+/// Loads a map from its YAML text and image bytes, as [`load`] does from files; `yaml` names
+/// the map (its stem) and the files in messages. Any bytes give a building or an error.
+pub fn from_bytes(yaml: &Path, text: &str, image: &[u8]) -> Result<Building, MapError> {
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+    let spec = parse_yaml(text, yaml)?;
+    let pixels = decode_image(image, &image_path(yaml, &spec))?;
+    from_parts(yaml, &spec, &pixels)
+}
+
+/// The image file a map YAML names, relative to the YAML's folder.
+pub fn image_path(yaml: &Path, spec: &MapSpec) -> PathBuf {
+    if spec.image.is_absolute() {
         spec.image.clone()
     } else {
         yaml.parent().unwrap_or(Path::new(".")).join(&spec.image)
-    };
-    let pixels = read_image(&image_path)?;
+    }
+}
+
+/// The building of a parsed map: the grid of [`build_grid`], named after the YAML file.
+pub fn from_parts(yaml: &Path, spec: &MapSpec, pixels: &MapPixels) -> Result<Building, MapError> {
     let name = yaml
         .file_stem()
         .map(|s| s.to_string_lossy().into_owned())
@@ -73,7 +104,7 @@ pub fn load(yaml: &Path) -> Result<Building, MapError> {
         ("map", Some(dir)) => dir.to_string_lossy().into_owned(),
         _ => name,
     };
-    let grid = build_grid(&spec, &pixels, yaml)?;
+    let grid = build_grid(spec, pixels, yaml)?;
     let palette_seed = super::name_seed(&name) ^ 0x0000_00A9_5E0F_0A95;
     Ok(Building::new(name, grid, palette_seed))
 }
@@ -151,10 +182,14 @@ pub fn parse_yaml(text: &str, path: &Path) -> Result<MapSpec, MapError> {
     }
     let (resolution, _) = required("resolution")?;
     let resolution = number("resolution", resolution)?;
-    if resolution <= 0.0 || resolution > 10.0 {
+    if !RESOLUTION_RANGE.contains(&resolution) {
         return Err(key_error(
             "resolution",
-            format!("expected 0 < metres per pixel <= 10, found {resolution}"),
+            format!(
+                "expected {} <= metres per pixel <= {}, found {resolution}",
+                RESOLUTION_RANGE.start(),
+                RESOLUTION_RANGE.end()
+            ),
         ));
     }
     let (origin_text, _) = required("origin")?;
@@ -177,6 +212,14 @@ pub fn parse_yaml(text: &str, path: &Path) -> Result<MapSpec, MapError> {
         .iter()
         .map(|v| number("origin", v))
         .collect::<Result<_, _>>()?;
+    if origin[..2].iter().any(|v| v.abs() > MAX_ORIGIN_M) {
+        return Err(key_error(
+            "origin",
+            format!(
+                "x and y must be within {MAX_ORIGIN_M} m of 0 (world coordinates are f32), found `{origin_text}`"
+            ),
+        ));
+    }
     let negate = match get("negate").map(|(v, _)| unquote(v)) {
         None | Some("0") | Some("false") | Some("False") => false,
         Some("1") | Some("true") | Some("True") => true,
@@ -264,28 +307,51 @@ fn parse_list(v: &str) -> Option<Vec<&str>> {
 
 /// Reads a PGM (P5 binary or P2 text, 8 or 16 bit) or, through the image crate, a PNG or JPEG.
 pub fn read_image(path: &Path) -> Result<MapPixels, MapError> {
-    let bytes = std::fs::read(path).map_err(|source| MapError::Read {
-        path: path.to_owned(),
-        source,
-    })?;
+    let bytes = crate::input::read_bounded(path, crate::input::IMAGE_LIMIT, "a map image")?;
+    decode_image(&bytes, path)
+}
+
+/// Decodes map image bytes: a PGM by [`parse_pgm`], else a PNG or JPEG through the image
+/// crate (any bit depth, grey, grey+alpha, palette or colour, scaled to 8 bits; colour channels
+/// averaged as map_server does). The size is checked from the header before decoding.
+pub fn decode_image(bytes: &[u8], path: &Path) -> Result<MapPixels, MapError> {
     if bytes.starts_with(b"P5") || bytes.starts_with(b"P2") {
-        return parse_pgm(&bytes, path);
+        return parse_pgm(bytes, path);
     }
-    let image = image::load_from_memory(&bytes).map_err(|e| MapError::MapImage {
+    let error = |message: String| MapError::MapImage {
         path: path.to_owned(),
         offset: 0,
-        message: format!("not a PGM (P5/P2) and not an image the image crate reads: {e}"),
-    })?;
+        message,
+    };
+    let not_an_image = |e: &dyn std::fmt::Display| {
+        error(format!(
+            "not a PGM (P5/P2) and not an image the image crate reads: {e}"
+        ))
+    };
+    let reader = || {
+        image::ImageReader::new(std::io::Cursor::new(bytes))
+            .with_guessed_format()
+            .map_err(|e| not_an_image(&e))
+    };
+    // The header alone, without the decoder's own limits: the size is refused here, by name.
+    let mut header = reader()?;
+    header.no_limits();
+    let (w, h) = header.into_dimensions().map_err(|e| not_an_image(&e))?;
+    check_pixels(u64::from(w), u64::from(h)).map_err(error)?;
+    let mut reader = reader()?;
+    let mut limits = image::Limits::default();
+    limits.max_image_width = Some(w);
+    limits.max_image_height = Some(h);
+    // Decoding buffers plus the RGBA copy below; room for a 16-bit RGBA image of MAX_PIXELS.
+    limits.max_alloc = Some(8 * MAX_PIXELS);
+    reader.limits(limits);
+    // A decoder's panic on hostile bytes is a refused image, not a crash.
+    let image = crate::nets::model::guarded(|| reader.decode())
+        .map_err(|m| not_an_image(&m))?
+        .map_err(|e| not_an_image(&e))?;
     let has_alpha = image.color().has_alpha();
     let rgba = image.to_rgba8();
     let (width, height) = (rgba.width() as usize, rgba.height() as usize);
-    if width == 0 || height == 0 {
-        return Err(MapError::MapImage {
-            path: path.to_owned(),
-            offset: 0,
-            message: format!("image is {width} x {height} pixels; expected at least 1 x 1"),
-        });
-    }
     let mut value = Vec::with_capacity(width * height);
     let mut alpha = Vec::with_capacity(width * height);
     for p in rgba.pixels() {
@@ -301,7 +367,33 @@ pub fn read_image(path: &Path) -> Result<MapPixels, MapError> {
     })
 }
 
+/// A claimed image size within [`MAX_SIDE_PIXELS`] and [`MAX_PIXELS`], and not empty.
+fn check_pixels(width: u64, height: u64) -> Result<(), String> {
+    if width == 0 || height == 0 {
+        return Err(format!(
+            "image is {width} x {height} pixels; expected at least 1 x 1"
+        ));
+    }
+    if width > MAX_SIDE_PIXELS || height > MAX_SIDE_PIXELS {
+        return Err(format!(
+            "image is {width} x {height} pixels; at most {MAX_SIDE_PIXELS} per side"
+        ));
+    }
+    if width * height > MAX_PIXELS {
+        return Err(format!(
+            "image is {width} x {height} = {} pixels; at most {MAX_PIXELS}",
+            width * height
+        ));
+    }
+    Ok(())
+}
+
 /// Parses a binary (P5) or plain (P2) PGM; errors name the byte offset where it went wrong.
+///
+/// Every header field is honoured: the size (checked against the bytes actually present
+/// before anything is allocated), a maximum grey value of 1..=65535 (samples scaled from it to
+/// 0..=255; above 255 they are two bytes, big-endian), and a sample above the maximum, a short
+/// raster or bytes after it are refused.
 pub fn parse_pgm(bytes: &[u8], path: &Path) -> Result<MapPixels, MapError> {
     let error = |offset: usize, message: String| MapError::MapImage {
         path: path.to_owned(),
@@ -312,20 +404,27 @@ pub fn parse_pgm(bytes: &[u8], path: &Path) -> Result<MapPixels, MapError> {
     if !(plain || bytes.starts_with(b"P5")) {
         return Err(error(0, "expected the PGM magic `P5` or `P2`".into()));
     }
+    if !bytes
+        .get(2)
+        .is_some_and(|b| b.is_ascii_whitespace() || *b == b'#')
+    {
+        return Err(error(2, "expected white space after the PGM magic".into()));
+    }
     let mut pos = 2;
-    // Header tokens: whitespace and `#` comments between them.
-    let token = |pos: &mut usize, what: &str| -> Result<u64, MapError> {
-        loop {
-            match bytes.get(*pos) {
-                Some(b) if b.is_ascii_whitespace() => *pos += 1,
-                Some(b'#') => {
-                    while bytes.get(*pos).is_some_and(|b| *b != b'\n') {
-                        *pos += 1;
-                    }
+    // White space and `#` comments (to the end of the line) between tokens.
+    let skip = |pos: &mut usize| loop {
+        match bytes.get(*pos) {
+            Some(b) if b.is_ascii_whitespace() => *pos += 1,
+            Some(b'#') => {
+                while bytes.get(*pos).is_some_and(|b| *b != b'\n') {
+                    *pos += 1;
                 }
-                _ => break,
             }
+            _ => break,
         }
+    };
+    let token = |pos: &mut usize, what: &dyn Fn() -> String| -> Result<u64, MapError> {
+        skip(pos);
         let start = *pos;
         while bytes.get(*pos).is_some_and(u8::is_ascii_digit) {
             *pos += 1;
@@ -336,50 +435,65 @@ pub fn parse_pgm(bytes: &[u8], path: &Path) -> Result<MapPixels, MapError> {
                 .map_or("end of file".to_string(), |b| format!("byte 0x{b:02x}"));
             return Err(error(
                 start,
-                format!("expected {what} (a decimal number), found {found}"),
+                format!("expected {} (a decimal number), found {found}", what()),
             ));
         }
         std::str::from_utf8(&bytes[start..*pos])
             .ok()
             .and_then(|s| s.parse::<u64>().ok())
-            .ok_or_else(|| error(start, format!("{what} is too large")))
+            .ok_or_else(|| error(start, format!("{} is too large", what())))
     };
-    let width = token(&mut pos, "the width")? as usize;
-    let height = token(&mut pos, "the height")? as usize;
+    let width = token(&mut pos, &|| "the width".into())?;
+    let height = token(&mut pos, &|| "the height".into())?;
     let maxval_at = pos;
-    let maxval = token(&mut pos, "the maximum grey value")?;
-    if width == 0 || height == 0 {
-        return Err(error(
-            3,
-            format!("image is {width} x {height} pixels; expected at least 1 x 1"),
-        ));
-    }
-    if width > 100_000 || height > 100_000 {
-        return Err(error(
-            3,
-            format!("image is {width} x {height} pixels; at most 100000 per side"),
-        ));
-    }
+    let maxval = token(&mut pos, &|| "the maximum grey value".into())?;
+    check_pixels(width, height).map_err(|m| error(3, m))?;
     if maxval == 0 || maxval > 65_535 {
         return Err(error(
             maxval_at,
             format!("maximum grey value {maxval}; expected 1..=65535"),
         ));
     }
+    // Both within MAX_SIDE_PIXELS: the product fits any usize of 64 bits, and MAX_PIXELS
+    // fits 32.
+    let (width, height) = (width as usize, height as usize);
     let n = width * height;
-    let scale = |v: u64| ((v.min(maxval) * 255 + maxval / 2) / maxval) as u8;
-    let mut value = Vec::with_capacity(n);
-    if plain {
+    let scale = |v: u64| ((v * 255 + maxval / 2) / maxval) as u8;
+    let above = |k: usize, v: u64, at: usize| {
+        error(
+            at,
+            format!("pixel {k} is {v}, above the maximum grey value {maxval}"),
+        )
+    };
+    let value = if plain {
+        // Each sample takes a digit and a separator: refuse a claim the bytes cannot hold
+        // before allocating for it.
+        let room = (bytes.len() - pos).div_ceil(2);
+        if n > room {
+            return Err(error(
+                bytes.len(),
+                format!(
+                    "raster ends early: {width} x {height} pixels need {n} numbers after the header (byte {pos}), the {} bytes left hold at most {room}",
+                    bytes.len() - pos
+                ),
+            ));
+        }
+        let mut value = Vec::with_capacity(n);
         for k in 0..n {
-            let v = token(&mut pos, &format!("pixel {k} of {n}"))?;
+            let v = token(&mut pos, &|| format!("pixel {k} of {n}"))?;
             if v > maxval {
-                return Err(error(
-                    pos,
-                    format!("pixel {k} is {v}, above the maximum {maxval}"),
-                ));
+                return Err(above(k, v, pos));
             }
             value.push(scale(v));
         }
+        skip(&mut pos);
+        if pos < bytes.len() {
+            return Err(error(
+                pos,
+                format!("unexpected data after the {n} pixels of a {width} x {height} image"),
+            ));
+        }
+        value
     } else {
         // Exactly one whitespace byte separates the header from the raster.
         if !bytes.get(pos).is_some_and(u8::is_ascii_whitespace) {
@@ -401,15 +515,32 @@ pub fn parse_pgm(bytes: &[u8], path: &Path) -> Result<MapPixels, MapError> {
                 ),
             ));
         }
-        for k in 0..n {
-            let v = if depth == 2 {
-                u64::from(u16::from_be_bytes([data[2 * k], data[2 * k + 1]]))
-            } else {
-                u64::from(data[k])
-            };
+        if data.len() > needed {
+            return Err(error(
+                pos + needed,
+                format!(
+                    "{} bytes after the raster of {width} x {height} pixels at {depth} byte(s) (a second image, or a wrong size in the header)",
+                    data.len() - needed
+                ),
+            ));
+        }
+        let mut value = Vec::with_capacity(n);
+        let samples: Box<dyn Iterator<Item = u64>> = if depth == 2 {
+            Box::new(
+                data.chunks_exact(2)
+                    .map(|s| u64::from(u16::from_be_bytes([s[0], s[1]]))),
+            )
+        } else {
+            Box::new(data.iter().map(|&v| u64::from(v)))
+        };
+        for (k, v) in samples.enumerate() {
+            if v > maxval {
+                return Err(above(k, v, pos + k * depth));
+            }
             value.push(scale(v));
         }
-    }
+        value
+    };
     Ok(MapPixels {
         width,
         height,
@@ -438,8 +569,9 @@ pub fn build_grid(
     yaml: &Path,
 ) -> Result<OccupancyGrid, MapError> {
     let (pw, ph) = (pixels.width, pixels.height);
-    let n = pw * ph;
-    if n == 0 || pixels.value.len() != n || pixels.alpha.len() != n {
+    // `MapPixels` is public: its fields are checked, not trusted to agree.
+    let n = pw.saturating_mul(ph);
+    if n == 0 || n > MAX_PIXELS as usize || pixels.value.len() != n || pixels.alpha.len() != n {
         return Err(MapError::MapImage {
             path: yaml.with_file_name(&spec.image),
             offset: 0,
@@ -457,15 +589,40 @@ pub fn build_grid(
         .map(|(&v, &a)| pixel_is_free(spec, v, a))
         .collect();
     let res = spec.resolution;
-    let c = f64::from(CELL_M);
-    let w = ((pw as f64 * res / c) - 1e-6).ceil().max(1.0) as usize;
-    let h = ((ph as f64 * res / c) - 1e-6).ceil().max(1.0) as usize;
-    if w > MAX_SIDE_CELLS || h > MAX_SIDE_CELLS {
+    if !RESOLUTION_RANGE.contains(&res) {
         return Err(MapError::MapKey {
             path: yaml.to_owned(),
             key: "resolution",
+            message: format!("{res} m/pixel is outside {RESOLUTION_RANGE:?}"),
+        });
+    }
+    let c = f64::from(CELL_M);
+    // Sizes in f64 first: a coarse resolution must not size anything before it is checked.
+    let wf = ((pw as f64 * res / c) - 1e-6).ceil().max(1.0);
+    let hf = ((ph as f64 * res / c) - 1e-6).ceil().max(1.0);
+    let too_large = |limit: String| MapError::MapKey {
+        path: yaml.to_owned(),
+        key: "resolution",
+        message: format!(
+            "{pw} x {ph} pixels at {res} m/pixel make a {wf} x {hf} grid of 5 cm cells; {limit}"
+        ),
+    };
+    if wf > MAX_SIDE_CELLS as f64 || hf > MAX_SIDE_CELLS as f64 {
+        return Err(too_large(format!("at most {MAX_SIDE_CELLS} per side")));
+    }
+    if wf * hf > MAX_CELLS as f64 {
+        return Err(too_large(format!(
+            "at most {MAX_CELLS} cells in all (a 204.8 m x 204.8 m floor)"
+        )));
+    }
+    let (w, h) = (wf as usize, hf as usize);
+    if !(spec.origin.0.abs() <= MAX_ORIGIN_M && spec.origin.1.abs() <= MAX_ORIGIN_M) {
+        return Err(MapError::MapKey {
+            path: yaml.to_owned(),
+            key: "origin",
             message: format!(
-                "{pw} x {ph} pixels at {res} m/pixel make a {w} x {h} grid of 5 cm cells; at most {MAX_SIDE_CELLS} per side"
+                "({}, {}) is not within {MAX_ORIGIN_M} m of 0",
+                spec.origin.0, spec.origin.1
             ),
         });
     }

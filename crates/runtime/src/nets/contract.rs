@@ -11,6 +11,21 @@ use std::path::Path;
 /// The contract version this runtime implements (`vmsr.contract`).
 pub const CONTRACT_VERSION: &str = "1";
 
+/// Largest image side a model may ask for, pixels. Sizes come from the file, and every input
+/// tensor and each frame's preprocessing is allocated from them, so they are bounded before
+/// anything is made (the shipped models take 80 x 60; a camera delivers at most 4096 a side).
+pub const MAX_IMAGE_SIDE: usize = 1024;
+/// Most subroutines K a model may declare (the paper uses 4).
+pub const MAX_SUBROUTINES: usize = 256;
+/// Widest hidden state a contract may declare; the runtime's own limit (its ring buffer's
+/// slot width) is smaller and checked at load, before any tensor is made.
+pub const MAX_HIDDEN_SIZE: usize = 65_536;
+/// Most steps per subroutine T (or L for meta) a model may declare.
+pub const MAX_SUBROUTINE_LENGTH: usize = 100_000;
+/// Pixel normalisation bounds: `(pixel/255 - mean) / std` must stay a sensible f32.
+const MEAN_RANGE: std::ops::RangeInclusive<f32> = -10.0..=10.0;
+const STD_RANGE: std::ops::RangeInclusive<f32> = 1e-3..=100.0;
+
 /// Which net a file is.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Role {
@@ -189,6 +204,19 @@ impl Contract {
             get(key).ok_or_else(|| err(key, what.to_string(), "no such key".to_string()))
         };
 
+        // A key given twice has two meanings; neither is silently dropped.
+        let mut seen = std::collections::HashSet::new();
+        for (key, _) in props {
+            if key.starts_with("vmsr.") && !seen.insert(key.as_str()) {
+                return Err(NetError::Metadata {
+                    path: path.to_owned(),
+                    role: role_name,
+                    key: "metadata_props",
+                    expected: "each vmsr key once".into(),
+                    found: format!("`{key}` twice"),
+                });
+            }
+        }
         let role_text = require("vmsr.role", "inverse | affordance | subroutine | meta")?;
         match Role::from_name(role_text) {
             Some(r) if r == expected => {}
@@ -208,19 +236,27 @@ impl Contract {
                 format!("\"{version}\""),
             ));
         }
-        let positive = |key: &'static str| -> Result<usize, NetError> {
+        // Bounded here, before any tensor is sized by it.
+        let positive = |key: &'static str, max: usize| -> Result<usize, NetError> {
             let text = require(key, "a positive integer")?;
-            match text.trim().parse::<usize>() {
-                Ok(n) if n > 0 => Ok(n),
-                _ => Err(err(key, "a positive integer".into(), format!("\"{text}\""))),
+            let expected = || format!("an integer in 1..={max}");
+            match text.trim().parse::<u64>() {
+                Ok(n) if n > 0 && n <= max as u64 => Ok(n as usize),
+                _ => Err(err(key, expected(), format!("\"{text}\""))),
             }
         };
-        let triple = |key: &'static str, must_be_positive: bool| -> Result<[f32; 3], NetError> {
+        let triple = |key: &'static str,
+                      range: std::ops::RangeInclusive<f32>|
+         -> Result<[f32; 3], NetError> {
             let text = require(key, "three comma-separated floats")?;
             let bad = || {
                 err(
                     key,
-                    "three comma-separated finite floats".into(),
+                    format!(
+                        "three comma-separated floats in {}..={}",
+                        range.start(),
+                        range.end()
+                    ),
                     format!("\"{text}\""),
                 )
             };
@@ -231,7 +267,7 @@ impl Contract {
                     .next()
                     .and_then(|p| p.trim().parse().ok())
                     .ok_or_else(bad)?;
-                if !v.is_finite() || (must_be_positive && v <= 0.0) {
+                if !range.contains(&v) {
                     return Err(bad());
                 }
                 *slot = v;
@@ -242,10 +278,10 @@ impl Contract {
             Ok(out)
         };
         let input = InputSpec {
-            height: positive("vmsr.image_height")?,
-            width: positive("vmsr.image_width")?,
-            mean: triple("vmsr.pixel_mean", false)?,
-            std: triple("vmsr.pixel_std", true)?,
+            height: positive("vmsr.image_height", MAX_IMAGE_SIDE)?,
+            width: positive("vmsr.image_width", MAX_IMAGE_SIDE)?,
+            mean: triple("vmsr.pixel_mean", MEAN_RANGE)?,
+            std: triple("vmsr.pixel_std", STD_RANGE)?,
         };
         let actions = require("vmsr.actions", "\"stay,left,right,forward\"")?;
         let expected_actions = Action::NAMES.join(",");
@@ -263,19 +299,19 @@ impl Contract {
         let (num_subroutines, hidden_size, subroutine_length) = match expected {
             Role::Inverse => (None, None, None),
             Role::Affordance => (
-                Some(positive("vmsr.num_subroutines")?),
+                Some(positive("vmsr.num_subroutines", MAX_SUBROUTINES)?),
                 None,
-                Some(positive("vmsr.subroutine_length")?),
+                Some(positive("vmsr.subroutine_length", MAX_SUBROUTINE_LENGTH)?),
             ),
             Role::Subroutine => (
-                Some(positive("vmsr.num_subroutines")?),
-                Some(positive("vmsr.hidden_size")?),
-                Some(positive("vmsr.subroutine_length")?),
+                Some(positive("vmsr.num_subroutines", MAX_SUBROUTINES)?),
+                Some(positive("vmsr.hidden_size", MAX_HIDDEN_SIZE)?),
+                Some(positive("vmsr.subroutine_length", MAX_SUBROUTINE_LENGTH)?),
             ),
             Role::Meta => (
-                Some(positive("vmsr.num_subroutines")?),
+                Some(positive("vmsr.num_subroutines", MAX_SUBROUTINES)?),
                 None,
-                Some(positive("vmsr.subroutine_length")?),
+                Some(positive("vmsr.subroutine_length", MAX_SUBROUTINE_LENGTH)?),
             ),
         };
         let task = match expected {

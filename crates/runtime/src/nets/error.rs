@@ -15,6 +15,14 @@ pub enum NetError {
         role: &'static str,
         cause: std::io::Error,
     },
+    /// A path that is not a regular file, or one over the model size limit.
+    #[error("{role} model {cause}")]
+    Input {
+        role: &'static str,
+        cause: crate::input::InputError,
+    },
+    #[error("model {path} ({role}) is empty (0 bytes): not an ONNX file")]
+    Empty { path: PathBuf, role: &'static str },
     #[error("model {path} ({role}) is not a readable ONNX file ({len} bytes; truncated or corrupt?): {message}")]
     Decode {
         path: PathBuf,
@@ -37,6 +45,24 @@ pub enum NetError {
         what: String,
         expected: String,
         found: String,
+    },
+    /// A header field of the ONNX file (IR version, operator set, external data) this runtime
+    /// does not handle.
+    #[error("model {path} ({role}): {field}: {message}")]
+    Unsupported {
+        path: PathBuf,
+        role: &'static str,
+        field: &'static str,
+        message: String,
+    },
+    /// A size from the file (metadata or a tensor's dims) over what may be allocated.
+    #[error("model {path} ({role}): {what} is {found}, above the limit of {max}")]
+    TooLarge {
+        path: PathBuf,
+        role: &'static str,
+        what: String,
+        found: u64,
+        max: u64,
     },
     #[error("model {path} ({role}): tract failed to {stage}: {message}")]
     Tract {

@@ -217,11 +217,7 @@ pub struct Subroutine {
 impl Subroutine {
     /// Loads π, refusing a hidden size above `max_hidden` (the ring buffer's slot width).
     pub fn load(path: &Path, batch: usize, max_hidden: usize) -> Result<Subroutine, NetError> {
-        let bytes = std::fs::read(path).map_err(|cause| NetError::Read {
-            path: path.to_owned(),
-            role: Role::Subroutine.name(),
-            cause,
-        })?;
+        let bytes = model::read_model(path, Role::Subroutine)?;
         Subroutine::from_bytes(&bytes, path, batch, max_hidden)
     }
 
@@ -231,17 +227,19 @@ impl Subroutine {
         batch: usize,
         max_hidden: usize,
     ) -> Result<Subroutine, NetError> {
-        let model = Model::from_bytes(bytes, path, Role::Subroutine, batch)?;
-        let c = model.contract();
-        let hidden = c.hidden_size.unwrap_or(0);
-        if hidden > max_hidden {
-            return Err(NetError::HiddenTooLarge {
+        // Checked before the model makes its tensors: a hostile hidden size must not size one.
+        let fits = |c: &Contract| match c.hidden_size.unwrap_or(0) {
+            hidden if hidden > max_hidden => Err(NetError::HiddenTooLarge {
                 path: path.to_owned(),
                 role: Role::Subroutine.name(),
                 hidden,
                 max: max_hidden,
-            });
-        }
+            }),
+            _ => Ok(()),
+        };
+        let model = Model::from_bytes_checked(bytes, path, Role::Subroutine, batch, fits)?;
+        let c = model.contract();
+        let hidden = c.hidden_size.unwrap_or(0);
         let (k, t) = (
             c.num_subroutines.unwrap_or(1),
             c.subroutine_length.unwrap_or(1),

@@ -45,6 +45,9 @@ pub enum EmulatorError {
         target: PathBuf,
         source: std::io::Error,
     },
+    /// The link path holds something the emulator did not make: it is never replaced.
+    #[error("link {}: {what} is already there; only a symlink to a terminal (an earlier emulator's) or a dangling symlink is replaced: remove it or choose another path", link.display())]
+    LinkOccupied { link: PathBuf, what: &'static str },
     #[error("the start pose ({x:.3}, {y:.3}) m is not free for a disc of radius {radius_m} m in building `{building}`")]
     StartNotFree {
         x: f32,
@@ -151,8 +154,50 @@ fn set_nonblocking(port: &TTYPort) -> std::io::Result<()> {
     Ok(())
 }
 
-/// Points `link` at `target` atomically: a temporary symlink renamed over it.
+/// What may stand at a link path before the emulator points it at its pty: nothing, a
+/// dangling symlink (an emulator killed earlier) or a symlink to a character device (an
+/// emulator's pty). Anything else (a file, a folder, a link to either) belongs to someone.
+pub fn check_link_path(link: &Path) -> Result<(), EmulatorError> {
+    use std::os::unix::fs::FileTypeExt;
+    let occupied = |what| EmulatorError::LinkOccupied {
+        link: link.to_path_buf(),
+        what,
+    };
+    let meta = match std::fs::symlink_metadata(link) {
+        Ok(meta) => meta,
+        Err(e) if e.kind() == ErrorKind::NotFound => return Ok(()),
+        Err(source) => {
+            return Err(EmulatorError::Link {
+                link: link.to_path_buf(),
+                target: PathBuf::new(),
+                source,
+            })
+        }
+    };
+    let kind = meta.file_type();
+    if kind.is_symlink() {
+        return match std::fs::metadata(link) {
+            Err(_) => Ok(()),
+            Ok(t) if t.file_type().is_char_device() => Ok(()),
+            Ok(t) if t.is_dir() => Err(occupied("a symlink to a folder")),
+            Ok(_) => Err(occupied("a symlink to a file that is not a terminal")),
+        };
+    }
+    Err(occupied(if kind.is_file() {
+        "a regular file"
+    } else if kind.is_dir() {
+        "a folder"
+    } else if kind.is_char_device() {
+        "a character device"
+    } else {
+        "a socket, FIFO or block device"
+    }))
+}
+
+/// Points `link` at `target` atomically: a temporary symlink renamed over it, after
+/// [`check_link_path`] said the path holds nothing of anyone else's.
 pub fn replace_link(link: &Path, target: &Path) -> Result<(), EmulatorError> {
+    check_link_path(link)?;
     let err = |source| EmulatorError::Link {
         link: link.to_path_buf(),
         target: target.to_path_buf(),
@@ -163,7 +208,10 @@ pub fn replace_link(link: &Path, target: &Path) -> Result<(), EmulatorError> {
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_else(|| "link".into());
     let tmp = link.with_file_name(format!(".{name}.{}.tmp", std::process::id()));
-    let _ = std::fs::remove_file(&tmp);
+    // A leftover temporary link of this process id is ours; anything else there is not.
+    if std::fs::symlink_metadata(&tmp).is_ok_and(|m| m.file_type().is_symlink()) {
+        let _ = std::fs::remove_file(&tmp);
+    }
     std::os::unix::fs::symlink(target, &tmp).map_err(err)?;
     std::fs::rename(&tmp, link).map_err(|e| {
         let _ = std::fs::remove_file(&tmp);

@@ -5,7 +5,8 @@
 use super::metrics::ExplorationMetrics;
 use crate::camera::SimCamera;
 use crate::render::{CameraModel, RenderError, Renderer};
-use crate::{random_free_pose, Building, SimRobot};
+use crate::robot::random_free_pose;
+use crate::{Building, SimError, SimRobot};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::convert::Infallible;
@@ -30,8 +31,9 @@ const START_STREAM: u64 = 1;
 /// Seed offset for the robot's actuation noise.
 const ROBOT_SEED_OFFSET: u64 = 0x5eed_0b07;
 
-/// The start pose for `seed`: a uniformly random free pose and heading.
-pub fn start_pose(building: &Building, radius_m: f32, seed: u64) -> Pose {
+/// The start pose for `seed`: a uniformly random pose where the robot's disc fits, and a
+/// random heading; an error where it fits nowhere.
+pub fn start_pose(building: &Building, radius_m: f32, seed: u64) -> Result<Pose, SimError> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     rng.set_stream(START_STREAM);
     random_free_pose(building, radius_m, &mut rng)

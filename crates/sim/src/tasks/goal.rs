@@ -21,7 +21,7 @@
 //! bound grows it (the search reruns with twice the bound), so every value read is exact and
 //! still a pure function of the trajectory: the same seed gives the same rewards.
 
-use crate::robot::try_random_free_pose;
+use crate::robot::random_free_pose;
 use crate::tasks::error::TaskError;
 use crate::{Building, GeodesicField, RegionKind};
 use rand::Rng;
@@ -216,7 +216,7 @@ impl GoalSampler {
         let g = &building.grid;
         for _ in 0..START_TRIES {
             // AreaGoal: the start; PointGoal: the goal.
-            let drawn = try_random_free_pose(&building, self.radius_m, rng)?;
+            let drawn = random_free_pose(&building, self.radius_m, rng)?;
             let drawn_cell = g.cell_of(drawn.x, drawn.y);
             match &mut self.field {
                 GoalField::Shared(field) => {

@@ -1,0 +1,105 @@
+//! What the command line accepts: every count has a range and every float is finite, checked
+//! by clap before a command starts, so no option can size an allocation or poison a
+//! computation (`--steps 4294967295`, `--x 1e30`, `--heading nan`).
+
+use clap::builder::RangedU64ValueParser;
+
+/// Most ticks of one run (`--steps`, `--budget`): the config's own bound on `agent.steps`.
+pub const MAX_STEPS: u64 = vmsr_runtime::config::MAX_STEPS as u64;
+#[cfg(feature = "lab")]
+/// Most worker threads (`--jobs`, `--envs`): more than any robot or laptop has cores.
+pub const MAX_THREADS: u64 = 256;
+#[cfg(feature = "lab")]
+/// Largest rendered picture side, pixels.
+pub const MAX_SIDE: u64 = 4096;
+/// Farthest goal or start coordinate, metres: larger than any building, small enough that a
+/// goal vector stays meaningful to a net in f32.
+pub const MAX_METRES: f32 = 10_000.0;
+
+/// A count in `1..=max`.
+pub fn count<T>(max: u64) -> RangedU64ValueParser<T>
+where
+    T: TryFrom<u64> + Clone + Send + Sync + 'static,
+    <T as TryFrom<u64>>::Error: std::fmt::Display + Send + Sync + 'static,
+{
+    RangedU64ValueParser::<T>::new().range(1..=max)
+}
+
+/// A count in `min..=max`.
+pub fn count_from<T>(min: u64, max: u64) -> RangedU64ValueParser<T>
+where
+    T: TryFrom<u64> + Clone + Send + Sync + 'static,
+    <T as TryFrom<u64>>::Error: std::fmt::Display + Send + Sync + 'static,
+{
+    RangedU64ValueParser::<T>::new().range(min..=max)
+}
+
+/// A finite float that survives the conversion to f32 (a literal like `1e39` overflows).
+fn finite(s: &str) -> Result<f32, String> {
+    let v: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{s}` is not a number"))?;
+    let narrow = v as f32;
+    if !v.is_finite() || !narrow.is_finite() {
+        return Err(format!("`{s}` is not a finite number"));
+    }
+    Ok(narrow)
+}
+
+/// A position in metres, `-MAX_METRES..=MAX_METRES`.
+pub fn metres(s: &str) -> Result<f32, String> {
+    let v = finite(s)?;
+    if v.abs() > MAX_METRES {
+        return Err(format!("{v} m is farther than {MAX_METRES} m"));
+    }
+    Ok(v)
+}
+
+/// A distance in metres, above 0 and at most `MAX_METRES`.
+pub fn positive_metres(s: &str) -> Result<f32, String> {
+    let v = metres(s)?;
+    if v <= 0.0 {
+        return Err(format!("{v} m is not above 0"));
+    }
+    Ok(v)
+}
+
+/// An angle in degrees, any finite value up to a million (angles wrap).
+pub fn degrees(s: &str) -> Result<f32, String> {
+    let v = finite(s)?;
+    if v.abs() > 1e6 {
+        return Err(format!("{v}° is out of range (|angle| <= 1e6)"));
+    }
+    Ok(v)
+}
+
+#[cfg(feature = "lab")]
+/// A duration in seconds, above 0 and at most a day.
+pub fn seconds(s: &str) -> Result<f64, String> {
+    let v = f64::from(finite(s)?);
+    if !(v > 0.0 && v <= 86_400.0) {
+        return Err(format!("{v} s is not in (0, 86400]"));
+    }
+    Ok(v)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn floats_are_finite_and_in_range() {
+        assert_eq!(metres("-2.5"), Ok(-2.5));
+        for bad in ["nan", "inf", "-inf", "1e39", "1e30", "x", ""] {
+            assert!(metres(bad).is_err(), "{bad}");
+        }
+        assert!(positive_metres("0").is_err());
+        assert!(degrees("NaN").is_err());
+        #[cfg(feature = "lab")]
+        {
+            assert!(seconds("0").is_err());
+            assert_eq!(seconds("2"), Ok(2.0));
+        }
+    }
+}
