@@ -489,7 +489,9 @@ impl<C: Connector, K: Clock> Create2<C, K> {
         }
         Err(DriverError::NotSafe {
             port: self.port.clone(),
-            mode: format!("{:?}", self.mode()),
+            mode: self
+                .mode()
+                .map_or_else(|| "unknown".into(), |m| m.to_string()),
         })
     }
 

@@ -161,6 +161,18 @@ pub struct InputSpec {
     pub std: [f32; 3],
 }
 
+impl std::fmt::Display for InputSpec {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let [m0, m1, m2] = self.mean;
+        let [s0, s1, s2] = self.std;
+        write!(
+            f,
+            "{}x{} pixels, mean {m0},{m1},{m2}, std {s0},{s1},{s2}",
+            self.width, self.height
+        )
+    }
+}
+
 /// Everything a model file declares about itself.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Contract {

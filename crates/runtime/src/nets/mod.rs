@@ -369,23 +369,28 @@ fn check_chooser_agrees(chooser: &Model, subroutine: &Model, same_t: bool) -> Re
     if a.input != s.input {
         return Err(mismatch(
             "image size and normalisation",
-            format!("{:?}", a.input),
-            format!("{:?}", s.input),
+            a.input.to_string(),
+            s.input.to_string(),
         ));
     }
     if a.num_subroutines != s.num_subroutines {
         return Err(mismatch(
             "vmsr.num_subroutines",
-            format!("{:?}", a.num_subroutines),
-            format!("{:?}", s.num_subroutines),
+            or_none(a.num_subroutines),
+            or_none(s.num_subroutines),
         ));
     }
     if same_t && a.subroutine_length != s.subroutine_length {
         return Err(mismatch(
             "vmsr.subroutine_length",
-            format!("{:?}", a.subroutine_length),
-            format!("{:?}", s.subroutine_length),
+            or_none(a.subroutine_length),
+            or_none(s.subroutine_length),
         ));
     }
     Ok(())
+}
+
+/// A metadata number for a message, or "none" where the model does not declare it.
+fn or_none(v: Option<usize>) -> String {
+    v.map_or_else(|| "none".into(), |v| v.to_string())
 }

@@ -78,7 +78,11 @@ impl GoalEnvConfig {
             })
         };
         if self.budget == Some(0) || self.budget.is_some_and(|b| b > 100_000) {
-            return bad("budget", format!("{:?}", self.budget), "1..=100000 steps");
+            return bad(
+                "budget",
+                self.budget.map_or_else(String::new, |b| b.to_string()),
+                "1..=100000 steps",
+            );
         }
         let r = &self.robot;
         if !(r.step_m > 0.0 && r.step_m <= 2.0) {
