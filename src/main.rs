@@ -3,6 +3,7 @@
 //! check-models, bench tick and create2 probe, over `vmsr-runtime` alone.
 
 use clap::{Parser, Subcommand};
+use std::io::Write;
 use std::process::ExitCode;
 
 mod cli;
@@ -110,7 +111,8 @@ fn main() -> ExitCode {
     match result {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("error: {}", message(&e));
+            // Not eprintln!: a closed standard error must not turn a refusal into a panic.
+            let _ = writeln!(std::io::stderr(), "error: {}", message(&e));
             ExitCode::FAILURE
         }
     }

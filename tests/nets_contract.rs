@@ -421,7 +421,10 @@ fn meta_and_pi_must_agree_on_k_and_the_image_but_not_on_t() {
         .unwrap_err()
         .to_string();
     assert!(
-        e.contains("vmsr.num_subroutines") && e.contains(" 5") && e.contains(" 4") && !e.contains("Some("),
+        e.contains("vmsr.num_subroutines")
+            && e.contains(" 5")
+            && e.contains(" 4")
+            && !e.contains("Some("),
         "{e}"
     );
     // Another normalisation cannot share π's frame either.

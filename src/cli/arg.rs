@@ -40,9 +40,12 @@ fn finite(s: &str) -> Result<f32, String> {
         .trim()
         .parse()
         .map_err(|_| format!("`{s}` is not a number"))?;
-    let narrow = v as f32;
-    if !v.is_finite() || !narrow.is_finite() {
+    if !v.is_finite() {
         return Err(format!("`{s}` is not a finite number"));
+    }
+    let narrow = v as f32;
+    if !narrow.is_finite() {
+        return Err(format!("`{s}` is too large (|x| <= {:e})", f32::MAX));
     }
     Ok(narrow)
 }
@@ -65,6 +68,17 @@ pub fn positive_metres(s: &str) -> Result<f32, String> {
     Ok(v)
 }
 
+/// A lattice spacing in metres, 0.25 to 100: finer lattices cost time with the square of the
+/// inverse spacing (0.1 m on the `test` floor is minutes of α) and show nothing new.
+#[cfg(feature = "lab")]
+pub fn lattice_spacing(s: &str) -> Result<f32, String> {
+    let v = finite(s)?;
+    if !(0.25..=100.0).contains(&v) {
+        return Err(format!("{v} m is not in 0.25..=100 m"));
+    }
+    Ok(v)
+}
+
 /// An angle in degrees, any finite value up to a million (angles wrap).
 pub fn degrees(s: &str) -> Result<f32, String> {
     let v = finite(s)?;
@@ -75,13 +89,16 @@ pub fn degrees(s: &str) -> Result<f32, String> {
 }
 
 #[cfg(feature = "lab")]
-/// A duration in seconds, above 0 and at most a day.
-pub fn seconds(s: &str) -> Result<f64, String> {
-    let v = f64::from(finite(s)?);
-    if !(v > 0.0 && v <= 86_400.0) {
-        return Err(format!("{v} s is not in (0, 86400]"));
+/// A duration in seconds, above 0 and at most `max`.
+#[cfg(feature = "lab")]
+pub fn seconds(max: f64) -> impl Fn(&str) -> Result<f64, String> + Clone + Send + Sync + 'static {
+    move |s| {
+        let v = f64::from(finite(s)?);
+        if !(v > 0.0 && v <= max) {
+            return Err(format!("{v} s is not in (0, {max}]"));
+        }
+        Ok(v)
     }
-    Ok(v)
 }
 
 #[cfg(test)]
@@ -98,8 +115,9 @@ mod tests {
         assert!(degrees("NaN").is_err());
         #[cfg(feature = "lab")]
         {
-            assert!(seconds("0").is_err());
-            assert_eq!(seconds("2"), Ok(2.0));
+            assert!(seconds(600.0)("0").is_err());
+            assert!(seconds(600.0)("601").is_err());
+            assert_eq!(seconds(600.0)("2"), Ok(2.0));
         }
     }
 }

@@ -236,5 +236,11 @@ pub(crate) fn load_agent(
         action: config.agent.action,
         seed,
     };
-    Ok(ExploreAgent::new(affordance, subroutine, settings)?)
+    ExploreAgent::new(affordance, subroutine, settings).map_err(|e| match e {
+        // z comes from the config here: name the key.
+        vmsr_runtime::executor::AgentError::FixedZOutOfRange { .. } => {
+            anyhow::anyhow!("config key `agent.z`: {e} (models: {})", models.display())
+        }
+        e => e.into(),
+    })
 }

@@ -25,10 +25,10 @@ const LINE_BYTES_PER_S: f64 = 11_520.0;
 #[derive(clap::Args)]
 pub struct Args {
     /// Seconds of parsing to time.
-    #[arg(long, default_value_t = 2.0)]
+    #[arg(long, default_value_t = 2.0, value_parser = super::arg::seconds(600.0))]
     pub seconds: f64,
     /// Also soak the driver against the emulator for this many seconds (README: 600).
-    #[arg(long)]
+    #[arg(long, value_parser = super::arg::seconds(86_400.0))]
     pub soak_s: Option<f64>,
     /// Building the emulated robot drives in during the soak.
     #[arg(long, default_value = "test")]
@@ -39,32 +39,23 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    anyhow::ensure!(
-        args.seconds > 0.0 && args.seconds <= 600.0,
-        "--seconds {}: expected 0 < seconds <= 600",
-        args.seconds
-    );
     let mut result = serde_json::json!({ "parser": parser_throughput(args.seconds) });
     if let Some(s) = args.soak_s {
-        anyhow::ensure!(
-            s > 0.0 && s <= 86_400.0,
-            "--soak-s {s}: expected 0 < s <= 86400"
-        );
         result["soak"] = soak(&args.building, s)?;
     }
     if args.json {
-        println!("{result:#}");
+        outln!("{result:#}")?;
     } else {
         let p = &result["parser"];
-        println!(
+        outln!(
             "parser: {:.1} MB/s, {:.0} frames/s ({:.0}x a 115200-baud line), {} bad frames skipped",
             p["megabytes_per_second"].as_f64().unwrap_or(0.0),
             p["frames_per_second"].as_f64().unwrap_or(0.0),
             p["times_line_rate"].as_f64().unwrap_or(0.0),
             p["bad_frames"]
-        );
+        )?;
         if let Some(s) = result.get("soak") {
-            println!(
+            outln!(
                 "soak: {:.0} s, {} moves, frames sent {}, parsed {}, lost {}, bad {}; RSS {} -> {} KiB (max {})",
                 s["seconds"].as_f64().unwrap_or(0.0),
                 s["moves"],
@@ -75,7 +66,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 s["rss_kib_first"],
                 s["rss_kib_last"],
                 s["rss_kib_max"]
-            );
+            )?;
         }
     }
     Ok(())

@@ -20,8 +20,8 @@ const RESET_ROUNDS: usize = 8;
 #[derive(clap::Args)]
 pub struct Args {
     /// `pointgoal` or `areagoal`.
-    #[arg(long, default_value = "pointgoal")]
-    pub task: String,
+    #[arg(long, default_value = "pointgoal", value_parser = |s: &str| Task::parse(s).map_err(|e| e.to_string()))]
+    pub task: Task,
     /// Environments in the vector environment.
     #[arg(long, default_value_t = 8, value_parser = super::arg::count::<usize>(super::arg::MAX_THREADS))]
     pub envs: usize,
@@ -32,13 +32,13 @@ pub struct Args {
     #[arg(long, default_value_t = 60, value_parser = super::arg::count::<u32>(super::arg::MAX_SIDE))]
     pub height: u32,
     /// `paper` or `habitat`.
-    #[arg(long, default_value = "paper")]
-    pub scoring: String,
+    #[arg(long, default_value = "paper", value_parser = |s: &str| Scoring::parse(s).map_err(|e| e.to_string()))]
+    pub scoring: Scoring,
     /// Building (see `vmsr sim list`).
     #[arg(long, default_value = "test")]
     pub building: String,
     /// Seconds to keep stepping.
-    #[arg(long, default_value_t = 2.0, value_parser = super::arg::seconds)]
+    #[arg(long, default_value_t = 2.0, value_parser = super::arg::seconds(600.0))]
     pub seconds: f64,
     /// Print one JSON object instead of text.
     #[arg(long)]
@@ -70,12 +70,9 @@ struct EnvBench {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    if !(args.seconds > 0.0 && args.seconds <= 600.0) {
-        anyhow::bail!("--seconds {}: expected 0 < seconds <= 600", args.seconds);
-    }
-    let task = Task::parse(&args.task)?;
+    let task = args.task;
     let mut config = GoalEnvConfig::new(task);
-    config.scoring = Scoring::parse(&args.scoring)?;
+    config.scoring = args.scoring;
     config.reward = RewardKind::Dense;
     config.camera.width = args.width;
     config.camera.height = args.height;
@@ -131,9 +128,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         reset_ms,
     };
     if args.json {
-        println!("{}", serde_json::to_string(&result)?);
+        outln!("{}", serde_json::to_string(&result)?)?;
     } else {
-        println!(
+        outln!(
             "{} in {} at {}x{}, {} envs, one thread: {:.0} steps/s ({} steps, {} episodes in {:.2} s; setup {:.2} s, {:.2} ms per reset)",
             result.task,
             result.building,
@@ -146,9 +143,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             result.seconds,
             result.setup_seconds,
             result.reset_ms
-        );
+        )?;
         if let Some(rate) = result.steps_per_cpu_second {
-            println!("{rate:.0} steps per CPU second");
+            outln!("{rate:.0} steps per CPU second")?;
         }
     }
     Ok(())

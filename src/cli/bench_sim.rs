@@ -22,7 +22,7 @@ pub struct Args {
     #[arg(long, default_value = "test")]
     pub building: String,
     /// Seconds to keep rendering.
-    #[arg(long, default_value_t = 2.0, value_parser = super::arg::seconds)]
+    #[arg(long, default_value_t = 2.0, value_parser = super::arg::seconds(600.0))]
     pub seconds: f64,
     /// Distinct random poses rendered round robin.
     #[arg(long, default_value_t = 512, value_parser = super::arg::count::<usize>(100_000))]
@@ -37,9 +37,6 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    if !(args.seconds > 0.0 && args.seconds <= 600.0) {
-        anyhow::bail!("--seconds {}: expected 0 < seconds <= 600", args.seconds);
-    }
     if args.poses == 0 {
         anyhow::bail!("--poses 0: expected at least one pose");
     }
@@ -87,9 +84,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             map.insert("furniture_in_view".into(), args.furniture_in_view.into());
             map.insert("profile".into(), profile().into());
         }
-        println!("{value}");
+        outln!("{value}")?;
     } else {
-        println!(
+        outln!(
             "{}{} at {}x{}, one thread ({} build): {:.0} frames/s, {:.2} ns/pixel, {} frames in {:.2} s",
             result.building,
             if args.furniture_in_view {
@@ -104,14 +101,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             result.nanoseconds_per_pixel,
             result.frames,
             result.seconds
-        );
+        )?;
         if let (Some(fps), Some(cpu)) = (result.frames_per_cpu_second, result.cpu_seconds) {
-            println!("{fps:.0} frames per CPU second ({cpu:.2} s on the CPU)");
+            outln!("{fps:.0} frames per CPU second ({cpu:.2} s on the CPU)")?;
         }
         if args.width == 128 && args.height == 128 {
-            println!(
+            outln!(
                 "(habitat-sim reports {HABITAT_SIM_GPU_FPS_128} RGB frames/s at 128x128 on a GPU)"
-            );
+            )?;
         }
     }
     Ok(())

@@ -110,9 +110,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "affordance_p50_ms": pct(aff, 0.5),
             "subroutine_p50_ms": pct(sub, 0.5),
         });
-        println!("{out}");
+        outln!("{out}")?;
     } else {
-        println!(
+        outln!(
             "tract, 1 thread, {} ticks, models {} ({}x{}, Hd {hidden}), frame {}x{}",
             args.ticks,
             args.models.display(),
@@ -120,18 +120,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             c.input.height,
             args.width,
             args.height
-        );
-        println!(
+        )?;
+        outln!(
             "tick p50 {:.3} ms  p99 {:.3} ms",
             pct(tick, 0.5),
             pct(tick, 0.99)
-        );
-        println!(
+        )?;
+        outln!(
             "  preprocess p50 {:.3} ms, affordance p50 {:.3} ms, subroutine p50 {:.3} ms",
             pct(pre, 0.5),
             pct(aff, 0.5),
             pct(sub, 0.5)
-        );
+        )?;
     }
     Ok(())
 }

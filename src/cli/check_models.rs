@@ -40,12 +40,51 @@ pub struct Args {
     pub runs: u32,
 }
 
+/// The model folder is a folder: a missing path, a file or a device each say what they are.
+fn check_folder(dir: &Path) -> anyhow::Result<()> {
+    use std::os::unix::fs::FileTypeExt;
+    let meta = match std::fs::metadata(dir) {
+        Ok(meta) => meta,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            anyhow::bail!("model folder {} does not exist", dir.display())
+        }
+        Err(e) => anyhow::bail!("cannot read model folder {}: {e}", dir.display()),
+    };
+    let t = meta.file_type();
+    if t.is_dir() {
+        return Ok(());
+    }
+    let what = if t.is_file() {
+        "a regular file"
+    } else if t.is_char_device() {
+        "a character device"
+    } else if t.is_block_device() {
+        "a block device"
+    } else if t.is_fifo() {
+        "a FIFO (named pipe)"
+    } else if t.is_socket() {
+        "a socket"
+    } else {
+        "neither a file nor a folder"
+    };
+    let hint = match dir
+        .parent()
+        .filter(|p| t.is_file() && !p.as_os_str().is_empty())
+    {
+        Some(parent) => format!(
+            " (check-models takes the folder that holds the models, such as {})",
+            parent.display()
+        ),
+        None => " (check-models takes the folder that holds the models)".to_string(),
+    };
+    anyhow::bail!(
+        "model folder {}: is {what}, not a folder{hint}",
+        dir.display()
+    )
+}
+
 pub fn run(args: Args) -> anyhow::Result<()> {
-    anyhow::ensure!(
-        args.dir.is_dir(),
-        "model folder {} does not exist",
-        args.dir.display()
-    );
+    check_folder(&args.dir)?;
     let [inv_path, aff_path, sub_path] = nets::model_paths(&args.dir);
     let meta_path = args.dir.join(nets::META_FILE);
     let runs = args.runs.max(1);
@@ -59,15 +98,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let mut inverse = Inverse::load(&inv_path, 1)?;
         fill(inverse.obs_t_mut()?);
         fill(inverse.obs_next_mut()?);
-        print_contract(&inv_path, inverse.model().contract());
+        print_contract(&inv_path, inverse.model().contract())?;
         let ms = median_ms(runs, || inverse.run().map(|_| ()))?;
-        println!("latency (1 thread, batch 1): p50 {ms:.3} ms\n");
+        outln!("latency (1 thread, batch 1): p50 {ms:.3} ms\n")?;
 
         let mut aff = Affordance::load(&aff_path, 1)?;
         fill(aff.obs_mut()?);
-        print_contract(&aff_path, aff.model().contract());
+        print_contract(&aff_path, aff.model().contract())?;
         let ms = median_ms(runs, || aff.run().map(|_| ()))?;
-        println!("latency (1 thread, batch 1): p50 {ms:.3} ms\n");
+        outln!("latency (1 thread, batch 1): p50 {ms:.3} ms\n")?;
         affordance = Some(aff);
         checked += 2;
     }
@@ -75,18 +114,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut subroutine = Subroutine::load(&sub_path, 1, MAX_HIDDEN)?;
     fill(subroutine.obs_mut()?);
     subroutine.set_z_and_prev_action(0, vmsr_runtime::Action::Stay)?;
-    print_contract(&sub_path, subroutine.model().contract());
+    print_contract(&sub_path, subroutine.model().contract())?;
     let ms = median_ms(runs, || subroutine.run().map(|_| ()))?;
-    println!("latency (1 thread, batch 1): p50 {ms:.3} ms\n");
+    outln!("latency (1 thread, batch 1): p50 {ms:.3} ms\n")?;
     checked += 1;
 
     if has_meta {
         let mut meta = Meta::load(&meta_path, 1)?;
         fill(meta.obs_mut()?);
         meta.goal_mut()?.copy_from_slice(&[2.0, 0.5]);
-        print_contract(&meta_path, meta.model().contract());
+        print_contract(&meta_path, meta.model().contract())?;
         let ms = median_ms(runs, || meta.run().map(|_| ()))?;
-        println!("latency (1 thread, batch 1): p50 {ms:.3} ms\n");
+        outln!("latency (1 thread, batch 1): p50 {ms:.3} ms\n")?;
         nets::check_meta_agree(meta.model(), subroutine.model())
             .context("meta and subroutine models cannot run together")?;
         // The goal agent gets its own π: the exploration agent below takes this one.
@@ -102,7 +141,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             agent.set_goal(goals[tick % goals.len()])
         })
         .with_context(|| rehearsal_failed(&meta_path, &sub_path))?;
-        println!("goal agent (μ, π): {ticks} ticks in the control loop's order, h fed back\n");
+        outln!("goal agent (μ, π): {ticks} ticks in the control loop's order, h fed back\n")?;
         checked += 1;
     }
 
@@ -131,19 +170,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 )
             })?;
         }
-        println!(
+        outln!(
             "exploration agent (α, π): {ticks} ticks in the control loop's order, h fed back, \
              every z\n"
-        );
+        )?;
     }
     let count = match checked {
         3 => "all three".to_string(),
         n => format!("all {n}"),
     };
-    println!(
+    outln!(
         "{count} models satisfy contract {}",
         nets::contract::CONTRACT_VERSION
-    );
+    )?;
     Ok(())
 }
 
@@ -188,9 +227,9 @@ fn rehearse<C: Chooser>(
     Ok(ticks)
 }
 
-fn print_contract(path: &std::path::Path, contract: &nets::Contract) {
-    println!("== {}", path.display());
-    println!("{contract}");
+fn print_contract(path: &std::path::Path, contract: &nets::Contract) -> anyhow::Result<()> {
+    outln!("== {}", path.display())?;
+    outln!("{contract}")
 }
 
 /// A fixed, non-trivial input pattern (latency must not depend on zeros).

@@ -6,7 +6,7 @@
 //! The fault switches of `vmsr_sim::emulator::Faults` are options: byte faults as
 //! probabilities, conditions and triggers at an emulated time (seconds since start).
 
-use anyhow::{bail, Context};
+use anyhow::Context;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::path::PathBuf;
@@ -38,8 +38,8 @@ pub struct Args {
     pub seed: u64,
     /// Start pose `X,Y,HEADING` (metres, metres, degrees counter-clockwise from east);
     /// default: a random free pose from the seed.
-    #[arg(long, allow_hyphen_values = true)]
-    pub start: Option<String>,
+    #[arg(long, allow_hyphen_values = true, value_parser = start_pose)]
+    pub start: Option<Pose>,
     /// The body's disc radius, metres, in [0.05, 1].
     #[arg(long, default_value_t = 0.17, value_parser = radius, allow_negative_numbers = true)]
     pub radius: f32,
@@ -296,7 +296,7 @@ impl Schedule {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let building = Arc::new(load_building(&args)?);
     let start = match &args.start {
-        Some(text) => parse_start(text)?,
+        Some(pose) => *pose,
         None => random_free_pose(
             &building,
             args.radius,
@@ -318,9 +318,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     // Before the lines a script waits for: a SIGTERM right after them must still stop cleanly
     // (and remove the link).
     stop_on_signals()?;
-    println!("pty {}", emulator.stats().pty.display());
+    outln!("pty {}", emulator.stats().pty.display())?;
     if let Some(link) = &args.link {
-        println!("link {}", link.display());
+        outln!("link {}", link.display())?;
     }
     eprintln!(
         "emulating a Create 2 in building `{}` at x {:.2} m, y {:.2} m, heading {:.0}°, \
@@ -383,21 +383,18 @@ fn load_building(args: &Args) -> anyhow::Result<Building> {
     splits::building(name).with_context(|| format!("cannot make building `{name}`"))
 }
 
-/// `X,Y,HEADING` in metres, metres and degrees.
-fn parse_start(text: &str) -> anyhow::Result<Pose> {
+/// `X,Y,HEADING` in metres, metres and degrees (a usage error otherwise).
+fn start_pose(text: &str) -> Result<Pose, String> {
     let parts: Vec<&str> = text.split(',').map(str::trim).collect();
     let [x, y, h] = parts[..] else {
-        bail!("--start {text:?}: expected X,Y,HEADING (metres, metres, degrees)");
+        return Err("expected X,Y,HEADING (metres, metres, degrees)".into());
     };
-    let num = |s: &str, what: &str| -> anyhow::Result<f32> {
-        s.parse::<f32>()
-            .ok()
-            .filter(|v| v.is_finite())
-            .with_context(|| format!("--start {text:?}: {what} {s:?} is not a number"))
+    let num = |s: &str, what: &str, parse: fn(&str) -> Result<f32, String>| {
+        parse(s).map_err(|e| format!("{what}: {e}"))
     };
     Ok(Pose::new(
-        num(x, "X")?,
-        num(y, "Y")?,
-        num(h, "HEADING")?.to_radians(),
+        num(x, "X", super::arg::metres)?,
+        num(y, "Y", super::arg::metres)?,
+        num(h, "HEADING", super::arg::degrees)?.to_radians(),
     ))
 }

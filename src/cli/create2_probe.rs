@@ -86,8 +86,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "frame_age_ms": robot.frame_age().as_millis() as u64,
             "parser": robot.stats().parser,
         });
-        writeln!(stdout, "{line}")?;
-        stdout.flush()?;
+        writeln!(stdout, "{line}")
+            .and_then(|()| stdout.flush())
+            .map_err(|e| anyhow::anyhow!("cannot write to standard output: {e}"))?;
         printed += 1;
     }
     robot.close()?;

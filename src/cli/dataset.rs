@@ -110,14 +110,14 @@ pub fn run(cmd: Command) -> anyhow::Result<()> {
         Command::Index { dir } => {
             // Every error names the folder or file at fault.
             let manifest = dataset::index(&dir)?;
-            println!(
+            outln!(
                 "{}: {} {} episodes in {} shards; wrote {}",
                 dir.display(),
                 manifest.episodes,
                 manifest.kind.name(),
                 manifest.shards.len(),
                 dir.join("manifest.json").display()
-            );
+            )?;
             Ok(())
         }
     }
@@ -151,7 +151,7 @@ fn make(
     let report = dataset::generate(&c.out, &spec, &options)
         .with_context(|| format!("cannot make the {} dataset", kind.name()))?;
     let secs = report.seconds.max(1e-9);
-    println!(
+    outln!(
         "{}: {} shards written, {} already done; {} episodes, {} frames in {:.1} s \
          ({:.1} episodes/s, {:.0} frames/s)",
         c.out.display(),
@@ -162,25 +162,25 @@ fn make(
         report.seconds,
         report.episodes_written as f64 / secs,
         report.frames_written as f64 / secs,
-    );
+    )?;
     if kind == DatasetKind::Walks && report.episodes_written > 0 {
         let hours = PAPER_WALK_CLIPS / (report.episodes_written as f64 / secs) / 3600.0;
-        println!(
+        outln!(
             "at this rate the paper's {PAPER_WALK_CLIPS} clips of {} frames at {}x{} would take \
              {hours:.2} h here with the same --jobs",
             steps + 1,
             c.width,
             c.height
-        );
+        )?;
     }
     if report.manifest_written {
-        println!("complete: {}", c.out.join("manifest.json").display());
+        outln!("complete: {}", c.out.join("manifest.json").display())?;
     } else {
-        println!(
+        outln!(
             "other shards are not done yet; the process that finishes last writes manifest.json \
              (or run `vmsr dataset index {}`)",
             c.out.display()
-        );
+        )?;
     }
     Ok(())
 }

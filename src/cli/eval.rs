@@ -87,7 +87,7 @@ pub struct ExploreArgs {
     #[arg(long, default_value_t = 40, value_parser = super::arg::count::<u32>(super::arg::MAX_STEPS))]
     pub consistency_steps: u32,
     /// Lattice spacing of the affordance entropy picture, metres.
-    #[arg(long, default_value_t = 1.0, value_parser = super::arg::positive_metres)]
+    #[arg(long, default_value_t = 1.0, value_parser = super::arg::lattice_spacing)]
     pub entropy_spacing: f32,
 }
 
@@ -141,23 +141,31 @@ fn explore(args: ExploreArgs) -> anyhow::Result<()> {
     let out = args.out.clone().unwrap_or_else(|| {
         PathBuf::from(format!("runs/eval-explore-{}-{}", building.name, args.seed))
     });
-    let mut inputs: Vec<&Path> = vec![&models, &args.config];
-    inputs.extend(args.map.as_deref());
-    output::not_an_input("--out", &out, &inputs)?;
-    if let Some(json) = &args.json {
-        output::not_an_input("--json", json, &inputs)?;
+    // Every output (the folder's fixed names, --json) is checked against every input and
+    // each other before anything is written or removed.
+    let mut inputs = output::Inputs::new()
+        .config(&args.config, &config)
+        .folder(&models);
+    if let Some(map) = &args.map {
+        inputs = inputs.map(map);
     }
-    // An earlier run's results go first: a run that fails leaves none of them behind.
-    let mut earlier: Vec<String> = RESULTS.iter().map(|s| s.to_string()).collect();
-    earlier.extend(
+    let mut outputs = output::Outputs::new(inputs);
+    let mut names: Vec<String> = RESULTS.iter().map(|s| s.to_string()).collect();
+    names.extend(
         Method::ALL
             .iter()
             .map(|m| format!("coverage-{}.png", m.slug())),
     );
-    output::run_folder(
+    let folder = outputs.folder(
+        "--out",
         &out,
-        &earlier.iter().map(String::as_str).collect::<Vec<_>>(),
+        &names.iter().map(String::as_str).collect::<Vec<_>>(),
     )?;
+    if let Some(json) = &args.json {
+        outputs.file("--json", json)?;
+    }
+    // An earlier run's results go first: a run that fails leaves none of them behind.
+    let _folder = folder.create()?;
     let jobs = args
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
@@ -326,15 +334,15 @@ fn explore(args: ExploreArgs) -> anyhow::Result<()> {
     });
     write(&out.join("timing.json"), format!("{timing:#}\n").as_bytes())?;
 
-    println!(
+    outln!(
         "exploration in {} ({} protocol: {} starts x {} rollouts x {steps} steps, seed {}):",
         building.name,
         protocol.name(),
         args.starts,
         args.rollouts,
         args.seed
-    );
-    println!(
+    )?;
+    outln!(
         "horizon floor(sqrt({} traversable cells)) = {} steps{}\n",
         horizon.traversable_cells,
         horizon.steps,
@@ -343,43 +351,46 @@ fn explore(args: ExploreArgs) -> anyhow::Result<()> {
         } else {
             " (not used)"
         }
-    );
+    )?;
     print!("{md}");
-    println!("\nours minus each other method, start by start (paired bootstrap 95 %):\n");
+    outln!("\nours minus each other method, start by start (paired bootstrap 95 %):\n")?;
     print!("{}", table::paired_markdown(&paired));
     for r in [&one_subroutine, &report] {
-        println!(
+        outln!(
             "\nconsistency over {} steps: IoU same subroutine {:.2}, different subroutines {:.2} (paper 0.58 vs 0.42)",
             r.steps, r.same_subroutine_iou, r.different_subroutine_iou
-        );
+        )?;
         for z in &r.per_subroutine {
-            println!(
+            outln!(
                 "  z {}: net displacement {:.2} m, net turn {:+.0}°",
-                z.z, z.mean_net_displacement_m, z.mean_net_turn_deg
-            );
+                z.z,
+                z.mean_net_displacement_m,
+                z.mean_net_turn_deg
+            )?;
         }
     }
-    println!(
+    outln!(
         "affordance entropy / ln K at {} poses: min {entropy_lo:.3}, mean {entropy_mean:.3}, max {entropy_hi:.3}",
         samples.len()
-    );
+    )?;
     let places: Vec<String> = by_place
         .iter()
         .map(|p| format!("{} {:.3} ({})", p.class, p.mean, p.samples))
         .collect();
-    println!("affordance entropy / ln K by place: {}", places.join(", "));
+    outln!("affordance entropy / ln K by place: {}", places.join(", "))?;
     let verdict = |ok: bool| if ok { "yes" } else { "NO" };
-    println!(
+    outln!(
         "ours beats all baselines: ADT {}, max distance {}, collision rate {}",
         verdict(claims[0]),
         verdict(claims[1]),
         verdict(claims[2])
-    );
-    println!(
+    )?;
+    outln!(
         "protocol {:.1} s on {jobs} threads; pictures and consistency {:.1} s",
-        protocol_s, extras_s
-    );
-    println!("wrote {}", out.display());
+        protocol_s,
+        extras_s
+    )?;
+    outln!("wrote {}", out.display())?;
     Ok(())
 }
 

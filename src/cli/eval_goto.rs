@@ -43,6 +43,11 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
+    // --json is checked against the model folder before anything runs.
+    if let Some(json) = &args.json {
+        let inputs = super::output::Inputs::new().folder(&args.models);
+        super::output::Outputs::new(inputs).file("--json", json)?;
+    }
     let agent = load_goal_agent(&args.models, args.action.into(), args.seed)?;
     let option_length = agent.subroutine_length();
     let producer = agent
@@ -69,15 +74,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .with_context(|| format!("evaluating PointGoal in {}", building.name))?;
     let wall_s = started.elapsed().as_secs_f64();
     let summary = summarise(&episodes, args.seed);
-    println!(
+    outln!(
         "PointGoal in {} ({} episodes, {} envs, seed {}, L = {option_length}):\n",
         building.name,
         args.episodes,
         args.envs.min(args.episodes),
         args.seed
-    );
+    )?;
     print!("{}", markdown(&summary));
-    println!("\n{:.1} s", wall_s);
+    outln!("\n{:.1} s", wall_s)?;
     if let Some(path) = &args.json {
         let json = serde_json::json!({
             "task": "pointgoal",
@@ -95,7 +100,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "software": format!("vmsr {}", env!("CARGO_PKG_VERSION")),
         });
         write(path, format!("{json:#}\n").as_bytes())?;
-        println!("wrote {}", path.display());
+        outln!("wrote {}", path.display())?;
     }
     Ok(())
 }

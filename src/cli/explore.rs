@@ -6,7 +6,6 @@
 use super::backend::{load_agent, load_map};
 use super::output;
 use anyhow::{bail, Context};
-use std::io::BufWriter;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
@@ -40,8 +39,8 @@ pub struct Args {
     pub models: Option<PathBuf>,
 }
 
-/// What a run writes besides its log; an earlier run's are removed before a new one starts.
-const RESULTS: &[&str] = &["summary.json", "trajectory.png"];
+/// What a run writes into its folder; an earlier run's are removed before a new one starts.
+const OUTPUTS: &[&str] = &["run.jsonl", "summary.json", "trajectory.png"];
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let config = Config::load(&args.config)?;
@@ -62,14 +61,20 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .clone()
         .unwrap_or_else(|| PathBuf::from(format!("runs/explore-{}-{seed}", building.name)));
 
+    // Every output is checked against every input before anything is written or removed.
+    let mut inputs = output::Inputs::new()
+        .config(&args.config, &config)
+        .folder(&models);
+    if let Some(map) = &args.map {
+        inputs = inputs.map(map);
+    }
+    let folder = output::Outputs::new(inputs).folder("--out", &out, OUTPUTS)?;
+
     let mut agent = load_agent(&models, &config, seed)?;
     let start = start_pose(&building, config.robot.radius_m, seed)?;
-    output::not_an_input("--out", &out, &[&models, &args.config])?;
-    output::run_folder(&out, RESULTS)?;
+    let _folder = folder.create()?;
     let log_path = out.join("run.jsonl");
-    let log_file = std::fs::File::create(&log_path)
-        .with_context(|| format!("cannot create {}", log_path.display()))?;
-    let mut log = RunLog::new(BufWriter::new(log_file));
+    let mut log = RunLog::new(output::create_log(&log_path)?);
 
     let started = Instant::now();
     let rollout = run_sim_episode(&building, &config, &mut agent, start, seed, steps, &mut log)
@@ -99,21 +104,23 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let summary_path = out.join("summary.json");
     output::write_whole(&summary_path, format!("{summary:#}\n").as_bytes())?;
 
-    println!(
+    outln!(
         "explored {} for {} steps (seed {seed})",
-        building.name, m.steps
-    );
-    println!(
+        building.name,
+        m.steps
+    )?;
+    outln!(
         "forward moves {}, collisions {}, collision rate {:.1} %",
         m.forwards,
         m.collisions,
         m.collision_rate * 100.0
-    );
-    println!(
+    )?;
+    outln!(
         "max geodesic distance from start {:.2} m, ADT {:.2} m",
-        m.max_geodesic_m, m.adt_m
-    );
-    println!("wrote {}", out.display());
+        m.max_geodesic_m,
+        m.adt_m
+    )?;
+    outln!("wrote {}", out.display())?;
     Ok(())
 }
 

@@ -7,8 +7,8 @@
 //! left stopped.
 
 use super::backend::{self, Job};
-use anyhow::{bail, Context};
-use std::io::{BufWriter, Write};
+use anyhow::bail;
+use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
@@ -88,6 +88,13 @@ impl From<ActionArg> for ActionMode {
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let config = Config::load(&args.config)?;
+    // --log is checked against every input before anything is opened.
+    if let Some(log) = &args.log {
+        let inputs = super::output::Inputs::new()
+            .config(&args.config, &config)
+            .folder(&args.models);
+        super::output::Outputs::new(inputs).file("--log", log)?;
+    }
     let budget = args.budget.unwrap_or(GoalTask::PointGoal.default_budget());
     let radius = args.radius.unwrap_or(config.robot.step_m);
     anyhow::ensure!(
@@ -102,11 +109,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         bail!("--start-x/--start-y/--start-heading place a simulated robot; a real one starts where it stands");
     }
     let log = match &args.log {
-        Some(path) => {
-            let file = std::fs::File::create(path)
-                .with_context(|| format!("cannot create the run log {}", path.display()))?;
-            RunLog::new(Box::new(BufWriter::new(file)) as Box<dyn Write>)
-        }
+        Some(path) => RunLog::new(Box::new(super::output::create_log(path)?) as Box<dyn Write>),
         None => RunLog::new(Box::new(std::io::sink()) as Box<dyn Write>),
     };
     let mut drive = Drive {
@@ -145,22 +148,25 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             "wall_s": wall_s,
             "software": format!("vmsr {}", env!("CARGO_PKG_VERSION")),
         });
-        println!("{summary}");
+        outln!("{summary}")?;
     } else {
-        println!(
+        outln!(
             "goto ({label}): goal {:.2} m ahead, {:.2} m left, within {radius:.2} m",
-            args.x, args.y
-        );
-        println!(
+            args.x,
+            args.y
+        )?;
+        outln!(
             "success: {}, steps {} of {budget}, final distance to the goal {:.2} m (pose estimate)",
             if report.success { "yes" } else { "no" },
             report.episode.steps,
             report.final_distance_m
-        );
-        println!(
+        )?;
+        outln!(
             "collisions {}, forward moves {}, {:.1} s",
-            report.episode.collisions, report.episode.forwards, wall_s
-        );
+            report.episode.collisions,
+            report.episode.forwards,
+            wall_s
+        )?;
     }
     Ok(if report.success {
         ExitCode::SUCCESS

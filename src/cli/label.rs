@@ -11,7 +11,7 @@
 //! probabilities.
 
 use super::arg::count;
-use super::output::{resolved, same_place};
+use super::output::{self, resolved, same_place};
 use anyhow::{bail, ensure, Context};
 use npyz::WriterBuilder;
 use std::io::{BufWriter, Read};
@@ -57,8 +57,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         args.batch
     );
     let input = Input::resolve(&args.input)?;
-    check_outputs(&input, &args.out, args.probs.as_deref())?;
     let model_path = args.models.join(nets::INVERSE_FILE);
+    check_outputs(&input, &args.models, &args.out, args.probs.as_deref())?;
     let inverse = Inverse::load(&model_path, args.batch)?;
     let mut labeler = Labeler::new(inverse);
     let started = Instant::now();
@@ -80,11 +80,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         staged.commit()?;
     }
     let pairs = actions.len();
-    println!(
+    outln!(
         "labelled {pairs} frame pairs in {seconds:.2} s ({:.0} pairs/s) -> {}",
         pairs as f64 / seconds.max(1e-9),
         args.out.display()
-    );
+    )?;
     Ok(())
 }
 
@@ -174,9 +174,20 @@ impl Input {
     }
 }
 
-/// Refuses outputs that would destroy an input, two outputs on one path, and outputs that are
-/// folders or in folders that do not exist, before any work is done.
-fn check_outputs(input: &Input, out: &Path, probs: Option<&Path>) -> anyhow::Result<()> {
+/// Refuses outputs that would destroy an input (the input's files, the model folder), two
+/// outputs on one path, outputs that exist and are not regular files (a device, a FIFO, a
+/// link), and outputs that are folders or in folders that do not exist, before any work.
+fn check_outputs(
+    input: &Input,
+    models: &Path,
+    out: &Path,
+    probs: Option<&Path>,
+) -> anyhow::Result<()> {
+    let mut outputs = output::Outputs::new(
+        output::Inputs::new()
+            .file(&models.join(nets::INVERSE_FILE))
+            .folder(models),
+    );
     for (flag, path) in std::iter::once(("--out", out)).chain(probs.map(|p| ("--probs", p))) {
         if path.is_dir() {
             bail!(
@@ -192,14 +203,7 @@ fn check_outputs(input: &Input, out: &Path, probs: Option<&Path>) -> anyhow::Res
                 path.display()
             );
         }
-    }
-    if let Some(p) = probs {
-        ensure!(
-            !same_place(out, p)?,
-            "--out {} and --probs {} name the same file",
-            out.display(),
-            p.display()
-        );
+        outputs.file(flag, path)?;
     }
     Ok(())
 }
@@ -414,11 +418,7 @@ impl Staged {
         let name = dest
             .file_name()
             .with_context(|| format!("{}: not a file name", dest.display()))?;
-        let temp = dest.with_file_name(format!(
-            ".{}.{}.tmp",
-            name.to_string_lossy(),
-            std::process::id()
-        ));
+        let temp = output::temp_beside(dest)?;
         remove_stale_temps(dest, &name.to_string_lossy());
         let staged = Staged {
             temp,
@@ -426,7 +426,7 @@ impl Staged {
             committed: false,
         };
         let write = || -> std::io::Result<()> {
-            let file = std::fs::File::create(&staged.temp)?;
+            let file = output::create_fresh(&staged.temp)?;
             let mut w = npyz::WriteOptions::new()
                 .default_dtype()
                 .shape(shape)
@@ -440,13 +440,7 @@ impl Staged {
     }
 
     fn commit(mut self) -> anyhow::Result<()> {
-        std::fs::rename(&self.temp, &self.dest).with_context(|| {
-            format!(
-                "cannot move {} to {}",
-                self.temp.display(),
-                self.dest.display()
-            )
-        })?;
+        output::commit(&self.temp, &self.dest)?;
         self.committed = true;
         Ok(())
     }

@@ -7,8 +7,6 @@
 
 use super::backend::{self, load_agent, Job};
 use super::output;
-use anyhow::Context;
-use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use vmsr_runtime::config::Config;
@@ -36,8 +34,8 @@ pub struct Args {
     pub models: Option<PathBuf>,
 }
 
-/// What a run writes besides its log; an earlier run's are removed before a new one starts.
-const RESULTS: &[&str] = &["summary.json", "trajectory.png"];
+/// What a run writes into its folder; an earlier run's are removed before a new one starts.
+const OUTPUTS: &[&str] = &["run.jsonl", "summary.json", "trajectory.png"];
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let config = Config::load(&args.config)?;
@@ -51,8 +49,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from(format!("runs/run-{label}-{seed}")));
-    output::not_an_input("--out", &out, &[&models, &args.config])?;
-    output::run_folder(&out, RESULTS)?;
+    // Every output is checked against every input before anything is written or removed;
+    // the folder, if made here, goes again while empty (a run that failed before its log).
+    let inputs = output::Inputs::new()
+        .config(&args.config, &config)
+        .folder(&models);
+    let _folder = output::Outputs::new(inputs)
+        .folder("--out", &out, OUTPUTS)?
+        .create()?;
     let started = Instant::now();
     let mut explore = Explore {
         agent,
@@ -81,14 +85,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "wall_s": wall_s,
         "software": format!("vmsr {}", env!("CARGO_PKG_VERSION")),
     });
-    println!(
+    outln!(
         "{label}: {} steps, forward moves {}, collisions {} ({:.1} %), {:.1} s",
         report.steps,
         report.forwards,
         report.forward_collisions,
         summary["collision_rate"].as_f64().unwrap_or(0.0) * 100.0,
         wall_s
-    );
+    )?;
     #[cfg(not(feature = "lab"))]
     let _ = world;
     #[cfg(feature = "lab")]
@@ -100,14 +104,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     {
         let rollout = vmsr_sim::eval::Rollout { start, report };
         let m = rollout.metrics(&building);
-        println!(
+        outln!(
             "max geodesic distance from start {:.2} m, ADT {:.2} m",
-            m.max_geodesic_m, m.adt_m
-        );
+            m.max_geodesic_m,
+            m.adt_m
+        )?;
         summary["metrics"] = serde_json::to_value(m)?;
         if let (Some(truth), Some(odo)) = (truth, rollout.report.poses.last()) {
             let drift = truth.distance(odo);
-            println!("odometry drift from the emulated pose at the end {drift:.3} m");
+            outln!("odometry drift from the emulated pose at the end {drift:.3} m")?;
             summary["odometry_drift_m"] = drift.into();
         }
         let png = out.join("trajectory.png");
@@ -118,7 +123,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let path = out.join("summary.json");
     output::write_whole(&path, format!("{summary:#}\n").as_bytes())?;
-    println!("wrote {}", out.display());
+    outln!("wrote {}", out.display())?;
     Ok(())
 }
 
@@ -140,9 +145,7 @@ impl Job for Explore<'_> {
         robot: bool,
     ) -> anyhow::Result<EpisodeReport> {
         let path = self.out.join("run.jsonl");
-        let file = std::fs::File::create(&path)
-            .with_context(|| format!("cannot create {}", path.display()))?;
-        let mut log = RunLog::new(BufWriter::new(file));
+        let mut log = RunLog::new(super::output::create_log(&path)?);
         let agent = &mut self.agent;
         let mut control = ControlLoop::new(camera, base, agent, self.frame, NOMINAL_TICK_S);
         if robot {

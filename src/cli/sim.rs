@@ -20,6 +20,14 @@ pub enum Command {
     List,
 }
 
+/// What `sim view` writes into its folder.
+const PICTURES: &[&str] = &[
+    "first-person.png",
+    "first-person-model-size.png",
+    "first-person-quarter-turns.png",
+    "topdown.png",
+];
+
 #[derive(clap::Args)]
 pub struct ViewArgs {
     /// A named building (see `vmsr sim list`).
@@ -87,8 +95,14 @@ fn view(args: ViewArgs) -> anyhow::Result<()> {
             Pose::new(random.x, random.y, heading(random.heading))
         }
     };
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("cannot create output folder {}", args.out.display()))?;
+    // The pictures are checked against every input before the folder is made.
+    let mut inputs = super::output::Inputs::new().config(&args.config, &config);
+    if let Some(map) = &args.map {
+        inputs = inputs.map(map);
+    }
+    let _folder = super::output::Outputs::new(inputs)
+        .folder("--out", &args.out, PICTURES)?
+        .create()?;
     let model_camera = CameraModel::from(&config.camera);
     let large_camera = CameraModel {
         width: args.width,
@@ -125,7 +139,7 @@ fn view(args: ViewArgs) -> anyhow::Result<()> {
     // The pose on the map: a dot at the camera, a short line along the view.
     let ray = [pose, pose.moved_to(pose.ahead(1.0))];
     let map = save("topdown.png", &topdown::draw(&building, &[&ray]))?;
-    println!(
+    outln!(
         "building `{}`, camera at x {:.2} m, y {:.2} m, heading {:.0}°, height {} m, pitch {}°",
         building.name,
         pose.x,
@@ -133,18 +147,23 @@ fn view(args: ViewArgs) -> anyhow::Result<()> {
         pose.heading.to_degrees(),
         model_camera.height_m,
         model_camera.pitch_deg
-    );
+    )?;
     for p in [first, small, around, map] {
-        println!("wrote {}", p.display());
+        outln!("wrote {}", p.display())?;
     }
     Ok(())
 }
 
 fn list() -> anyhow::Result<()> {
-    println!(
+    outln!(
         "{:<16} {:<14} {:>12} {:>10} {:>6} {:>6}",
-        "building", "split", "size m", "free m²", "rooms", "regions"
-    );
+        "building",
+        "split",
+        "size m",
+        "free m²",
+        "rooms",
+        "regions"
+    )?;
     for split in splits::SPLITS {
         for name in splits::buildings_in(split)? {
             let b = splits::building(&name)?;
@@ -152,7 +171,7 @@ fn list() -> anyhow::Result<()> {
             let cell = b.grid.cell_m();
             let free = b.grid.free_count() as f32 * cell * cell;
             let count = |kind| b.regions_of_kind(kind).len();
-            println!(
+            outln!(
                 "{:<16} {:<14} {:>12} {:>10.0} {:>6} {:>6}",
                 name,
                 split,
@@ -160,7 +179,7 @@ fn list() -> anyhow::Result<()> {
                 free,
                 count(RegionKind::Room),
                 b.grid.regions().len()
-            );
+            )?;
         }
     }
     Ok(())

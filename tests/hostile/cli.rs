@@ -78,6 +78,10 @@ fn floats_must_be_finite_and_in_range() {
             &["eval", "explore", "--entropy-spacing=-1"][..],
             "--entropy-spacing",
         ),
+        (
+            &["eval", "explore", "--entropy-spacing", "0.000001"][..],
+            "--entropy-spacing",
+        ),
         (&["bench", "sim", "--seconds", "nan"][..], "--seconds"),
     ] {
         vmsr(&root, args).refused(&[name]);
@@ -199,4 +203,68 @@ fn an_interrupted_rerun_leaves_no_earlier_summary_beside_its_log() {
         "the killed re-run left the first run's results beside its own log"
     );
     assert!(out.join("run.jsonl").exists());
+}
+
+/// Runs `vmsr ARGS` with its standard output a pipe whose reader is already gone.
+fn with_closed_stdout(dir: &std::path::Path, args: &[&str]) -> std::process::Output {
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_vmsr"))
+        .args(args)
+        .current_dir(dir)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    child.wait_with_output().unwrap()
+}
+
+#[test]
+fn a_closed_pipe_on_standard_output_is_an_error_not_a_panic() {
+    let dir = Scratch::new("pipe");
+    let config = repo().join("firmware_config/sim.toml");
+    let models = repo().join("models");
+    let out = dir.path("run");
+    for args in [
+        vec!["sim", "list"],
+        vec![
+            "explore",
+            "--steps",
+            "2",
+            "--config",
+            config.to_str().unwrap(),
+            "--models",
+            models.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        vec!["check-models", models.to_str().unwrap(), "--runs", "1"],
+    ] {
+        let o = with_closed_stdout(&dir.0, &args);
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {stderr}");
+        assert!(
+            stderr.contains("cannot write to standard output") && !stderr.contains("panicked"),
+            "{args:?}: {stderr}"
+        );
+    }
+}
+
+#[test]
+fn bad_option_values_are_usage_errors_with_status_2() {
+    let root = repo();
+    for (args, name) in [
+        (&["create2", "emulate", "--start", "1,2"][..], "--start"),
+        (&["create2", "emulate", "--start", "1,2,nan"][..], "--start"),
+        (&["bench", "create2", "--seconds", "0"][..], "--seconds"),
+        (&["bench", "create2", "--seconds", "1e9"][..], "--seconds"),
+        (&["bench", "create2", "--soak-s", "nan"][..], "--soak-s"),
+        (&["bench", "env", "--task", "bogus"][..], "--task"),
+        (&["bench", "env", "--scoring", "bogus"][..], "--scoring"),
+        (&["bench", "sim", "--seconds", "601"][..], "--seconds"),
+        (&["goto", "--x", "1", "--radius", "1e308"][..], "too large"),
+    ] {
+        let out = vmsr(&root, args);
+        out.refused(&[name]);
+        assert_eq!(out.code, Some(2), "{args:?}: {}", out.stderr);
+    }
 }

@@ -750,3 +750,60 @@ fn p6_a_killed_run_leaves_no_partials_after_it_is_resumed() {
     );
     assert!(s.path("d/manifest.json").is_file());
 }
+
+#[test]
+fn p11_a_sidecar_that_differs_is_described_in_words() {
+    let s = Scratch::new("data-sidecar-words");
+    small_dataset(&s.0, "d", &[]).succeeded();
+    std::fs::remove_file(s.path("d/manifest.json")).unwrap();
+    let text = std::fs::read_to_string(s.path("d/shard-00000.json")).unwrap();
+    let good: serde_json::Value = serde_json::from_str(&text).unwrap();
+    // Another shard's name in the entry: name, episodes and seed, no Rust struct.
+    let mut sidecar = good.clone();
+    sidecar["shard"]["name"] = "shard-00001".into();
+    s.write("d/shard-00000.json", sidecar.to_string());
+    let o = vmsr(&s.0, &["dataset", "index", "d"]);
+    o.refused(&[
+        "shard-00000.json",
+        "`shard-00001`",
+        "`shard-00000`",
+        "episode",
+        "seed",
+    ]);
+    assert!(!o.stderr.contains("ShardEntry"), "{}", o.stderr);
+    assert!(!o.stderr.contains("name:"), "{}", o.stderr);
+    // A file list that names a file outside the shard: the file and its shape, in words.
+    let mut sidecar = good.clone();
+    sidecar["files"][0][0] = "../../etc/passwd".into();
+    s.write("d/shard-00000.json", sidecar.to_string());
+    let o = vmsr(&s.0, &["dataset", "index", "d"]);
+    o.refused(&[
+        "shard-00000.json",
+        "files",
+        "file `../../etc/passwd` shape ",
+    ]);
+    assert!(!o.stderr.contains("[(\""), "{}", o.stderr);
+    assert!(!o.stderr.contains(", ["), "{}", o.stderr);
+    let shape = good["files"][0][1]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|d| d.to_string())
+        .collect::<Vec<_>>()
+        .join("x");
+    assert!(
+        o.stderr.contains(&format!("shape {shape}")),
+        "{shape}: {}",
+        o.stderr
+    );
+    // One file too many.
+    let mut sidecar = good;
+    let extra = sidecar["files"][0].clone();
+    sidecar["files"].as_array_mut().unwrap().push(extra);
+    s.write("d/shard-00000.json", sidecar.to_string());
+    vmsr(&s.0, &["dataset", "index", "d"]).refused(&[
+        "shard-00000.json",
+        "files",
+        "not part of a shard",
+    ]);
+}

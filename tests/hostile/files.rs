@@ -168,10 +168,12 @@ fn a_pgm_claiming_ten_gigapixels_on_21_bytes_is_refused_at_once() {
     let o = view_map(&s, &yaml);
     o.refused(&["map.pgm", "100000 x 100000"]);
     assert!(o.elapsed.as_secs() < 10, "{:?}", o.elapsed);
-    // Within the per-side limit, far beyond the bytes present: both formats.
-    let yaml = map(&s, YAML, b"P5\n10000 10000\n255\n\0\0\0");
+    // Within the per-side limit, far beyond the bytes present: both formats. At 1 cm a
+    // pixel the grid (2000 x 2000 cells) is within bounds, so the raster is what is refused.
+    let fine = YAML.replace("0.05", "0.01");
+    let yaml = map(&s, &fine, b"P5\n10000 10000\n255\n\0\0\0");
     view_map(&s, &yaml).refused(&["map.pgm", "ends early"]);
-    let yaml = map(&s, YAML, b"P2\n10000 10000\n255\n0 0 0\n");
+    let yaml = map(&s, &fine, b"P2\n10000 10000\n255\n0 0 0\n");
     view_map(&s, &yaml).refused(&["map.pgm", "ends early"]);
 }
 
@@ -763,4 +765,254 @@ fn robot_only_keys_in_a_simulator_config_are_refused() {
         "create2.time_scale",
         "emulator",
     ]);
+}
+
+// ---------------------------------------------------------------------------------------
+// Issue 17, second review: maps sized from their headers, YAML read as map_server reads it,
+// configs that say what is wrong, model folders that are not folders.
+
+#[test]
+fn a_map_grid_is_sized_from_the_image_header_before_decoding() {
+    // 11000 x 11000 pixels (within the 2^27-pixel image bound) at 5 cm is a 121-million-cell
+    // grid: refused from the headers, before a pixel is decoded. The rasters here are not even
+    // valid: a decoder that ran first would report them instead.
+    let s = Scratch::new("files-grid-header");
+    let png_header = png(11_000, 11_000, 8, 0, &[0, 0], &[]);
+    for image in [png_header.clone(), b"P5\n11000 11000\n255\n\0\0\0".to_vec()] {
+        let yaml = map(&s, YAML, &image);
+        let o = view_map(&s, &yaml);
+        o.refused(&["floor.yaml", "resolution", "11000 x 11000", "cells"]);
+        assert!(!o.stderr.contains("ends early"), "{}", o.stderr);
+        assert!(!o.stderr.contains("not a PGM"), "{}", o.stderr);
+        assert!(o.elapsed.as_secs() < 10, "{:?}", o.elapsed);
+    }
+    // The same from bytes (the fuzz target's entry point).
+    let e = rosmap::from_bytes(Path::new("floor.yaml"), YAML, &png_header)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("resolution") && e.contains("cells"), "{e}");
+    // The header alone gives the size, for both formats.
+    let p = Path::new("m.png");
+    assert_eq!(
+        rosmap::image_dimensions(&png_header, p).unwrap(),
+        (11_000, 11_000)
+    );
+    assert_eq!(
+        rosmap::image_dimensions(b"P5\n# c\n7 5\n255\n", p).unwrap(),
+        (7, 5)
+    );
+}
+
+#[test]
+fn yaml_that_is_not_flat_key_value_is_refused_by_line() {
+    let s = Scratch::new("files-yaml-forms");
+    let image = pgm(30, 24, 255, &room(30, 24));
+    let rest = "resolution: 0.05\norigin: [0.0, 0.0, 0.0]\n";
+    for (text, names) in [
+        (
+            "{image: map.pgm, resolution: 0.05, origin: [0.0, 0.0, 0.0]}\n".to_string(),
+            &["floor.yaml:1", "flow mapping"][..],
+        ),
+        (
+            format!("&a image: map.pgm\n{rest}"),
+            &["floor.yaml:1", "anchor"],
+        ),
+        (
+            format!("image: \"map.pgm\n{rest}"),
+            &["floor.yaml:1", "unterminated double quote"],
+        ),
+        (
+            format!("image: 'map.pgm\n{rest}"),
+            &["floor.yaml:1", "unterminated single quote"],
+        ),
+        (
+            "image: map.pgm\nresolution: *res\norigin: [0.0, 0.0, 0.0]\n".to_string(),
+            &["floor.yaml:2", "alias"],
+        ),
+        (
+            format!("image: !!str map.pgm\n{rest}"),
+            &["floor.yaml:1", "tag"],
+        ),
+        (
+            format!("image: &img map.pgm\n{rest}"),
+            &["floor.yaml:1", "anchor"],
+        ),
+        (
+            "image: map.pgm\nresolution: 0.05\norigin: [0.0, 0.0,\n  0.0]\n".to_string(),
+            &["floor.yaml:3", "flow sequence"],
+        ),
+        (
+            "image: map.pgm\nresolution: 0.05\norigin: [[0.0, 0.0], 0.0]\n".to_string(),
+            &["floor.yaml:3", "nested"],
+        ),
+        (
+            format!("image: |\n  map.pgm\n{rest}"),
+            &["floor.yaml:1", "block scalar"],
+        ),
+        (
+            format!("{YAML}---\nimage: other.pgm\n"),
+            &["floor.yaml:4", "second YAML document"],
+        ),
+        (
+            format!("{YAML}...\nnegate: 1\n"),
+            &["floor.yaml:5", "after the end of the document"],
+        ),
+        (
+            format!("--- {{image: map.pgm}}\n{rest}"),
+            &["floor.yaml:1", "document marker"],
+        ),
+        (
+            format!("%YAML 1.2\n---\nimage: map.pgm\n{rest}"),
+            &["floor.yaml:1", "directive"],
+        ),
+        (
+            format!("- image: map.pgm\n{rest}"),
+            &["floor.yaml:1", "block sequence"],
+        ),
+        (
+            format!("image:map.pgm\n{rest}"),
+            &["floor.yaml:1", "space after the `:`"],
+        ),
+        (
+            format!("image: \"map.pgm\" extra\n{rest}"),
+            &["floor.yaml:1", "after the closing quote"],
+        ),
+    ] {
+        let yaml = map(&s, &text, &image);
+        let o = view_map(&s, &yaml);
+        o.refused(names);
+        assert!(!o.stderr.contains("missing"), "{text:?}: {}", o.stderr);
+    }
+    // What map_server's files do hold still loads: a leading `---`, a closing `...`, quoted
+    // keys and values (with their escapes), a trailing comma in a list, comments.
+    let p = Path::new("floor.yaml");
+    for text in [
+        format!("---\n{YAML}...\n"),
+        "\"image\": 'map.pgm'\nresolution: \"0.05\"\norigin: [0.0, 0.0, 0.0, ] # c\n".to_string(),
+    ] {
+        rosmap::from_bytes(p, &text, &image).unwrap_or_else(|e| panic!("{text:?}: {e}"));
+    }
+    let spec = rosmap::parse_yaml(
+        "image: \"a \\\"b\\\" #1.pgm\" # c\nresolution: 1\norigin: [0,0,0]\n",
+        p,
+    )
+    .unwrap();
+    assert_eq!(spec.image, PathBuf::from("a \"b\" #1.pgm"));
+    let spec =
+        rosmap::parse_yaml("image: 'it''s.pgm'\nresolution: 1\norigin: [0,0,0]\n", p).unwrap();
+    assert_eq!(spec.image, PathBuf::from("it's.pgm"));
+}
+
+#[test]
+fn a_config_naming_both_a_building_and_a_map_is_refused() {
+    let s = Scratch::new("files-building-and-map");
+    let yaml = map(&s, YAML, &pgm(30, 24, 255, &room(30, 24)));
+    let both = format!("{GOOD_CONFIG}[sim]\nbuilding = \"test\"\nmap = {yaml:?}\n");
+    let config = s.write("c.toml", both);
+    vmsr(&s.0, &["run", "--config", config.to_str().unwrap()]).refused(&[
+        "c.toml",
+        "sim.building",
+        "sim.map",
+    ]);
+    // Either alone is a config (a `[sim]` with only `map` needs no building).
+    let only_map = format!("{GOOD_CONFIG}[sim]\nmap = {yaml:?}\n");
+    let c = vmsr_runtime::config::Config::parse(&only_map, Path::new("c.toml")).unwrap();
+    assert_eq!(c.sim.map.as_deref(), Some(Path::new(&yaml)));
+    let only_building = format!("{GOOD_CONFIG}[sim]\nbuilding = \"val\"\n");
+    let c = vmsr_runtime::config::Config::parse(&only_building, Path::new("c.toml")).unwrap();
+    assert_eq!(c.sim.building, "val");
+}
+
+#[test]
+fn a_parse_error_on_a_megabyte_line_gives_a_short_message() {
+    let s = Scratch::new("files-long-line");
+    let long = format!("{GOOD_CONFIG}unknown_key = \"{}\"\n", "a".repeat(4_000_000));
+    let config = s.write("c.toml", long);
+    let o = vmsr(&s.0, &["run", "--config", config.to_str().unwrap()]);
+    o.refused(&["c.toml", "unknown_key", "…"]);
+    assert!(
+        o.stderr.len() < 4_000,
+        "{} bytes of message",
+        o.stderr.len()
+    );
+    // A broken line, too.
+    let broken = format!("{GOOD_CONFIG}x = [{}\n", "1, ".repeat(1_000_000));
+    let config = s.write("c.toml", broken);
+    let o = vmsr(&s.0, &["run", "--config", config.to_str().unwrap()]);
+    o.refused(&["c.toml"]);
+    assert!(
+        o.stderr.len() < 4_000,
+        "{} bytes of message",
+        o.stderr.len()
+    );
+}
+
+#[test]
+fn a_config_float_beyond_f32_is_reported_as_written() {
+    let s = Scratch::new("files-f32-overflow");
+    for (from, to, key, written) in [
+        (
+            "height_m = 1.2",
+            "height_m = 1e39",
+            "camera.height_m",
+            "1e39",
+        ),
+        (
+            "radius_m = 0.18",
+            "radius_m = -3.5e40",
+            "robot.radius_m",
+            "-3.5e40",
+        ),
+    ] {
+        let config = s.write("c.toml", GOOD_CONFIG.replace(from, to));
+        let o = vmsr(&s.0, &["run", "--config", config.to_str().unwrap()]);
+        o.refused(&["c.toml", key, written, "f32"]);
+        assert!(!o.stderr.contains("= inf"), "{}", o.stderr);
+    }
+    // A value written as infinity is shown as written.
+    let config = s.write(
+        "c.toml",
+        GOOD_CONFIG.replace("height_m = 1.2", "height_m = inf"),
+    );
+    vmsr(&s.0, &["run", "--config", config.to_str().unwrap()]).refused(&[
+        "c.toml",
+        "camera.height_m",
+        "inf",
+    ]);
+}
+
+#[test]
+fn a_fixed_z_beyond_the_models_names_the_key() {
+    let s = Scratch::new("files-fixed-z");
+    let models = fixture_dir();
+    let agent = format!(
+        "[agent]\nmodels = {:?}\nz = {{ fixed = 99 }}\naction = \"sample\"\nsteps = 4\nseed = 0\n",
+        models.display().to_string()
+    );
+    let config = s.write("c.toml", format!("{GOOD_CONFIG}{agent}"));
+    vmsr(&s.0, &["run", "--config", config.to_str().unwrap()]).refused(&[
+        "agent.z",
+        "fixed z = 99",
+        "K = 4",
+    ]);
+}
+
+#[test]
+fn a_model_folder_that_is_a_file_or_a_device_says_what_it_is() {
+    let s = Scratch::new("files-model-folder");
+    let file = repo().join("models/affordance.onnx");
+    let file = if file.exists() {
+        file
+    } else {
+        fixture_dir().join("affordance.onnx")
+    };
+    let f = file.to_str().unwrap();
+    let o = check_models(&s, f);
+    o.refused(&[f, "a regular file", "not a folder"]);
+    assert!(!o.stderr.contains("does not exist"), "{}", o.stderr);
+    let o = check_models(&s, "/dev/null");
+    o.refused(&["/dev/null", "a character device", "not a folder"]);
+    assert!(!o.stderr.contains("does not exist"), "{}", o.stderr);
+    let absent = s.path("absent");
+    check_models(&s, absent.to_str().unwrap()).refused(&["absent", "does not exist"]);
 }

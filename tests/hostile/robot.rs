@@ -219,8 +219,57 @@ fn create2_stop_stops_the_wheels_and_leaves_passive() {
     let emulator = Emulator::start(&dir.path("create2"), &[]);
     leave_driving(emulator.port());
     emulator.wait_for_status(&["mode Safe", "wheels 100/100"], Duration::from_secs(5));
-    vmsr(&dir.0, &["create2", "stop", "--port", emulator.port()]).succeeded();
+    let o = vmsr(&dir.0, &["create2", "stop", "--port", emulator.port()]);
+    o.succeeded();
+    // The robot answered the query: the stop is confirmed, not assumed.
+    assert!(o.stdout.contains("stop confirmed"), "{}", o.stdout);
     emulator.wait_for_status(&["mode Passive", "wheels 0/0"], Duration::from_secs(5));
+}
+
+#[test]
+fn create2_stop_without_a_reply_says_it_is_not_confirmed() {
+    // /dev/ptmx opens a fresh pseudo-terminal with nobody on its other side: the commands are
+    // written, nothing answers. A service's ExecStopPost must not fail for a robot that is
+    // off, so the status is 0, and the output says what is known.
+    let dir = Scratch::new("robot-stop-no-reply");
+    let o = vmsr(&dir.0, &["create2", "stop", "--port", "/dev/ptmx"]);
+    o.succeeded();
+    assert!(
+        o.stdout.contains("not confirmed") && o.stdout.contains("no reply from the robot"),
+        "{}",
+        o.stdout
+    );
+    assert!(!o.stdout.contains("robot in Passive"), "{}", o.stdout);
+    assert!(o.elapsed < Duration::from_secs(5), "{:?}", o.elapsed);
+    // --help says what the exit status means.
+    let help = vmsr(&dir.0, &["create2", "stop", "--help"]);
+    help.succeeded();
+    assert!(
+        help.stdout.contains("not confirmed") && help.stdout.contains("ExecStopPost"),
+        "{}",
+        help.stdout
+    );
+}
+
+#[test]
+fn link_never_replaces_a_symlink_to_a_device_that_is_not_a_pty() {
+    let dir = Scratch::new("robot-link-device");
+    for device in ["/dev/null", "/dev/zero"] {
+        let link = dir.path("dl3");
+        let _ = std::fs::remove_file(&link);
+        std::os::unix::fs::symlink(device, &link).unwrap();
+        let p = link.to_str().unwrap();
+        vmsr(
+            &dir.0,
+            &["create2", "emulate", "--link", p, "--status-every", "0"],
+        )
+        .refused(&[p, device, "not a pseudo-terminal"]);
+        assert_eq!(
+            std::fs::read_link(&link).unwrap(),
+            PathBuf::from(device),
+            "the user's link was changed"
+        );
+    }
 }
 
 #[test]

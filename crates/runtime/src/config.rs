@@ -22,6 +22,14 @@ pub enum ConfigError {
         value: String,
         expected: &'static str,
     },
+    /// Two keys that each choose the same thing: one would be silently ignored.
+    #[error("config {path}: keys `{first}` and `{second}` are both set: {why}")]
+    Conflict {
+        path: PathBuf,
+        first: &'static str,
+        second: &'static str,
+        why: &'static str,
+    },
     /// A key that only another backend reads: it would be silently ignored here.
     #[error("config {path}: key `{key}`: {why}")]
     NotUsed {
@@ -177,14 +185,35 @@ pub struct CameraConfig {
     pub source: crate::camera::CameraSource,
 }
 
-/// The simulated world.
+/// The simulated world: a named building or a map, not both.
 #[derive(Clone, Debug, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(from = "SimToml")]
 pub struct SimConfig {
     /// A named building (`test`, `val`, `train-video-0`, ...), used unless `map` is set.
     pub building: String,
     /// A ROS map_server YAML file to load instead of a named building.
     pub map: Option<PathBuf>,
+    /// Whether the file set `building` (its default is `test`): with `map` too, it is refused.
+    #[serde(skip)]
+    building_set: bool,
+}
+
+/// `[sim]` as written, to tell a `building` the file set from the default.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SimToml {
+    building: Option<String>,
+    map: Option<PathBuf>,
+}
+
+impl From<SimToml> for SimConfig {
+    fn from(t: SimToml) -> SimConfig {
+        SimConfig {
+            building_set: t.building.is_some(),
+            building: t.building.unwrap_or_else(|| SimConfig::default().building),
+            map: t.map,
+        }
+    }
 }
 
 impl Default for SimConfig {
@@ -192,6 +221,7 @@ impl Default for SimConfig {
         SimConfig {
             building: "test".into(),
             map: None,
+            building_set: false,
         }
     }
 }
@@ -256,9 +286,11 @@ impl Config {
         let text = text.strip_prefix('\u{feff}').unwrap_or(text);
         let config: Config = toml::from_str(text).map_err(|e| ConfigError::Parse {
             path: path.to_owned(),
-            message: e.to_string().trim_end().to_string(),
+            message: bounded_message(&e.to_string()),
         })?;
-        config.validate(path)?;
+        config
+            .validate(path)
+            .map_err(|e| with_written_value(e, text))?;
         Ok(config)
     }
 
@@ -345,6 +377,15 @@ impl Config {
                 why,
             })
         };
+        if self.sim.building_set && self.sim.map.is_some() {
+            return Err(ConfigError::Conflict {
+                path: path.to_owned(),
+                first: "sim.building",
+                second: "sim.map",
+                why:
+                    "a map replaces the named building, so one of them would be ignored (keep one)",
+            });
+        }
         // Keys another backend reads are refused, not ignored: a robot camera named in a
         // simulator config would otherwise silently be replaced by the renderer.
         if self.backend == Backend::Sim {
@@ -465,6 +506,58 @@ impl Config {
             });
         }
         Ok(())
+    }
+}
+
+/// Characters of one line of a parse message that are kept: toml repeats the offending line,
+/// which may be megabytes long.
+const MESSAGE_LINE_CHARS: usize = 200;
+
+/// toml's message with every line cut to [`MESSAGE_LINE_CHARS`] characters (`…` marks a cut).
+fn bounded_message(message: &str) -> String {
+    message
+        .trim_end()
+        .lines()
+        .map(|line| match line.char_indices().nth(MESSAGE_LINE_CHARS) {
+            Some((k, _)) => format!("{}…", &line[..k]),
+            None => line.to_string(),
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+/// A range error on a float that became infinite as an f32 shows the value as written: `1e39`
+/// is read as f32 infinity, and `inf` in the message would not be what the file says.
+fn with_written_value(e: ConfigError, text: &str) -> ConfigError {
+    let ConfigError::Range {
+        path,
+        key,
+        value,
+        expected,
+    } = e
+    else {
+        return e;
+    };
+    let written = (value == "inf" || value == "-inf")
+        .then(|| toml::from_str::<toml::Table>(text).ok())
+        .flatten()
+        .and_then(|table| {
+            let mut parts = key.split('.');
+            let mut item = table.get(parts.next()?)?;
+            for part in parts {
+                item = item.get(part)?;
+            }
+            item.as_float().filter(|v| v.is_finite())
+        });
+    let value = match written {
+        Some(v) => format!("{v:e} (beyond the f32 range, |x| <= 3.4e38)"),
+        None => value,
+    };
+    ConfigError::Range {
+        path,
+        key,
+        value,
+        expected,
     }
 }
 

@@ -968,7 +968,10 @@ impl<T: npyz::AutoSerialize> NpyOut<T> {
             if due != 0 {
                 return Err(wrap(std::io::Error::new(
                     std::io::ErrorKind::InvalidData,
-                    format!("{due} byte(s) short of the shape {:?}", self.shape),
+                    format!(
+                        "{due} byte(s) short of the shape {}",
+                        shape_text(&self.shape)
+                    ),
                 )));
             }
             file.into_inner().map_err(|e| wrap(e.into_error()))?;
@@ -1028,7 +1031,10 @@ impl NpyOut<u8> {
             *due = due.checked_sub(bytes.len() as u64).ok_or_else(|| {
                 wrap(std::io::Error::new(
                     std::io::ErrorKind::InvalidData,
-                    format!("more bytes than the shape {:?} holds", self.shape),
+                    format!(
+                        "more bytes than the shape {} holds",
+                        shape_text(&self.shape)
+                    ),
                 ))
             })?;
             file.write_all(bytes).map_err(wrap)?;
@@ -1395,8 +1401,9 @@ fn verify_shard(
         return Err(damaged(
             sidecar_path(dir, k),
             format!(
-                "records shard {:?}, expected {:?}",
-                sidecar.shard, expected_entry
+                "records shard {}, expected shard {}",
+                entry_text(&sidecar.shard),
+                entry_text(&expected_entry)
             ),
         ));
     }
@@ -1408,7 +1415,7 @@ fn verify_shard(
     if sidecar.files != recorded {
         return Err(damaged(
             sidecar_path(dir, k),
-            format!("records files {:?}, expected {:?}", sidecar.files, recorded),
+            files_mismatch(&sidecar.files, &recorded),
         ));
     }
     for (file, shape, descr) in &layout {
@@ -1423,18 +1430,71 @@ fn verify_shard(
             return Err(damaged(
                 path,
                 format!(
-                    "holds dtype `{}` shape {found:?}{}, the shard records `{descr}` {shape:?}",
+                    "holds dtype `{}` shape {}{}, the shard records `{descr}` shape {}",
                     h.descr,
+                    shape_text(&found),
                     if h.fortran_order {
                         " in Fortran order"
                     } else {
                         ""
                     },
+                    shape_text(shape),
                 ),
             ));
         }
     }
     Ok(())
+}
+
+/// A shape in words: `1x3x60x80x3` (`scalar` for none).
+fn shape_text(shape: &[u64]) -> String {
+    if shape.is_empty() {
+        return "scalar".into();
+    }
+    shape
+        .iter()
+        .map(u64::to_string)
+        .collect::<Vec<_>>()
+        .join("x")
+}
+
+/// A sidecar's shard entry in words: name, episodes and seed.
+fn entry_text(e: &ShardEntry) -> String {
+    format!(
+        "`{}` ({} episode{}, seed {})",
+        e.name.escape_debug(),
+        e.episodes,
+        if e.episodes == 1 { "" } else { "s" },
+        e.seed
+    )
+}
+
+/// How a sidecar's file list differs from the shard's layout, in words: the first file that
+/// differs, or the count.
+fn files_mismatch(found: &[(String, Vec<u64>)], expected: &[(String, Vec<u64>)]) -> String {
+    let file = |(name, shape): &(String, Vec<u64>)| {
+        format!("file `{}` shape {}", name.escape_debug(), shape_text(shape))
+    };
+    match found.iter().zip(expected).position(|(f, e)| f != e) {
+        Some(k) => format!(
+            "its `files` list has {} as file {}, expected {}",
+            file(&found[k]),
+            k + 1,
+            file(&expected[k])
+        ),
+        None if found.len() > expected.len() => format!(
+            "its `files` list has {} files, expected {}: {} is not part of a shard",
+            found.len(),
+            expected.len(),
+            file(&found[expected.len()])
+        ),
+        None => format!(
+            "its `files` list has {} files, expected {}: {} is missing",
+            found.len(),
+            expected.len(),
+            file(&expected[found.len()])
+        ),
+    }
 }
 
 /// Removes the temporary files (`.NAME.PID.partial`) of writers that are gone: a process

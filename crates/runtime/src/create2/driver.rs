@@ -701,16 +701,80 @@ impl<C: Connector, K: Clock> Base for Create2<C, K> {
     }
 }
 
+/// How long [`stop_robot`] waits for the robot to answer its query.
+pub const STOP_CONFIRM_TIMEOUT: Duration = Duration::from_millis(300);
+
+/// What [`stop_robot`] learned after sending its commands.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StopOutcome {
+    /// The robot answered the query (packets 35, 41, 42): its mode (None: a value that is no
+    /// mode) and the wheel speeds it was last asked for, mm/s.
+    Answered {
+        mode: Option<OiMode>,
+        right_mm_s: i16,
+        left_mm_s: i16,
+    },
+    /// The commands were written, but no full answer came within [`STOP_CONFIRM_TIMEOUT`]
+    /// (a robot that is off or asleep, a cable that is unplugged): `received` bytes of 5.
+    NoReply { received: usize },
+}
+
+impl StopOutcome {
+    /// True when the robot said it is in Passive with both wheels asked for 0.
+    pub fn confirmed(&self) -> bool {
+        matches!(
+            self,
+            StopOutcome::Answered {
+                mode: Some(OiMode::Passive),
+                right_mm_s: 0,
+                left_mm_s: 0
+            }
+        )
+    }
+}
+
+impl std::fmt::Display for StopOutcome {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match *self {
+            StopOutcome::Answered {
+                mode,
+                right_mm_s,
+                left_mm_s,
+            } => write!(
+                f,
+                "the robot answered: mode {}, wheels asked for {right_mm_s}/{left_mm_s} mm/s (right/left)",
+                mode_name(mode)
+            ),
+            StopOutcome::NoReply { received: 0 } => f.write_str("no reply from the robot"),
+            StopOutcome::NoReply { received } => write!(
+                f,
+                "no full reply from the robot ({received} of 5 bytes in {} ms)",
+                STOP_CONFIRM_TIMEOUT.as_millis()
+            ),
+        }
+    }
+}
+
 /// Stops the wheels and leaves the robot in Passive, with no handshake and no stream: for a
 /// service manager to run after the run process ended however it ended (a SIGKILL or the OOM
 /// killer leaves no time to park, and the OI has no watchdog: the wheels would turn on at the
-/// last command). Sends Drive Direct 0/0, pauses any stream, then Start (→ Passive).
-pub fn stop_robot<C: Connector>(connector: &mut C) -> Result<(), DriverError> {
+/// last command). Sends Drive Direct 0/0, pauses any stream, then Start (→ Passive), and asks
+/// the robot for its mode and requested wheel speeds (Query List 35, 41, 42) to confirm:
+/// writing is all a serial line can promise, so the answer, or its absence, is returned.
+pub fn stop_robot<C: Connector>(connector: &mut C) -> Result<StopOutcome, DriverError> {
     let port = connector.name();
     let mut link = connector.connect().map_err(|source| DriverError::Open {
         port: port.clone(),
         source,
     })?;
+    let io = |during: &'static str| {
+        let port = port.clone();
+        move |source| DriverError::Io {
+            port,
+            during,
+            source,
+        }
+    };
     for (cmd, during) in [
         (Command::drive_direct(0, 0)?, "sending Drive Direct 0/0"),
         (Command::PauseStream(false), "pausing the stream"),
@@ -719,13 +783,54 @@ pub fn stop_robot<C: Connector>(connector: &mut C) -> Result<(), DriverError> {
         let bytes = cmd.encode()?;
         link.write_all(&bytes)
             .and_then(|_| link.flush())
-            .map_err(|source| DriverError::Io {
-                port: port.clone(),
-                during,
-                source,
-            })?;
+            .map_err(io(during))?;
     }
-    Ok(())
+    // A stream frame already on its way when the pause arrived must not be read as the answer.
+    std::thread::sleep(Duration::from_millis(20));
+    link.clear_input().map_err(io("clearing the input"))?;
+    let ids = [35u8, 41, 42];
+    let mut list = heapless::Vec::new();
+    for id in ids {
+        // MAX_IDS is far above 3: nothing is dropped.
+        let _ = list.push(id);
+    }
+    let query = Command::QueryList(list);
+    link.write_all(&query.encode()?)
+        .and_then(|_| link.flush())
+        .map_err(io("asking for the mode (Query List 35, 41, 42)"))?;
+    let mut answer = [0u8; 5];
+    let mut received = 0;
+    let deadline = std::time::Instant::now() + STOP_CONFIRM_TIMEOUT;
+    while received < answer.len() {
+        let left = deadline.saturating_duration_since(std::time::Instant::now());
+        if left.is_zero() {
+            return Ok(StopOutcome::NoReply { received });
+        }
+        link.set_read_timeout(left.min(Duration::from_millis(50)))
+            .map_err(io("waiting for the answer"))?;
+        match link.read(&mut answer[received..]) {
+            // A pty whose other side is gone reads 0 bytes: nobody will answer.
+            Ok(0) => return Ok(StopOutcome::NoReply { received }),
+            Ok(n) => received += n,
+            Err(e) if matches!(e.kind(), IoKind::TimedOut | IoKind::WouldBlock) => {}
+            Err(e) if e.kind() == IoKind::Interrupted => {}
+            Err(e) => return Err(io("waiting for the answer")(e)),
+        }
+    }
+    let mut values = SensorValues::default();
+    let mut at = 0;
+    for id in ids {
+        match values.decode(id, &answer[at..]) {
+            Some(n) => at += n,
+            None => return Ok(StopOutcome::NoReply { received }),
+        }
+    }
+    let wheel = |id| values.get(id).map_or(0, |v| v as i16);
+    Ok(StopOutcome::Answered {
+        mode: values.oi_mode(),
+        right_mm_s: wheel(41),
+        left_mm_s: wheel(42),
+    })
 }
 
 /// A mode for messages: its name, or what stood in its place.

@@ -72,16 +72,24 @@ pub fn load(yaml: &Path) -> Result<Building, MapError> {
     let spec = parse_yaml(&text, yaml)?;
     let image_path = image_path(yaml, &spec);
     let bytes = crate::input::read_bounded(&image_path, crate::input::IMAGE_LIMIT, "a map image")?;
-    from_parts(yaml, &spec, &decode_image(&bytes, &image_path)?)
+    from_spec(yaml, &spec, &bytes)
 }
 
 /// Loads a map from its YAML text and image bytes, as [`load`] does from files; `yaml` names
 /// the map (its stem) and the files in messages. Any bytes give a building or an error.
 pub fn from_bytes(yaml: &Path, text: &str, image: &[u8]) -> Result<Building, MapError> {
-    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let spec = parse_yaml(text, yaml)?;
-    let pixels = decode_image(image, &image_path(yaml, &spec))?;
-    from_parts(yaml, &spec, &pixels)
+    from_spec(yaml, &spec, image)
+}
+
+/// The building of a parsed map and its image bytes. The image's size is read from its header
+/// and, with the YAML's resolution, decides the grid's size before anything is decoded: a
+/// small file claiming a large floor costs a header read, not its decoded pixels.
+fn from_spec(yaml: &Path, spec: &MapSpec, image: &[u8]) -> Result<Building, MapError> {
+    let image_path = image_path(yaml, spec);
+    let (width, height) = image_dimensions(image, &image_path)?;
+    grid_size(spec, width, height, yaml)?;
+    from_parts(yaml, spec, &decode_image(image, &image_path)?)
 }
 
 /// The image file a map YAML names, relative to the YAML's folder.
@@ -118,15 +126,35 @@ pub struct MapPixels {
     pub alpha: Vec<u8>,
 }
 
+/// A value of a map YAML, as map_server's YAML reader would read it.
+#[derive(Clone, Debug)]
+enum Value {
+    Scalar(String),
+    List(Vec<String>),
+}
+
+/// One `key: value` line: the key, the value as written (for messages) and the value read.
+struct Entry {
+    key: String,
+    raw: String,
+    value: Value,
+}
+
 /// Parses the flat `key: value` YAML that map_server reads (comments, quotes and one-line
-/// `[a, b, c]` lists). `path` is only used in messages.
+/// `[a, b, c]` lists). Anything else YAML allows is refused by line, not read as something
+/// else: flow mappings, nested or multi-line flow sequences, anchors, aliases, tags, block
+/// scalars, unterminated quotes, directives and a second document. One leading `---` and a
+/// closing `...` are accepted. `path` is only used in messages.
 pub fn parse_yaml(text: &str, path: &Path) -> Result<MapSpec, MapError> {
-    let mut entries: Vec<(String, String, usize)> = Vec::new();
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+    let mut entries: Vec<Entry> = Vec::new();
+    let mut started = false; // a `---` or a key was seen
+    let mut ended_at: Option<usize> = None; // the line of a `...`
     for (n, raw) in text.lines().enumerate() {
         let line_no = n + 1;
         let line = strip_comment(raw).trim_end();
         let trimmed = line.trim();
-        if trimmed.is_empty() || trimmed == "---" || trimmed == "..." {
+        if trimmed.is_empty() {
             continue;
         }
         let yaml_error = |message: String| MapError::MapYaml {
@@ -134,31 +162,77 @@ pub fn parse_yaml(text: &str, path: &Path) -> Result<MapSpec, MapError> {
             line: line_no,
             message,
         };
+        if let Some(end) = ended_at {
+            return Err(yaml_error(format!(
+                "`{}` after the end of the document (`...` on line {end}); a map YAML is one document",
+                clip(trimmed)
+            )));
+        }
+        if trimmed == "..." {
+            ended_at = Some(line_no);
+            continue;
+        }
+        if trimmed == "---" {
+            if started {
+                return Err(yaml_error(
+                    "a second YAML document (`---`); a map YAML is one document".into(),
+                ));
+            }
+            started = true;
+            continue;
+        }
+        if trimmed.starts_with("--- ") || trimmed.starts_with("---\t") {
+            return Err(yaml_error(format!(
+                "content after the document marker in `{}` (write `---` alone, then one `key: value` per line)",
+                clip(trimmed)
+            )));
+        }
         if line.starts_with([' ', '\t']) {
             return Err(yaml_error(format!(
-                "unexpected indented line `{trimmed}` (a map YAML is a flat list of `key: value` lines)"
+                "unexpected indented line `{}` (a map YAML is a flat list of `key: value` lines)",
+                clip(trimmed)
+            )));
+        }
+        if let Some(what) = unsupported_start(trimmed) {
+            return Err(yaml_error(format!(
+                "{what} in `{}` is not supported (a map YAML is a flat list of `key: value` lines)",
+                clip(trimmed)
             )));
         }
         let Some((key, value)) = trimmed.split_once(':') else {
             return Err(yaml_error(format!(
-                "expected `key: value`, found `{trimmed}`"
+                "expected `key: value`, found `{}`",
+                clip(trimmed)
             )));
         };
+        if !(value.is_empty() || value.starts_with([' ', '\t'])) {
+            return Err(yaml_error(format!(
+                "expected a space after the `:` in `{}` (without one YAML reads the line as a single word, not a key and a value)",
+                clip(trimmed)
+            )));
+        }
         let key = key.trim();
         if key.is_empty() {
             return Err(yaml_error("empty key before `:`".into()));
         }
-        if entries.iter().any(|(k, _, _)| k == key) {
+        let key = if key.starts_with(['"', '\'']) {
+            scalar(key).map_err(|m| yaml_error(format!("key: {m}")))?
+        } else {
+            key.to_string()
+        };
+        if entries.iter().any(|e| e.key == key) {
             return Err(yaml_error(format!("key `{key}` appears twice")));
         }
-        entries.push((key.to_string(), value.trim().to_string(), line_no));
+        let value_text = value.trim();
+        let value = read_value(value_text).map_err(|m| yaml_error(format!("key `{key}`: {m}")))?;
+        started = true;
+        entries.push(Entry {
+            key,
+            raw: value_text.to_string(),
+            value,
+        });
     }
-    let get = |key: &str| {
-        entries
-            .iter()
-            .find(|(k, _, _)| k == key)
-            .map(|(_, v, l)| (v.as_str(), *l))
-    };
+    let get = |key: &str| entries.iter().find(|e| e.key == key);
     let key_error = |key: &'static str, message: String| MapError::MapKey {
         path: path.to_owned(),
         key,
@@ -167,21 +241,32 @@ pub fn parse_yaml(text: &str, path: &Path) -> Result<MapSpec, MapError> {
     let required = |key: &'static str| {
         get(key).ok_or_else(|| key_error(key, "missing (map_server requires it)".into()))
     };
-    let number = |key: &'static str, value: &str| -> Result<f64, MapError> {
-        unquote(value)
+    let number_text = |key: &'static str, v: &str, raw: &str| -> Result<f64, MapError> {
+        v.trim()
             .parse::<f64>()
             .ok()
             .filter(|v| v.is_finite())
-            .ok_or_else(|| key_error(key, format!("expected a number, found `{value}`")))
+            .ok_or_else(|| key_error(key, format!("expected a number, found `{}`", clip(raw))))
+    };
+    let text_of = |key: &'static str, e: &Entry| -> Result<String, MapError> {
+        match &e.value {
+            Value::Scalar(s) => Ok(s.clone()),
+            Value::List(_) => Err(key_error(
+                key,
+                format!("expected a single value, found the list `{}`", clip(&e.raw)),
+            )),
+        }
+    };
+    let number = |key: &'static str, e: &Entry| -> Result<f64, MapError> {
+        number_text(key, &text_of(key, e)?, &e.raw)
     };
 
-    let (image, _) = required("image")?;
-    let image = unquote(image);
+    let image_entry = required("image")?;
+    let image = text_of("image", image_entry)?;
     if image.is_empty() {
         return Err(key_error("image", "empty file name".into()));
     }
-    let (resolution, _) = required("resolution")?;
-    let resolution = number("resolution", resolution)?;
+    let resolution = number("resolution", required("resolution")?)?;
     if !RESOLUTION_RANGE.contains(&resolution) {
         return Err(key_error(
             "resolution",
@@ -192,13 +277,14 @@ pub fn parse_yaml(text: &str, path: &Path) -> Result<MapSpec, MapError> {
             ),
         ));
     }
-    let (origin_text, _) = required("origin")?;
-    let origin = parse_list(origin_text).ok_or_else(|| {
-        key_error(
+    let origin_entry = required("origin")?;
+    let origin_text = clip(&origin_entry.raw);
+    let Value::List(origin) = &origin_entry.value else {
+        return Err(key_error(
             "origin",
             format!("expected a list `[x, y, yaw]`, found `{origin_text}`"),
-        )
-    })?;
+        ));
+    };
     if origin.len() != 3 {
         return Err(key_error(
             "origin",
@@ -210,7 +296,7 @@ pub fn parse_yaml(text: &str, path: &Path) -> Result<MapSpec, MapError> {
     }
     let origin: Vec<f64> = origin
         .iter()
-        .map(|v| number("origin", v))
+        .map(|v| number_text("origin", v, v))
         .collect::<Result<_, _>>()?;
     if origin[..2].iter().any(|v| v.abs() > MAX_ORIGIN_M) {
         return Err(key_error(
@@ -220,18 +306,21 @@ pub fn parse_yaml(text: &str, path: &Path) -> Result<MapSpec, MapError> {
             ),
         ));
     }
-    let negate = match get("negate").map(|(v, _)| unquote(v)) {
-        None | Some("0") | Some("false") | Some("False") => false,
-        Some("1") | Some("true") | Some("True") => true,
-        Some(other) => {
-            return Err(key_error(
-                "negate",
-                format!("expected 0 or 1, found `{other}`"),
-            ))
-        }
+    let negate = match get("negate").map(|e| text_of("negate", e)).transpose()? {
+        None => false,
+        Some(v) => match v.as_str() {
+            "0" | "false" | "False" => false,
+            "1" | "true" | "True" => true,
+            other => {
+                return Err(key_error(
+                    "negate",
+                    format!("expected 0 or 1, found `{}`", clip(other)),
+                ))
+            }
+        },
     };
     let threshold = |key: &'static str, default: f64| -> Result<f64, MapError> {
-        let v = get(key).map_or(Ok(default), |(v, _)| number(key, v))?;
+        let v = get(key).map_or(Ok(default), |e| number(key, e))?;
         if (0.0..=1.0).contains(&v) {
             Ok(v)
         } else {
@@ -249,16 +338,19 @@ pub fn parse_yaml(text: &str, path: &Path) -> Result<MapSpec, MapError> {
             format!("must be below occupied_thresh ({occupied_thresh}), found {free_thresh}"),
         ));
     }
-    let mode = match get("mode").map(|(v, _)| unquote(v)) {
-        None | Some("trinary") => MapMode::Trinary,
-        Some("scale") => MapMode::Scale,
-        Some("raw") => MapMode::Raw,
-        Some(other) => {
-            return Err(key_error(
-                "mode",
-                format!("expected trinary, scale or raw, found `{other}`"),
-            ))
-        }
+    let mode = match get("mode").map(|e| text_of("mode", e)).transpose()? {
+        None => MapMode::Trinary,
+        Some(v) => match v.as_str() {
+            "trinary" => MapMode::Trinary,
+            "scale" => MapMode::Scale,
+            "raw" => MapMode::Raw,
+            other => {
+                return Err(key_error(
+                    "mode",
+                    format!("expected trinary, scale or raw, found `{}`", clip(other)),
+                ))
+            }
+        },
     };
     Ok(MapSpec {
         image: PathBuf::from(image),
@@ -271,44 +363,211 @@ pub fn parse_yaml(text: &str, path: &Path) -> Result<MapSpec, MapError> {
     })
 }
 
-/// The line up to a `#` that is not inside quotes.
+/// At most 80 characters of `text` for a message, with `…` where it was cut.
+fn clip(text: &str) -> std::borrow::Cow<'_, str> {
+    match text.char_indices().nth(80) {
+        None => text.into(),
+        Some((k, _)) => format!("{}…", &text[..k]).into(),
+    }
+}
+
+/// The YAML construct a line or value starts with, where it is one a map YAML does not use.
+fn unsupported_start(text: &str) -> Option<&'static str> {
+    let word = |w: &str| {
+        text == w || text.starts_with(&format!("{w} ")) || text.starts_with(&format!("{w}\t"))
+    };
+    Some(match text.chars().next()? {
+        '{' => "a flow mapping `{…}`",
+        '&' => "an anchor (`&name`)",
+        '*' => "an alias (`*name`)",
+        '!' => "a tag (`!…`)",
+        '%' => "a directive (`%…`)",
+        '|' | '>' => "a block scalar (`|` or `>`)",
+        '@' | '`' => "a reserved character (`@`, `` ` ``)",
+        '-' if word("-") => "a block sequence item (`- …`)",
+        '?' if word("?") => "a complex key (`? …`)",
+        '[' => "a flow sequence `[…]` as a key",
+        _ => return None,
+    })
+}
+
+/// A value: a one-line `[a, b, c]` list of scalars, or a scalar.
+fn read_value(text: &str) -> Result<Value, String> {
+    if let Some(rest) = text.strip_prefix('[') {
+        let Some(inner) = rest.strip_suffix(']') else {
+            return Err(format!(
+                "a flow sequence that does not end on its line in `{}` (write the list on one line: `[a, b, c]`)",
+                clip(text)
+            ));
+        };
+        if inner.contains(['[', ']', '{', '}']) {
+            return Err(format!(
+                "a nested list or mapping in `{}` (a map YAML's lists hold plain values)",
+                clip(text)
+            ));
+        }
+        if inner.trim().is_empty() {
+            return Ok(Value::List(Vec::new()));
+        }
+        let mut items: Vec<&str> = inner.split(',').map(str::trim).collect();
+        // YAML allows one trailing comma.
+        if items.len() > 1 && items.last() == Some(&"") {
+            items.pop();
+        }
+        return items
+            .into_iter()
+            .map(|item| {
+                if item.is_empty() {
+                    Err(format!("an empty item in `{}`", clip(text)))
+                } else {
+                    scalar(item)
+                }
+            })
+            .collect::<Result<_, _>>()
+            .map(Value::List);
+    }
+    if let Some(what) = unsupported_start(text) {
+        return Err(format!("{what} in `{}` is not supported", clip(text)));
+    }
+    scalar(text).map(Value::Scalar)
+}
+
+/// A scalar: plain, `'single'` (`''` for a quote) or `"double"` quoted (`\"` and `\\`
+/// escapes); an unterminated quote, text after the closing quote or another escape is
+/// refused.
+fn scalar(text: &str) -> Result<String, String> {
+    let t = text.trim();
+    let Some(q) = t.chars().next().filter(|c| matches!(c, '"' | '\'')) else {
+        if let Some(what) = unsupported_start(t) {
+            return Err(format!("{what} in `{}` is not supported", clip(t)));
+        }
+        if t.contains(": ") || t.ends_with(':') {
+            return Err(format!(
+                "`: ` inside the plain value `{}` (quote the value)",
+                clip(t)
+            ));
+        }
+        return Ok(t.to_string());
+    };
+    let unterminated = || {
+        let name = if q == '"' { "double" } else { "single" };
+        format!(
+            "unterminated {name} quote in `{}` (the value must end with {q} on the same line)",
+            clip(t)
+        )
+    };
+    let mut out = String::new();
+    let mut chars = t[1..].char_indices().peekable();
+    let end = loop {
+        let Some((k, c)) = chars.next() else {
+            return Err(unterminated());
+        };
+        match (q, c) {
+            ('\'', '\'') if chars.peek().is_some_and(|(_, n)| *n == '\'') => {
+                chars.next();
+                out.push('\'');
+            }
+            ('"', '\\') => match chars.next() {
+                Some((_, e @ ('"' | '\\'))) => out.push(e),
+                Some((_, e)) => {
+                    return Err(format!(
+                        "the escape `\\{e}` in `{}` is not supported (only `\\\"` and `\\\\`)",
+                        clip(t)
+                    ))
+                }
+                None => return Err(unterminated()),
+            },
+            (q, c) if c == q => break 1 + k + c.len_utf8(),
+            (_, c) => out.push(c),
+        }
+    };
+    let rest = t[end..].trim();
+    if !rest.is_empty() {
+        return Err(format!(
+            "`{}` after the closing quote in `{}`",
+            clip(rest),
+            clip(t)
+        ));
+    }
+    Ok(out)
+}
+
+/// The line up to a `#` that starts a comment: at the line start or after white space, and
+/// not inside a quoted value (a quote opens a value only where a value starts).
 fn strip_comment(line: &str) -> &str {
     let mut quote: Option<char> = None;
-    for (k, ch) in line.char_indices() {
+    let mut prev: Option<char> = None; // the last character outside white space
+    let mut chars = line.char_indices().peekable();
+    while let Some((k, ch)) = chars.next() {
         match (quote, ch) {
-            (None, '\'' | '"') => quote = Some(ch),
+            (None, '\'' | '"') if matches!(prev, None | Some(':' | '[' | ',')) => quote = Some(ch),
+            // `''` inside single quotes is a quote, not the end.
+            (Some('\''), '\'') if chars.peek().is_some_and(|(_, n)| *n == '\'') => {
+                chars.next();
+            }
+            (Some('"'), '\\') => {
+                chars.next();
+            }
             (Some(q), c) if c == q => quote = None,
             // YAML: `#` starts a comment at the line start or after white space only.
             (None, '#') if k == 0 || line[..k].ends_with([' ', '\t']) => return &line[..k],
             _ => {}
         }
-    }
-    line
-}
-
-fn unquote(v: &str) -> &str {
-    let v = v.trim();
-    for q in ['"', '\''] {
-        if v.len() >= 2 && v.starts_with(q) && v.ends_with(q) {
-            return &v[1..v.len() - 1];
+        if !ch.is_whitespace() {
+            prev = Some(ch);
         }
     }
-    v
-}
-
-/// The items of a one-line `[a, b, c]` list.
-fn parse_list(v: &str) -> Option<Vec<&str>> {
-    let inner = v.trim().strip_prefix('[')?.strip_suffix(']')?;
-    if inner.trim().is_empty() {
-        return Some(Vec::new());
-    }
-    Some(inner.split(',').map(str::trim).collect())
+    line
 }
 
 /// Reads a PGM (P5 binary or P2 text, 8 or 16 bit) or, through the image crate, a PNG or JPEG.
 pub fn read_image(path: &Path) -> Result<MapPixels, MapError> {
     let bytes = crate::input::read_bounded(path, crate::input::IMAGE_LIMIT, "a map image")?;
     decode_image(&bytes, path)
+}
+
+/// The size of a map image from its header alone (PGM, or PNG or JPEG through the image
+/// crate), checked against [`MAX_SIDE_PIXELS`] and [`MAX_PIXELS`]; nothing is decoded.
+pub fn image_dimensions(bytes: &[u8], path: &Path) -> Result<(usize, usize), MapError> {
+    if bytes.starts_with(b"P5") || bytes.starts_with(b"P2") {
+        let h = pgm_header(bytes, path)?;
+        return Ok((h.width, h.height));
+    }
+    let (w, h) = image_crate_dimensions(bytes, path)?;
+    Ok((w as usize, h as usize))
+}
+
+fn not_an_image(path: &Path, e: &dyn std::fmt::Display) -> MapError {
+    MapError::MapImage {
+        path: path.to_owned(),
+        offset: 0,
+        message: format!("not a PGM (P5/P2) and not an image the image crate reads: {e}"),
+    }
+}
+
+fn image_reader<'a>(
+    bytes: &'a [u8],
+    path: &Path,
+) -> Result<image::ImageReader<std::io::Cursor<&'a [u8]>>, MapError> {
+    image::ImageReader::new(std::io::Cursor::new(bytes))
+        .with_guessed_format()
+        .map_err(|e| not_an_image(path, &e))
+}
+
+/// A PNG's or JPEG's size from its header, checked as [`image_dimensions`] does.
+fn image_crate_dimensions(bytes: &[u8], path: &Path) -> Result<(u32, u32), MapError> {
+    // The header alone, without the decoder's own limits: the size is refused here, by name.
+    let mut header = image_reader(bytes, path)?;
+    header.no_limits();
+    let (w, h) = header
+        .into_dimensions()
+        .map_err(|e| not_an_image(path, &e))?;
+    check_pixels(u64::from(w), u64::from(h)).map_err(|message| MapError::MapImage {
+        path: path.to_owned(),
+        offset: 0,
+        message,
+    })?;
+    Ok((w, h))
 }
 
 /// Decodes map image bytes: a PGM by [`parse_pgm`], else a PNG or JPEG through the image
@@ -318,27 +577,9 @@ pub fn decode_image(bytes: &[u8], path: &Path) -> Result<MapPixels, MapError> {
     if bytes.starts_with(b"P5") || bytes.starts_with(b"P2") {
         return parse_pgm(bytes, path);
     }
-    let error = |message: String| MapError::MapImage {
-        path: path.to_owned(),
-        offset: 0,
-        message,
-    };
-    let not_an_image = |e: &dyn std::fmt::Display| {
-        error(format!(
-            "not a PGM (P5/P2) and not an image the image crate reads: {e}"
-        ))
-    };
-    let reader = || {
-        image::ImageReader::new(std::io::Cursor::new(bytes))
-            .with_guessed_format()
-            .map_err(|e| not_an_image(&e))
-    };
-    // The header alone, without the decoder's own limits: the size is refused here, by name.
-    let mut header = reader()?;
-    header.no_limits();
-    let (w, h) = header.into_dimensions().map_err(|e| not_an_image(&e))?;
-    check_pixels(u64::from(w), u64::from(h)).map_err(error)?;
-    let mut reader = reader()?;
+    let not_an_image = |e: &dyn std::fmt::Display| not_an_image(path, e);
+    let (w, h) = image_crate_dimensions(bytes, path)?;
+    let mut reader = image_reader(bytes, path)?;
     let mut limits = image::Limits::default();
     limits.max_image_width = Some(w);
     limits.max_image_height = Some(h);
@@ -388,13 +629,18 @@ fn check_pixels(width: u64, height: u64) -> Result<(), String> {
     Ok(())
 }
 
-/// Parses a binary (P5) or plain (P2) PGM; errors name the byte offset where it went wrong.
-///
-/// Every header field is honoured: the size (checked against the bytes actually present
-/// before anything is allocated), a maximum grey value of 1..=65535 (samples scaled from it to
-/// 0..=255; above 255 they are two bytes, big-endian), and a sample above the maximum, a short
-/// raster or bytes after it are refused.
-pub fn parse_pgm(bytes: &[u8], path: &Path) -> Result<MapPixels, MapError> {
+/// The fields of a PGM header, checked; `pos` is the byte after the maximum grey value.
+struct PgmHeader {
+    plain: bool,
+    width: usize,
+    height: usize,
+    maxval: u64,
+    pos: usize,
+}
+
+/// Reads and checks a PGM header (P5 or P2): the size within [`MAX_SIDE_PIXELS`] and
+/// [`MAX_PIXELS`], the maximum grey value 1..=65535. Nothing is allocated for the raster.
+fn pgm_header(bytes: &[u8], path: &Path) -> Result<PgmHeader, MapError> {
     let error = |offset: usize, message: String| MapError::MapImage {
         path: path.to_owned(),
         offset,
@@ -411,42 +657,10 @@ pub fn parse_pgm(bytes: &[u8], path: &Path) -> Result<MapPixels, MapError> {
         return Err(error(2, "expected white space after the PGM magic".into()));
     }
     let mut pos = 2;
-    // White space and `#` comments (to the end of the line) between tokens.
-    let skip = |pos: &mut usize| loop {
-        match bytes.get(*pos) {
-            Some(b) if b.is_ascii_whitespace() => *pos += 1,
-            Some(b'#') => {
-                while bytes.get(*pos).is_some_and(|b| *b != b'\n') {
-                    *pos += 1;
-                }
-            }
-            _ => break,
-        }
-    };
-    let token = |pos: &mut usize, what: &dyn Fn() -> String| -> Result<u64, MapError> {
-        skip(pos);
-        let start = *pos;
-        while bytes.get(*pos).is_some_and(u8::is_ascii_digit) {
-            *pos += 1;
-        }
-        if start == *pos {
-            let found = bytes
-                .get(start)
-                .map_or("end of file".to_string(), |b| format!("byte 0x{b:02x}"));
-            return Err(error(
-                start,
-                format!("expected {} (a decimal number), found {found}", what()),
-            ));
-        }
-        std::str::from_utf8(&bytes[start..*pos])
-            .ok()
-            .and_then(|s| s.parse::<u64>().ok())
-            .ok_or_else(|| error(start, format!("{} is too large", what())))
-    };
-    let width = token(&mut pos, &|| "the width".into())?;
-    let height = token(&mut pos, &|| "the height".into())?;
+    let width = pgm_token(bytes, &mut pos, path, &|| "the width".into())?;
+    let height = pgm_token(bytes, &mut pos, path, &|| "the height".into())?;
     let maxval_at = pos;
-    let maxval = token(&mut pos, &|| "the maximum grey value".into())?;
+    let maxval = pgm_token(bytes, &mut pos, path, &|| "the maximum grey value".into())?;
     check_pixels(width, height).map_err(|m| error(3, m))?;
     if maxval == 0 || maxval > 65_535 {
         return Err(error(
@@ -456,7 +670,83 @@ pub fn parse_pgm(bytes: &[u8], path: &Path) -> Result<MapPixels, MapError> {
     }
     // Both within MAX_SIDE_PIXELS: the product fits any usize of 64 bits, and MAX_PIXELS
     // fits 32.
-    let (width, height) = (width as usize, height as usize);
+    Ok(PgmHeader {
+        plain,
+        width: width as usize,
+        height: height as usize,
+        maxval,
+        pos,
+    })
+}
+
+/// Skips white space and `#` comments (to the end of the line) between PGM tokens.
+fn pgm_skip(bytes: &[u8], pos: &mut usize) {
+    loop {
+        match bytes.get(*pos) {
+            Some(b) if b.is_ascii_whitespace() => *pos += 1,
+            Some(b'#') => {
+                while bytes.get(*pos).is_some_and(|b| *b != b'\n') {
+                    *pos += 1;
+                }
+            }
+            _ => break,
+        }
+    }
+}
+
+/// The next decimal number of a PGM, after white space and comments; `what` names it.
+fn pgm_token(
+    bytes: &[u8],
+    pos: &mut usize,
+    path: &Path,
+    what: &dyn Fn() -> String,
+) -> Result<u64, MapError> {
+    let error = |offset: usize, message: String| MapError::MapImage {
+        path: path.to_owned(),
+        offset,
+        message,
+    };
+    pgm_skip(bytes, pos);
+    let start = *pos;
+    while bytes.get(*pos).is_some_and(u8::is_ascii_digit) {
+        *pos += 1;
+    }
+    if start == *pos {
+        let found = bytes
+            .get(start)
+            .map_or("end of file".to_string(), |b| format!("byte 0x{b:02x}"));
+        return Err(error(
+            start,
+            format!("expected {} (a decimal number), found {found}", what()),
+        ));
+    }
+    std::str::from_utf8(&bytes[start..*pos])
+        .ok()
+        .and_then(|s| s.parse::<u64>().ok())
+        .ok_or_else(|| error(start, format!("{} is too large", what())))
+}
+
+/// Parses a binary (P5) or plain (P2) PGM; errors name the byte offset where it went wrong.
+///
+/// Every header field is honoured: the size (checked against the bytes actually present
+/// before anything is allocated), a maximum grey value of 1..=65535 (samples scaled from it to
+/// 0..=255; above 255 they are two bytes, big-endian), and a sample above the maximum, a short
+/// raster or bytes after it are refused.
+pub fn parse_pgm(bytes: &[u8], path: &Path) -> Result<MapPixels, MapError> {
+    let error = |offset: usize, message: String| MapError::MapImage {
+        path: path.to_owned(),
+        offset,
+        message,
+    };
+    let PgmHeader {
+        plain,
+        width,
+        height,
+        maxval,
+        mut pos,
+    } = pgm_header(bytes, path)?;
+    let token = |pos: &mut usize, what: &dyn Fn() -> String| pgm_token(bytes, pos, path, what);
+    let skip = |pos: &mut usize| pgm_skip(bytes, pos);
     let n = width * height;
     let scale = |v: u64| ((v * 255 + maxval / 2) / maxval) as u8;
     let above = |k: usize, v: u64, at: usize| {
@@ -561,33 +851,15 @@ pub fn pixel_is_free(spec: &MapSpec, value: u8, alpha: u8) -> bool {
     }
 }
 
-/// The occupancy grid of a map: classified, resampled to [`CELL_M`], opened, one component,
-/// with derived regions.
-pub fn build_grid(
+/// The grid, cells of [`CELL_M`] per side, that a `pw` x `ph` image at the spec's resolution
+/// becomes, refused by [`MAX_SIDE_CELLS`] and [`MAX_CELLS`]: computed in f64 from the claim,
+/// before anything is sized by it.
+fn grid_size(
     spec: &MapSpec,
-    pixels: &MapPixels,
+    pw: usize,
+    ph: usize,
     yaml: &Path,
-) -> Result<OccupancyGrid, MapError> {
-    let (pw, ph) = (pixels.width, pixels.height);
-    // `MapPixels` is public: its fields are checked, not trusted to agree.
-    let n = pw.saturating_mul(ph);
-    if n == 0 || n > MAX_PIXELS as usize || pixels.value.len() != n || pixels.alpha.len() != n {
-        return Err(MapError::MapImage {
-            path: yaml.with_file_name(&spec.image),
-            offset: 0,
-            message: format!(
-                "{pw} x {ph} pixels need {n} values and alphas, found {} and {}",
-                pixels.value.len(),
-                pixels.alpha.len()
-            ),
-        });
-    }
-    let free_px: Vec<bool> = pixels
-        .value
-        .iter()
-        .zip(&pixels.alpha)
-        .map(|(&v, &a)| pixel_is_free(spec, v, a))
-        .collect();
+) -> Result<(usize, usize), MapError> {
     let res = spec.resolution;
     if !RESOLUTION_RANGE.contains(&res) {
         return Err(MapError::MapKey {
@@ -615,7 +887,39 @@ pub fn build_grid(
             "at most {MAX_CELLS} cells in all (a 204.8 m x 204.8 m floor)"
         )));
     }
-    let (w, h) = (wf as usize, hf as usize);
+    Ok((wf as usize, hf as usize))
+}
+
+/// The occupancy grid of a map: classified, resampled to [`CELL_M`], opened, one component,
+/// with derived regions.
+pub fn build_grid(
+    spec: &MapSpec,
+    pixels: &MapPixels,
+    yaml: &Path,
+) -> Result<OccupancyGrid, MapError> {
+    let (pw, ph) = (pixels.width, pixels.height);
+    // `MapPixels` is public: its fields are checked, not trusted to agree.
+    let n = pw.saturating_mul(ph);
+    if n == 0 || n > MAX_PIXELS as usize || pixels.value.len() != n || pixels.alpha.len() != n {
+        return Err(MapError::MapImage {
+            path: yaml.with_file_name(&spec.image),
+            offset: 0,
+            message: format!(
+                "{pw} x {ph} pixels need {n} values and alphas, found {} and {}",
+                pixels.value.len(),
+                pixels.alpha.len()
+            ),
+        });
+    }
+    let (w, h) = grid_size(spec, pw, ph, yaml)?;
+    let free_px: Vec<bool> = pixels
+        .value
+        .iter()
+        .zip(&pixels.alpha)
+        .map(|(&v, &a)| pixel_is_free(spec, v, a))
+        .collect();
+    let res = spec.resolution;
+    let c = f64::from(CELL_M);
     if !(spec.origin.0.abs() <= MAX_ORIGIN_M && spec.origin.1.abs() <= MAX_ORIGIN_M) {
         return Err(MapError::MapKey {
             path: yaml.to_owned(),

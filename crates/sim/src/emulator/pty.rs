@@ -46,8 +46,8 @@ pub enum EmulatorError {
         source: std::io::Error,
     },
     /// The link path holds something the emulator did not make: it is never replaced.
-    #[error("link {}: {what} is already there; only a symlink to a terminal (an earlier emulator's) or a dangling symlink is replaced: remove it or choose another path", link.display())]
-    LinkOccupied { link: PathBuf, what: &'static str },
+    #[error("link {}: {what} is already there; only a symlink to a pseudo-terminal (an earlier emulator's, /dev/pts/N) or a dangling symlink is replaced: remove it or choose another path", link.display())]
+    LinkOccupied { link: PathBuf, what: String },
     #[error("the start pose ({x:.3}, {y:.3}) m is not free for a disc of radius {radius_m} m in building `{building}`")]
     StartNotFree {
         x: f32,
@@ -155,11 +155,12 @@ fn set_nonblocking(port: &TTYPort) -> std::io::Result<()> {
 }
 
 /// What may stand at a link path before the emulator points it at its pty: nothing, a
-/// dangling symlink (an emulator killed earlier) or a symlink to a character device (an
-/// emulator's pty). Anything else (a file, a folder, a link to either) belongs to someone.
+/// dangling symlink (an emulator killed earlier) or a symlink to a pseudo-terminal's slave
+/// (`/dev/pts/N`: an emulator's pty). Anything else (a file, a folder, a device such as
+/// `/dev/null`, a link to any of them) belongs to someone.
 pub fn check_link_path(link: &Path) -> Result<(), EmulatorError> {
     use std::os::unix::fs::FileTypeExt;
-    let occupied = |what| EmulatorError::LinkOccupied {
+    let occupied = |what: String| EmulatorError::LinkOccupied {
         link: link.to_path_buf(),
         what,
     };
@@ -178,20 +179,47 @@ pub fn check_link_path(link: &Path) -> Result<(), EmulatorError> {
     if kind.is_symlink() {
         return match std::fs::metadata(link) {
             Err(_) => Ok(()),
-            Ok(t) if t.file_type().is_char_device() => Ok(()),
-            Ok(t) if t.is_dir() => Err(occupied("a symlink to a folder")),
-            Ok(_) => Err(occupied("a symlink to a file that is not a terminal")),
+            Ok(t) if t.file_type().is_char_device() => match std::fs::canonicalize(link) {
+                Ok(target) if is_pty_slave(&target) => Ok(()),
+                Ok(target) => Err(occupied(format!(
+                    "a symlink to the device {}, which is not a pseudo-terminal,",
+                    target.display()
+                ))),
+                Err(_) => Err(occupied(
+                    "a symlink to a device that is not a pseudo-terminal".into(),
+                )),
+            },
+            Ok(t) if t.is_dir() => Err(occupied("a symlink to a folder".into())),
+            Ok(t) if t.is_file() => Err(occupied("a symlink to a file".into())),
+            Ok(_) => Err(occupied(
+                "a symlink to a socket, FIFO or block device".into(),
+            )),
         };
     }
-    Err(occupied(if kind.is_file() {
-        "a regular file"
-    } else if kind.is_dir() {
-        "a folder"
-    } else if kind.is_char_device() {
-        "a character device"
-    } else {
-        "a socket, FIFO or block device"
-    }))
+    Err(occupied(
+        if kind.is_file() {
+            "a regular file"
+        } else if kind.is_dir() {
+            "a folder"
+        } else if kind.is_char_device() {
+            "a character device"
+        } else {
+            "a socket, FIFO or block device"
+        }
+        .into(),
+    ))
+}
+
+/// True for a pseudo-terminal's slave as the emulator opens them: `/dev/pts/N` on Linux,
+/// `/dev/ttysNNN` on macOS and the BSDs.
+fn is_pty_slave(path: &Path) -> bool {
+    let in_pts = path.parent() == Some(Path::new("/dev/pts"));
+    let bsd = path.parent() == Some(Path::new("/dev"))
+        && path
+            .file_name()
+            .and_then(|n| n.to_str())
+            .is_some_and(|n| n.starts_with("ttys"));
+    in_pts || bsd
 }
 
 /// Points `link` at `target` atomically: a temporary symlink renamed over it, after
