@@ -1,5 +1,5 @@
 //! Hardware in the loop: the real Create 2 driver over the emulator's pseudo-terminal, and
-//! every failure case of create2-oi.md's last section against the emulator's fault switches.
+//! every failure case of docs/create2.md's last section against the emulator's fault switches.
 //! Emulated time runs faster than real time; checks on timing are loose (shared machine).
 
 use std::path::{Path, PathBuf};
@@ -161,7 +161,7 @@ fn corrupt_duplicated_dropped_bytes_and_text_never_fake_values() {
 
 #[test]
 fn a_stray_19_before_every_frame_loses_no_frame() {
-    // create2-oi.md: a frame that starts `19 19 N ...` was lost because the second 19 was not
+    // docs/create2.md: a frame that starts `19 19 N ...` was lost because the second 19 was not
     // re-tried as a header after a bad length byte.
     let r = rig("nineteen", Pose::new(1.0, 1.5, 0.0));
     let mut robot = connect(&r);
@@ -184,7 +184,7 @@ fn a_stray_19_before_every_frame_loses_no_frame() {
 
 #[test]
 fn encoder_wrap_in_both_directions_is_a_small_step() {
-    // create2-oi.md: encoder wrap while driving backwards computed as a huge forward jump.
+    // docs/create2.md: encoder wrap while driving backwards computed as a huge forward jump.
     // A right turn runs the right wheel backwards across -32768 and the left one forwards
     // across +32767.
     let r = rig_with("wrap", Pose::new(2.0, 1.5, 0.0), (32_700, -32_700));

@@ -163,8 +163,8 @@ proptest! {
 
 #[test]
 fn header_19_19_frame_is_recovered() {
-    // create2-oi.md: "A frame that starts 19 19 N ... lost because the second 19 was not
-    // re-tried as a header after a bad length byte."
+    // docs/create2.md, "What real drivers got wrong": a frame that starts 19 19 N is lost
+    // when the second 19 is not tried as a header after the bad length byte.
     let mut bytes = vec![19];
     bytes.extend(frame(100, -100, 1));
     let mut p = StreamParser::expecting(&STREAM_IDS);

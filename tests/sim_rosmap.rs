@@ -326,3 +326,41 @@ fn comments_quotes_and_hashes_in_names() {
         rosmap::parse_yaml("image: a#b.pgm\nresolution: 1\norigin: [0,0,0]\n", &path).unwrap();
     assert_eq!(spec.image, PathBuf::from("a#b.pgm"));
 }
+
+#[test]
+fn an_exported_building_loads_back_as_the_same_floor() {
+    let dir = folder("export");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_vmsr"))
+        .args(["sim", "export-map", "--building", "val", "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let loaded = rosmap::load(&dir.join("val.yaml")).unwrap();
+    let built = vmsr_sim::splits::building("val").unwrap();
+    let (a, b) = (&loaded.grid, &built.grid);
+    assert_eq!((a.width(), a.height()), (b.width(), b.height()));
+    assert_eq!(a.origin(), b.origin());
+    assert_eq!(a.cell_m(), b.cell_m());
+    let cells = || (0..b.height() as i64).flat_map(|j| (0..b.width() as i64).map(move |i| (i, j)));
+    let lost = cells()
+        .filter(|&(i, j)| !a.is_free(i, j) && b.is_free(i, j))
+        .count();
+    let gained = cells()
+        .filter(|&(i, j)| a.is_free(i, j) && !b.is_free(i, j))
+        .count();
+    // The loader's opening (it removes the specks and rays of SLAM maps) also takes corners
+    // and gaps narrower than its disc (2.6 % of `val`, gaps behind furniture among them);
+    // nothing may become free.
+    assert_eq!(gained, 0, "{gained} occupied cells came back free");
+    assert!(
+        lost * 25 < b.free_count(),
+        "lost {lost} of {} free cells (over 4 %)",
+        b.free_count()
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

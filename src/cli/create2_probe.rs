@@ -7,15 +7,15 @@
 use anyhow::Context;
 use std::io::Write;
 use std::time::{Duration, Instant};
-use vmsr_runtime::create2::{Create2, DriverSettings, SerialConnector};
+use vmsr_runtime::create2::{Create2, DriverSettings, SerialConnector, STREAM_BAUD};
 
 #[derive(clap::Args)]
 pub struct Args {
     /// Serial port of the robot (or the emulator's pty / link).
     #[arg(long)]
     pub port: String,
-    /// The Create 2's baud rate: 115200 (its default) or 19200 (after the baud-rate button).
-    #[arg(long, default_value_t = 115_200, value_parser = baud, allow_negative_numbers = true)]
+    /// The Create 2's baud rate: 115200, its default and the only rate the sensor stream fits.
+    #[arg(long, default_value_t = 115_200, value_parser = stream_baud, allow_negative_numbers = true)]
     pub baud: u32,
     /// Lines to print, then exit (0: until Ctrl-C).
     #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
@@ -35,6 +35,17 @@ pub fn baud(s: &str) -> Result<u32, String> {
         Ok(b) if BAUD_RATES.contains(&b) => Ok(b),
         _ => Err(format!(
             "`{s}` is not a Create 2 baud rate (115200, or 19200)"
+        )),
+    }
+}
+
+/// The stream's baud rate (`--baud` of commands that stream sensors).
+fn stream_baud(s: &str) -> Result<u32, String> {
+    match baud(s)? {
+        STREAM_BAUD => Ok(STREAM_BAUD),
+        b => Err(format!(
+            "{b}: the sensor stream (35 bytes every 15 ms) needs 115200; a robot left at {b} \
+             returns to 115200 when its battery is taken out"
         )),
     }
 }

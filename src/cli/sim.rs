@@ -18,6 +18,18 @@ pub enum Command {
     View(ViewArgs),
     /// List the splits and their buildings.
     List,
+    /// Write a named building as a ROS map_server map (YAML + PGM), for `--map`, nav2 or Stage.
+    ExportMap(ExportArgs),
+}
+
+#[derive(clap::Args)]
+pub struct ExportArgs {
+    /// A named building (see `vmsr sim list`).
+    #[arg(long)]
+    pub building: String,
+    /// Output folder (created if missing): NAME.yaml and NAME.pgm.
+    #[arg(long)]
+    pub out: PathBuf,
 }
 
 /// What `sim view` writes into its folder.
@@ -65,6 +77,7 @@ pub fn run(cmd: Command) -> anyhow::Result<()> {
     match cmd {
         Command::View(args) => view(args),
         Command::List => list(),
+        Command::ExportMap(args) => export_map(args),
     }
 }
 
@@ -152,6 +165,51 @@ fn view(args: ViewArgs) -> anyhow::Result<()> {
         outln!("wrote {}", p.display())?;
     }
     Ok(())
+}
+
+/// Pixel values map_server reads back as they were: occupied 0, free 254 (`negate: 0`,
+/// `occupied_thresh: 0.65`, `free_thresh: 0.196`, trinary).
+const PGM_OCCUPIED: u8 = 0;
+const PGM_FREE: u8 = 254;
+
+/// The floor as a ROS map: one pixel per 5 cm cell, row 0 at the top (the grid's highest y),
+/// furniture as occupied, the origin at the grid's lower-left corner.
+fn export_map(args: ExportArgs) -> anyhow::Result<()> {
+    let building = splits::building(&args.building)
+        .with_context(|| format!("cannot make building `{}`", args.building))?;
+    let name = &building.name;
+    let (yaml_name, pgm_name) = (format!("{name}.yaml"), format!("{name}.pgm"));
+    let _folder = super::output::Outputs::new(super::output::Inputs::new())
+        .folder("--out", &args.out, &[yaml_name.as_str(), pgm_name.as_str()])?
+        .create()?;
+    let g = &building.grid;
+    let (w, h) = (g.width(), g.height());
+    let mut pgm =
+        format!("P5\n# vmsr sim export-map --building {name}\n{w} {h}\n255\n").into_bytes();
+    for row in 0..h {
+        let j = (h - 1 - row) as i64;
+        pgm.extend((0..w as i64).map(|i| {
+            if g.is_free(i, j) {
+                PGM_FREE
+            } else {
+                PGM_OCCUPIED
+            }
+        }));
+    }
+    let (ox, oy) = g.origin();
+    let yaml = format!(
+        "# vmsr sim export-map --building {name}: {w} x {h} cells of {cell} m\n\
+         image: {pgm_name}\nresolution: {cell}\norigin: [{ox}, {oy}, 0.0]\nnegate: 0\n\
+         occupied_thresh: 0.65\nfree_thresh: 0.196\nmode: trinary\n",
+        cell = g.cell_m(),
+    );
+    super::output::write_whole(&args.out.join(&pgm_name), &pgm)?;
+    super::output::write_whole(&args.out.join(&yaml_name), yaml.as_bytes())?;
+    outln!(
+        "wrote {} ({w} x {h} cells, {} free)",
+        args.out.join(&yaml_name).display(),
+        g.free_count()
+    )
 }
 
 fn list() -> anyhow::Result<()> {

@@ -1016,3 +1016,17 @@ fn a_model_folder_that_is_a_file_or_a_device_says_what_it_is() {
     let absent = s.path("absent");
     check_models(&s, absent.to_str().unwrap()).refused(&["absent", "does not exist"]);
 }
+
+#[test]
+fn a_baud_rate_the_stream_does_not_fit_is_refused() {
+    let s = Scratch::new("files-baud");
+    let shipped = std::fs::read_to_string(repo().join("firmware_config/create2.toml")).unwrap();
+    let text = shipped.replace("baud = 115200", "baud = 19200");
+    assert_ne!(text, shipped);
+    let config = s.write("c.toml", text);
+    vmsr(&s.0, &["run", "--config", config.to_str().unwrap()]).refused(&[
+        "c.toml",
+        "create2.baud",
+        "115200",
+    ]);
+}

@@ -457,6 +457,10 @@ fn nonsense_robot_options_are_refused_by_name() {
             "--baud",
         ),
         (
+            &["create2", "probe", "--port", "/dev/null", "--baud", "19200"],
+            "needs 115200",
+        ),
+        (
             &["create2", "probe", "--port", "/dev/null", "--every-ms", "0"],
             "--every-ms",
         ),

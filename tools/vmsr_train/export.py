@@ -3,7 +3,7 @@
     python -m vmsr_train.export --fresh --out DIR [--seed 0] [--height 60 --width 80]
     python -m vmsr_train.export --checkpoints RUN/checkpoints --out DIR
 
-Contract (DESIGN.md "Model contract"): one file per role, NCHW f32 tensors with a dynamic
+Contract (docs/model-contract.md): one file per role, NCHW f32 tensors with a dynamic
 batch axis N, and `metadata_props` naming the role, image size, pixel normalisation, action
 names, K, Hd and T. Each file is checked against the PyTorch module on random inputs with
 onnxruntime before it is moved into place, so a file in the output folder is always a good one.

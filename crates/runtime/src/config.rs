@@ -426,10 +426,11 @@ impl Config {
                 });
             }
             check(
-                [9600, 19200, 57600, 115200].contains(&k.baud),
+                k.baud == crate::create2::STREAM_BAUD,
                 "create2.baud",
                 k.baud.into(),
-                "expected 115200 (or 19200 after a forced reset)",
+                "expected 115200: the sensor stream (35 bytes every 15 ms) does not fit a slower \
+                 line; a robot left at 19200 returns to 115200 when its battery is taken out",
             )?;
             check(
                 k.speed_mm_s > 0.0 && k.speed_mm_s <= 500.0,

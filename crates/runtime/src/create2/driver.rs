@@ -3,7 +3,7 @@
 //!
 //! Synchronous by design: the driver reads the stream only while it acts, and drains what
 //! queued up in between, so there is no thread to share state with. Safety rules (from
-//! DESIGN.md and create2-oi.md): a bump, cliff or wheel drop stops the wheels and backs off;
+//! docs/create2.md, "Modes"): a bump, cliff or wheel drop stops the wheels and backs off;
 //! a cliff on [`CLIFF_LIMIT`] actions in a row stops the wheels and ends with an error;
 //! no valid frame for `frame_timeout` stops the wheels and reconnects; a drop to Passive
 //! re-enters Safe; dropping the driver leaves the robot stopped and in Passive.
@@ -24,7 +24,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 /// The packets the driver streams: bumps and drops, cliffs, charging state, voltage, current,
-/// charge, capacity, OI mode, encoders, light bumper. 19 data bytes + 13 ids + 3 = 35 bytes a
+/// charge, capacity, OI mode, encoders. 19 data bytes + 13 ids + 3 = 35 bytes a
 /// frame, far under the 172 a 15 ms frame allows at 115200 baud.
 pub const STREAM_IDS: [u8; 13] = [7, 9, 10, 11, 12, 21, 22, 23, 25, 26, 35, 43, 44];
 
@@ -32,6 +32,10 @@ pub const STREAM_IDS: [u8; 13] = [7, 9, 10, 11, 12, 21, 22, 23, 25, 26, 35, 43, 
 /// every move a short back-off, and a robot that keeps sensing one (a stair edge all around,
 /// a dirty or failed sensor) would otherwise reverse blind for the whole run.
 pub const CLIFF_LIMIT: u32 = 3;
+
+/// The only baud rate the driver streams at: a 15 ms period at 115200 8N1 carries 172 bytes,
+/// at 19200 only 28, fewer than the 35-byte frame of [`STREAM_IDS`].
+pub const STREAM_BAUD: u32 = 115_200;
 
 /// How the driver moves and when it gives up (from `[create2]` in the config).
 #[derive(Clone, Debug)]
@@ -845,8 +849,8 @@ mod tests {
 
     #[test]
     fn the_stream_fits_a_15_ms_frame_at_115200_baud() {
-        // create2-oi.md: too many packets for the baud rate corrupts the stream; keep a frame
-        // under 172 bytes.
+        // docs/create2.md, "Stream frames": too many packets for the baud rate corrupts the
+        // stream; keep a frame under 172 bytes.
         let body: usize = STREAM_IDS.iter().map(|&id| 1 + data_len(id).unwrap()).sum();
         assert!(body + 3 < 172, "{} bytes", body + 3);
         assert_eq!(body + 3, 35);

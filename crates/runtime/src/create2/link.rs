@@ -31,7 +31,7 @@ impl Link for Box<dyn serialport::SerialPort> {
     }
 }
 
-/// A serial port by path, 8N1 without flow control (create2-oi.md, "Link").
+/// A serial port by path, 8N1 without flow control (docs/create2.md, "Link").
 #[derive(Clone, Debug)]
 pub struct SerialConnector {
     pub port: String,

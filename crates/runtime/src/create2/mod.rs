@@ -18,7 +18,9 @@ pub mod opcode;
 pub mod packet;
 pub mod parser;
 
-pub use driver::{stop_robot, Create2, DriverSettings, DriverStats, CLIFF_LIMIT, STREAM_IDS};
+pub use driver::{
+    stop_robot, Create2, DriverSettings, DriverStats, CLIFF_LIMIT, STREAM_BAUD, STREAM_IDS,
+};
 pub use error::DriverError;
 pub use link::{Connector, Link, SerialConnector};
 pub use odometry::{Geometry, Odometry};

@@ -1,9 +1,9 @@
 //! Wheel odometry from the Create 2's encoder counts.
 //!
-//! Counts are signed 16-bit and wrap about every 14.5 m of wheel travel; the step between two
-//! samples is the *wrapping* difference, which is right in both directions as long as a wheel
-//! moves less than half a wrap (~7 m) between frames: at 500 mm/s and 15 ms frames it moves
-//! 7.5 mm.
+//! Counts are signed 16-bit (0.4446 mm each), so a full cycle is 65,536 counts, about 29 m of
+//! wheel travel; the step between two samples is the *wrapping* difference, which is right in
+//! both directions as long as a wheel moves less than half a cycle (32,768 counts, ~14.6 m)
+//! between frames: at 500 mm/s and 15 ms frames it moves 7.5 mm.
 //!
 //! An 8-bit checksum passes one damaged frame in 256 (a frame cut short whose last bytes are
 //! the next frame's header can sum right). So a sample that jumps further than a wheel can

@@ -12,7 +12,7 @@ pub const MAX_SPEED_MM_S: i16 = 500;
 /// An encoded command, ready to write.
 pub type Encoded = heapless::Vec<u8, MAX_COMMAND_LEN>;
 
-/// Every command of the Open Interface table in create2-oi.md.
+/// Every command of the Open Interface table in docs/create2.md ("Commands").
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum Command {
     /// 128: to Passive.

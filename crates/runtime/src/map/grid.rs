@@ -4,7 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
-/// Side of one cell in metres (DESIGN.md: 5 cm).
+/// Side of one cell in metres: 5 cm (README, "The simulator").
 pub const CELL_M: f32 = 0.05;
 
 /// What kind of place a region is; the renderer and the goal tasks use it.
