@@ -56,9 +56,12 @@ impl<W: Write> RunLog<W> {
         RunLog { out }
     }
 
+    /// Writes one line and flushes it: `tail -f run.jsonl` follows a run as it goes, and a
+    /// process that dies mid-run leaves every step it took in the log.
     pub fn record(&mut self, record: &StepRecord<'_>) -> std::io::Result<()> {
         serde_json::to_writer(&mut self.out, record)?;
-        self.out.write_all(b"\n")
+        self.out.write_all(b"\n")?;
+        self.out.flush()
     }
 
     pub fn flush(&mut self) -> std::io::Result<()> {
@@ -124,5 +127,26 @@ mod tests {
         assert_eq!(entries[0].outcome, Outcome::Collided);
         assert_eq!(entries[0].affordance_probs, Some(vec![0.25, 0.75]));
         assert_eq!(parse("{\"step\":1}").unwrap_err().line, 1);
+    }
+
+    #[test]
+    fn each_record_reaches_the_writer_at_once() {
+        let mut log = RunLog::new(std::io::BufWriter::new(Vec::new()));
+        let record = StepRecord {
+            step: 0,
+            time_s: 0.0,
+            z: 0,
+            new_subroutine: true,
+            affordance_probs: None,
+            action_probs: [0.25; 4],
+            action: Action::Stay,
+            outcome: Outcome::Moved,
+            pose: None,
+            goal: None,
+        };
+        log.record(&record).unwrap();
+        // Nothing waits in the buffer: a reader of the file sees the line now.
+        assert_eq!(log.out.buffer().len(), 0);
+        assert_eq!(log.out.get_ref().iter().filter(|&&b| b == b'\n').count(), 1);
     }
 }
