@@ -19,6 +19,7 @@ use vmsr_runtime::control::Preprocessor;
 use vmsr_runtime::executor::{
     Agent, Chooser, ExploreAgent, GoalAgent, GoalSettings, ZRule, MAX_HIDDEN,
 };
+use vmsr_runtime::input::FileKind;
 use vmsr_runtime::nets::{self, Affordance, Inverse, Meta, Subroutine};
 
 /// Most timed runs per model: 100,000 runs of the shipped models take minutes.
@@ -42,7 +43,6 @@ pub struct Args {
 
 /// The model folder is a folder: a missing path, a file or a device each say what they are.
 fn check_folder(dir: &Path) -> anyhow::Result<()> {
-    use std::os::unix::fs::FileTypeExt;
     let meta = match std::fs::metadata(dir) {
         Ok(meta) => meta,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
@@ -50,26 +50,13 @@ fn check_folder(dir: &Path) -> anyhow::Result<()> {
         }
         Err(e) => anyhow::bail!("cannot read model folder {}: {e}", dir.display()),
     };
-    let t = meta.file_type();
-    if t.is_dir() {
+    let what = FileKind::of(meta.file_type());
+    if what == FileKind::Directory {
         return Ok(());
     }
-    let what = if t.is_file() {
-        "a regular file"
-    } else if t.is_char_device() {
-        "a character device"
-    } else if t.is_block_device() {
-        "a block device"
-    } else if t.is_fifo() {
-        "a FIFO (named pipe)"
-    } else if t.is_socket() {
-        "a socket"
-    } else {
-        "neither a file nor a folder"
-    };
     let hint = match dir
         .parent()
-        .filter(|p| t.is_file() && !p.as_os_str().is_empty())
+        .filter(|p| what == FileKind::File && !p.as_os_str().is_empty())
     {
         Some(parent) => format!(
             " (check-models takes the folder that holds the models, such as {})",

@@ -415,11 +415,8 @@ impl Staged {
         shape: &[u64],
         values: impl IntoIterator<Item = T>,
     ) -> anyhow::Result<Staged> {
-        let name = dest
-            .file_name()
-            .with_context(|| format!("{}: not a file name", dest.display()))?;
         let temp = output::temp_beside(dest)?;
-        remove_stale_temps(dest, &name.to_string_lossy());
+        output::remove_stale_temps(dest);
         let staged = Staged {
             temp,
             dest: dest.to_owned(),
@@ -443,30 +440,6 @@ impl Staged {
         output::commit(&self.temp, &self.dest)?;
         self.committed = true;
         Ok(())
-    }
-}
-
-/// Removes `.NAME.PID.tmp` beside `dest` left by a `label` run that was killed (its process is
-/// gone), so a re-run leaves only what it writes.
-fn remove_stale_temps(dest: &Path, name: &str) {
-    let dir = match dest.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d,
-        _ => Path::new("."),
-    };
-    let Ok(entries) = std::fs::read_dir(dir) else {
-        return;
-    };
-    let prefix = format!(".{name}.");
-    for entry in entries.flatten() {
-        let file = entry.file_name();
-        let pid = file
-            .to_str()
-            .and_then(|f| f.strip_prefix(&prefix))
-            .and_then(|f| f.strip_suffix(".tmp"))
-            .and_then(|p| p.parse::<u32>().ok());
-        if pid.is_some_and(|p| p != std::process::id() && !dataset::process_running(p)) {
-            let _ = std::fs::remove_file(entry.path());
-        }
     }
 }
 

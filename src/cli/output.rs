@@ -22,7 +22,7 @@ use std::io::{BufWriter, Write};
 use std::path::{Component, Path, PathBuf};
 use vmsr_runtime::camera::CameraSource;
 use vmsr_runtime::config::Config;
-use vmsr_runtime::input::{self, TEXT_LIMIT};
+use vmsr_runtime::input::{self, FileKind, TEXT_LIMIT};
 use vmsr_runtime::map::rosmap;
 
 /// Whether two paths name the same file or folder: the same inode where both exist (hard
@@ -35,27 +35,26 @@ pub fn same_place(a: &Path, b: &Path) -> anyhow::Result<bool> {
     Ok(normalised(a)? == normalised(b)?)
 }
 
-/// A path made absolute through its folder (which must exist), for one that may not exist yet.
+/// A path made absolute through its folder, which must exist (see [`normalised`]).
 #[cfg_attr(not(feature = "lab"), allow(dead_code))]
 pub fn resolved(p: &Path) -> anyhow::Result<PathBuf> {
     if let Ok(c) = p.canonicalize() {
         return Ok(c);
     }
-    let name = p
-        .file_name()
+    p.file_name()
         .with_context(|| format!("{}: not a file name", p.display()))?;
     let parent = match p.parent() {
         Some(d) if !d.as_os_str().is_empty() => d,
         _ => Path::new("."),
     };
-    let dir = parent.canonicalize().with_context(|| {
+    parent.canonicalize().with_context(|| {
         format!(
             "{}: its folder {} cannot be used",
             p.display(),
             parent.display()
         )
     })?;
-    Ok(dir.join(name))
+    normalised(p)
 }
 
 /// Where `p` is, or will be once its missing folders are made: the longest part that exists,
@@ -92,41 +91,22 @@ fn normalised(p: &Path) -> anyhow::Result<PathBuf> {
     Ok(abs)
 }
 
-/// What is at a path, without following a symbolic link.
-enum Existing {
-    Nothing,
-    File,
-    Folder,
-    /// Anything else, described ("a FIFO (named pipe)", "a symbolic link (to x)").
-    Other(String),
+/// What is at a path, without following a symbolic link; `None` where nothing is.
+fn existing(p: &Path) -> std::io::Result<Option<FileKind>> {
+    match std::fs::symlink_metadata(p) {
+        Ok(m) => Ok(Some(FileKind::of(m.file_type()))),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(e),
+    }
 }
 
-fn existing(p: &Path) -> std::io::Result<Existing> {
-    use std::os::unix::fs::FileTypeExt;
-    let meta = match std::fs::symlink_metadata(p) {
-        Ok(m) => m,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Existing::Nothing),
-        Err(e) => return Err(e),
-    };
-    let t = meta.file_type();
-    Ok(if t.is_file() {
-        Existing::File
-    } else if t.is_dir() {
-        Existing::Folder
-    } else if t.is_symlink() {
-        let to = std::fs::read_link(p).map_or_else(|_| "?".into(), |t| t.display().to_string());
-        Existing::Other(format!("a symbolic link (to {to})"))
-    } else if t.is_fifo() {
-        Existing::Other("a FIFO (named pipe)".into())
-    } else if t.is_char_device() {
-        Existing::Other("a character device".into())
-    } else if t.is_block_device() {
-        Existing::Other("a block device".into())
-    } else if t.is_socket() {
-        Existing::Other("a socket".into())
-    } else {
-        Existing::Other("not a regular file".into())
-    })
+/// `kind` at `p` in words; a link says where it points ("a symbolic link (to x)").
+fn described(p: &Path, kind: FileKind) -> String {
+    if kind != FileKind::Symlink {
+        return kind.to_string();
+    }
+    let to = std::fs::read_link(p).map_or_else(|_| "?".into(), |t| t.display().to_string());
+    format!("{kind} (to {to})")
 }
 
 /// Refuses to replace `path` unless nothing is there or a regular file is.
@@ -137,14 +117,15 @@ fn replaceable(flag: &str, path: &Path) -> anyhow::Result<()> {
         format!("{flag} ")
     };
     match existing(path) {
-        Ok(Existing::Nothing | Existing::File) => Ok(()),
-        Ok(Existing::Folder) => bail!(
+        Ok(None | Some(FileKind::File)) => Ok(()),
+        Ok(Some(FileKind::Directory)) => bail!(
             "{flag}{}: is a folder, expected a file name",
             path.display()
         ),
-        Ok(Existing::Other(what)) => bail!(
-            "{flag}{}: is {what}; an output replaces only a regular file (choose another path)",
-            path.display()
+        Ok(Some(kind)) => bail!(
+            "{flag}{}: is {}; an output replaces only a regular file (choose another path)",
+            path.display(),
+            described(path, kind)
         ),
         Err(e) => bail!("{flag}{}: cannot be used: {e}", path.display()),
     }
@@ -275,14 +256,15 @@ impl Outputs {
             );
         }
         match existing(dir) {
-            Ok(Existing::Nothing | Existing::Folder) => {}
-            Ok(Existing::File) => bail!(
+            Ok(None | Some(FileKind::Directory)) => {}
+            Ok(Some(FileKind::File)) => bail!(
                 "{flag} {}: is a file, expected a folder for the run",
                 dir.display()
             ),
-            Ok(Existing::Other(what)) => bail!(
-                "{flag} {}: is {what}, expected a folder (choose another path)",
-                dir.display()
+            Ok(Some(kind)) => bail!(
+                "{flag} {}: is {}, expected a folder (choose another path)",
+                dir.display(),
+                described(dir, kind)
             ),
             Err(e) => bail!("{flag} {}: cannot be used: {e}", dir.display()),
         }
@@ -326,7 +308,7 @@ impl PlannedFolder {
             }
         }
         match existing(&self.dir) {
-            Ok(Existing::Folder) => {}
+            Ok(Some(FileKind::Directory)) => {}
             _ => bail!("{}: expected a folder for the run", self.dir.display()),
         }
         for name in &self.names {
@@ -370,14 +352,14 @@ pub fn create_fresh(path: &Path) -> std::io::Result<File> {
         )
     };
     match existing(path)? {
-        Existing::Nothing => {}
-        Existing::File => match std::fs::remove_file(path) {
+        None => {}
+        Some(FileKind::File) => match std::fs::remove_file(path) {
             Ok(()) => {}
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
             Err(e) => return Err(e),
         },
-        Existing::Folder => return Err(other("a folder".into())),
-        Existing::Other(what) => return Err(other(what)),
+        Some(FileKind::Directory) => return Err(other("a folder".into())),
+        Some(kind) => return Err(other(described(path, kind))),
     }
     std::fs::OpenOptions::new()
         .write(true)
@@ -445,6 +427,35 @@ pub fn temp_beside(path: &Path) -> anyhow::Result<PathBuf> {
         name.to_string_lossy(),
         std::process::id()
     )))
+}
+
+/// Removes the temporaries [`temp_beside`] made for `dest` in runs that were killed (their
+/// process is gone), so a re-run leaves only what it writes.
+#[cfg(feature = "lab")]
+pub fn remove_stale_temps(dest: &Path) {
+    let Some(name) = dest.file_name().and_then(|n| n.to_str()) else {
+        return;
+    };
+    let dir = match dest.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    let prefix = format!(".{name}.");
+    for entry in entries.flatten() {
+        let file = entry.file_name();
+        let pid = file
+            .to_str()
+            .and_then(|f| f.strip_prefix(&prefix))
+            .and_then(|f| f.strip_suffix(".tmp"))
+            .and_then(|p| p.parse::<u32>().ok());
+        let gone = |p: u32| p != std::process::id() && !vmsr_sim::dataset::process_running(p);
+        if pid.is_some_and(gone) {
+            let _ = std::fs::remove_file(entry.path());
+        }
+    }
 }
 
 /// Renames the complete temporary `temp` over `dest`, a regular file or nothing.

@@ -4,6 +4,26 @@
 
 use crate::harness::{repo, vmsr, Scratch};
 
+/// `explore` with the shipped simulator config and models, writing to `out`, then `more`.
+fn explore(out: &std::path::Path, more: &[&str]) -> Vec<String> {
+    let root = repo();
+    let paths = [
+        ("--config", root.join("firmware_config/sim.toml")),
+        ("--models", root.join("models")),
+        ("--out", out.to_owned()),
+    ];
+    let mut args = vec!["explore".to_string()];
+    for (flag, path) in paths {
+        args.extend([flag.to_string(), path.display().to_string()]);
+    }
+    args.extend(more.iter().map(|s| s.to_string()));
+    args
+}
+
+fn strs(args: &[String]) -> Vec<&str> {
+    args.iter().map(String::as_str).collect()
+}
+
 #[test]
 fn counts_that_would_size_allocations_are_refused_before_anything_runs() {
     let root = repo();
@@ -114,21 +134,9 @@ fn too_narrow_map(dir: &Scratch) -> std::path::PathBuf {
 fn a_start_the_robot_cannot_occupy_is_an_error() {
     let dir = Scratch::new("narrow");
     let map = too_narrow_map(&dir);
-    let config = repo().join("firmware_config/sim.toml");
-    let models = repo().join("models");
     let out = dir.path("out");
-    let args = [
-        "explore",
-        "--config",
-        config.to_str().unwrap(),
-        "--models",
-        models.to_str().unwrap(),
-        "--map",
-        map.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ];
-    vmsr(&dir.0, &args).refused(&["building `narrow`", "no free place fits a robot disc"]);
+    let args = explore(&out, &["--map", map.to_str().unwrap()]);
+    vmsr(&dir.0, &strs(&args)).refused(&["building `narrow`", "no free place fits a robot disc"]);
     assert!(!out.exists(), "a refused explore left {}", out.display());
 }
 
@@ -168,25 +176,11 @@ fn an_output_folder_that_is_an_input_is_refused() {
 fn an_interrupted_rerun_leaves_no_earlier_summary_beside_its_log() {
     let dir = Scratch::new("rerun");
     let out = dir.path("run");
-    let config = repo().join("firmware_config/sim.toml");
-    let models = repo().join("models");
-    let base = [
-        "explore",
-        "--config",
-        config.to_str().unwrap(),
-        "--models",
-        models.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ];
-    let mut first = base.to_vec();
-    first.extend(["--steps", "3"]);
-    vmsr(&dir.0, &first).succeeded();
+    vmsr(&dir.0, &strs(&explore(&out, &["--steps", "3"]))).succeeded();
     assert!(out.join("summary.json").exists());
     // A long re-run, killed once its log has started.
     let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_vmsr"))
-        .args(base)
-        .args(["--steps", "1000000"])
+        .args(explore(&out, &["--steps", "1000000"]))
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::null())
         .spawn()
@@ -221,22 +215,11 @@ fn with_closed_stdout(dir: &std::path::Path, args: &[&str]) -> std::process::Out
 #[test]
 fn a_closed_pipe_on_standard_output_is_an_error_not_a_panic() {
     let dir = Scratch::new("pipe");
-    let config = repo().join("firmware_config/sim.toml");
     let models = repo().join("models");
-    let out = dir.path("run");
+    let explore = explore(&dir.path("run"), &["--steps", "2"]);
     for args in [
         vec!["sim", "list"],
-        vec![
-            "explore",
-            "--steps",
-            "2",
-            "--config",
-            config.to_str().unwrap(),
-            "--models",
-            models.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ],
+        strs(&explore),
         vec!["check-models", models.to_str().unwrap(), "--runs", "1"],
     ] {
         let o = with_closed_stdout(&dir.0, &args);

@@ -37,10 +37,14 @@ pub enum InputError {
     NotUtf8 { path: PathBuf, offset: usize },
 }
 
-/// What a path names when it is not a regular file.
+/// What a path names, in words for messages: one classification for every reader and writer
+/// that must tell a regular file from a FIFO, a device or a link.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum FileKind {
+    File,
     Directory,
+    /// Only seen through `symlink_metadata`; `metadata` follows the link.
+    Symlink,
     Fifo,
     CharDevice,
     BlockDevice,
@@ -48,10 +52,42 @@ pub enum FileKind {
     Other,
 }
 
+impl FileKind {
+    pub fn of(t: std::fs::FileType) -> FileKind {
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::FileTypeExt;
+            if t.is_fifo() {
+                return FileKind::Fifo;
+            }
+            if t.is_char_device() {
+                return FileKind::CharDevice;
+            }
+            if t.is_block_device() {
+                return FileKind::BlockDevice;
+            }
+            if t.is_socket() {
+                return FileKind::Socket;
+            }
+        }
+        if t.is_file() {
+            FileKind::File
+        } else if t.is_dir() {
+            FileKind::Directory
+        } else if t.is_symlink() {
+            FileKind::Symlink
+        } else {
+            FileKind::Other
+        }
+    }
+}
+
 impl fmt::Display for FileKind {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(match self {
+            FileKind::File => "a regular file",
             FileKind::Directory => "a directory",
+            FileKind::Symlink => "a symbolic link",
             FileKind::Fifo => "a FIFO (named pipe)",
             FileKind::CharDevice => "a character device",
             FileKind::BlockDevice => "a block device",
@@ -59,33 +95,6 @@ impl fmt::Display for FileKind {
             FileKind::Other => "not a regular file",
         })
     }
-}
-
-fn kind_of(meta: &std::fs::Metadata) -> Option<FileKind> {
-    let t = meta.file_type();
-    if t.is_file() {
-        return None;
-    }
-    if t.is_dir() {
-        return Some(FileKind::Directory);
-    }
-    #[cfg(unix)]
-    {
-        use std::os::unix::fs::FileTypeExt;
-        if t.is_fifo() {
-            return Some(FileKind::Fifo);
-        }
-        if t.is_char_device() {
-            return Some(FileKind::CharDevice);
-        }
-        if t.is_block_device() {
-            return Some(FileKind::BlockDevice);
-        }
-        if t.is_socket() {
-            return Some(FileKind::Socket);
-        }
-    }
-    Some(FileKind::Other)
 }
 
 /// Reads a regular file whole, refusing anything else and anything over `limit` bytes.
@@ -97,7 +106,8 @@ pub fn read_bounded(path: &Path, limit: u64, what: &'static str) -> Result<Vec<u
     };
     // Checked before opening: opening a FIFO for reading blocks until a writer appears.
     let meta = std::fs::metadata(path).map_err(io)?;
-    if let Some(kind) = kind_of(&meta) {
+    let kind = FileKind::of(meta.file_type());
+    if kind != FileKind::File {
         return Err(InputError::NotAFile {
             path: path.to_owned(),
             kind,

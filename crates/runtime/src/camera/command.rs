@@ -127,6 +127,22 @@ impl CommandSource {
         String::from_utf8_lossy(&bytes).trim().to_string()
     }
 
+    /// A capture's result, a disconnection explained by the child's status and stderr.
+    fn explained(&mut self, got: Result<(), CameraError>) -> Result<(), CameraError> {
+        match got {
+            Err(CameraError::Disconnected {
+                source_name,
+                frames,
+                reason,
+            }) => Err(CameraError::Disconnected {
+                source_name,
+                frames,
+                reason: self.explain(reason),
+            }),
+            other => other,
+        }
+    }
+
     /// Adds the child's exit status and stderr tail to a disconnect reason.
     fn explain(&mut self, reason: String) -> String {
         let start = Instant::now();
@@ -160,18 +176,8 @@ impl ErrorType for CommandSource {
 
 impl Camera for CommandSource {
     fn capture(&mut self, frame: &mut RgbImage) -> Result<(), CameraError> {
-        match self.raw.capture(frame) {
-            Err(CameraError::Disconnected {
-                source_name,
-                frames,
-                reason,
-            }) => Err(CameraError::Disconnected {
-                source_name,
-                frames,
-                reason: self.explain(reason),
-            }),
-            other => other,
-        }
+        let got = self.raw.capture(frame);
+        self.explained(got)
     }
 
     fn capture_after(
@@ -179,18 +185,8 @@ impl Camera for CommandSource {
         frame: &mut RgbImage,
         not_before: Instant,
     ) -> Result<(), CameraError> {
-        match self.raw.capture_after(frame, not_before) {
-            Err(CameraError::Disconnected {
-                source_name,
-                frames,
-                reason,
-            }) => Err(CameraError::Disconnected {
-                source_name,
-                frames,
-                reason: self.explain(reason),
-            }),
-            other => other,
-        }
+        let got = self.raw.capture_after(frame, not_before);
+        self.explained(got)
     }
 }
 

@@ -2,6 +2,7 @@
 //! serial port on the robot, the emulator's pseudo-terminal offline, a scripted double in
 //! tests. A [`Connector`] can open the link again after a hang-up.
 
+use crate::input::FileKind;
 use std::io::{self, Read, Write};
 use std::time::Duration;
 
@@ -53,16 +54,8 @@ impl Connector for SerialConnector {
     fn connect(&mut self) -> io::Result<Self::Link> {
         // A file, folder or FIFO named as the port is no serial line: say so before open().
         if let Ok(meta) = std::fs::metadata(&self.port) {
-            use std::os::unix::fs::FileTypeExt;
-            let t = meta.file_type();
-            if !t.is_char_device() {
-                let what = if t.is_dir() {
-                    "a folder"
-                } else if t.is_file() {
-                    "a regular file"
-                } else {
-                    "a FIFO, socket or block device"
-                };
+            let what = FileKind::of(meta.file_type());
+            if what != FileKind::CharDevice {
                 return Err(io::Error::new(
                     io::ErrorKind::InvalidInput,
                     format!("not a serial port ({what})"),
