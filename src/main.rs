@@ -1,6 +1,6 @@
 //! `vmsr`: thin command-line front end over the runtime and the laboratory. Each subcommand
 //! lives in `cli/`. Built with `--no-default-features` it is the robot binary: run, goto,
-//! check-models, bench tick and create2 probe, over `vmsr-runtime` alone.
+//! report, check-models, camera snap, bench tick and create2 probe, over `vmsr-runtime` alone.
 
 use clap::{Parser, Subcommand};
 use std::io::Write;
@@ -28,11 +28,16 @@ enum Command {
     Run(cli::run::Args),
     /// Drive to a point (x ahead, y left of the start) with a PointGoal meta-controller.
     Goto(cli::goto::Args),
+    /// Draw a run folder's picture (track, subroutines, affordances, battery) from its log.
+    Report(cli::report::Args),
     #[cfg(feature = "lab")]
     /// Pseudo-label a video or a walks dataset with the inverse model.
     Label(cli::label::Args),
     /// Load each model, check its contract, print it and its single-thread latency.
     CheckModels(cli::check_models::Args),
+    /// Look at the configured camera as the models would (for mounting it).
+    #[command(subcommand)]
+    Camera(cli::camera::Command),
     #[cfg(feature = "lab")]
     /// Make datasets for the training tools.
     #[command(subcommand)]
@@ -77,19 +82,25 @@ enum Create2Command {
     Probe(cli::create2_probe::Args),
     /// Stop the wheels and leave the robot in Passive (run it after any exit of `vmsr run`).
     Stop(cli::create2_stop::Args),
+    /// Drive the robot from the keyboard, one discrete action a key, sensors shown after each.
+    Drive(cli::create2_drive::Args),
+    /// Measure the real step or turn against a tape mark and correct step_m / turn_deg.
+    Calibrate(cli::create2_calibrate::Args),
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    let done = |r: anyhow::Result<()>| r.map(|()| ExitCode::SUCCESS);
-    let result = match cli.command {
+    let done = |r: anyhow::Result<()>| r.map(|()| ExitCode::from(cli::exit::SUCCESS));
+    let result = catch_stop_signals(&cli.command).and_then(|()| match cli.command {
         #[cfg(feature = "lab")]
         Command::Explore(args) => done(cli::explore::run(args)),
         Command::Run(args) => done(cli::run::run(args)),
         Command::Goto(args) => cli::goto::run(args),
+        Command::Report(args) => done(cli::report::run(args)),
         #[cfg(feature = "lab")]
         Command::Label(args) => done(cli::label::run(args)),
         Command::CheckModels(args) => done(cli::check_models::run(args)),
+        Command::Camera(cmd) => done(cli::camera::run(cmd)),
         #[cfg(feature = "lab")]
         Command::Dataset(cmd) => done(cli::dataset::run(cmd)),
         #[cfg(feature = "lab")]
@@ -107,14 +118,43 @@ fn main() -> ExitCode {
         Command::Create2(Create2Command::Emulate(args)) => done(cli::create2_emulate::run(*args)),
         Command::Create2(Create2Command::Probe(args)) => done(cli::create2_probe::run(args)),
         Command::Create2(Create2Command::Stop(args)) => done(cli::create2_stop::run(args)),
-    };
+        Command::Create2(Create2Command::Drive(args)) => done(cli::create2_drive::run(args)),
+        Command::Create2(Create2Command::Calibrate(args)) => {
+            done(cli::create2_calibrate::run(args))
+        }
+    });
     match result {
         Ok(code) => code,
         Err(e) => {
+            // A stop signal or a low battery is a requested, safe stop, not an error (a
+            // safety stop is one: someone must look at the robot).
+            let stopped = cli::exit::ended(&e).is_some_and(|end| {
+                matches!(
+                    end.cut,
+                    cli::exit::Cut::Signal(_) | cli::exit::Cut::LowBattery
+                )
+            });
+            let prefix = if stopped { "" } else { "error: " };
             // Not eprintln!: a closed standard error must not turn a refusal into a panic.
-            let _ = writeln!(std::io::stderr(), "error: {}", message(&e));
-            ExitCode::FAILURE
+            let _ = writeln!(std::io::stderr(), "{prefix}{}", message(&e));
+            ExitCode::from(cli::exit::status_of(&e))
         }
+    }
+}
+
+/// The commands that run until they are done or told to stop catch SIGINT and SIGTERM, so
+/// that they stop the wheels, leave the robot in Passive and exit 130 or 143 (the emulator:
+/// 0); the others keep the default, which ends the process at once.
+fn catch_stop_signals(command: &Command) -> anyhow::Result<()> {
+    match command {
+        Command::Run(_)
+        | Command::Goto(_)
+        | Command::Create2(
+            Create2Command::Probe(_) | Create2Command::Drive(_) | Create2Command::Calibrate(_),
+        ) => cli::exit::catch_stop_signals(),
+        #[cfg(feature = "lab")]
+        Command::Create2(Create2Command::Emulate(_)) => cli::exit::catch_stop_signals(),
+        _ => Ok(()),
     }
 }
 

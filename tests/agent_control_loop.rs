@@ -2,13 +2,13 @@
 //! another size), steps the agent, executes on the base, logs every tick as JSON lines, counts
 //! forwards and collisions, and stops the base when a device fails.
 
-use std::path::Path;
-use vmsr_runtime::config::{ActionMode, ZMode};
+#[path = "support/tiny.rs"]
+mod tiny;
+
+use tiny::agent;
 use vmsr_runtime::control::{run_log, ControlLoop, LoopError, RunLog, CAPTURE_RETRIES};
-use vmsr_runtime::executor::{AgentSettings, ExploreAgent};
 use vmsr_runtime::hal::{ErrorKind, Outcome};
 use vmsr_runtime::mock::{obedient_outcome, CameraTx, MockBase, MockCamera, MockError};
-use vmsr_runtime::nets::{Affordance, Subroutine};
 use vmsr_runtime::Action;
 
 /// The base on which every third forward step collides.
@@ -20,23 +20,6 @@ fn colliding_base() -> MockBase {
             obedient_outcome(action)
         })
     })
-}
-
-fn agent(seed: u64) -> ExploreAgent {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/tiny");
-    let aff = Affordance::load(&dir.join("affordance.onnx"), 1).unwrap();
-    let sub = Subroutine::load(
-        &dir.join("subroutine.onnx"),
-        1,
-        vmsr_runtime::executor::MAX_HIDDEN,
-    )
-    .unwrap();
-    let settings = AgentSettings {
-        z: ZMode::Affordance,
-        action: ActionMode::Sample,
-        seed,
-    };
-    ExploreAgent::new(aff, sub, settings).unwrap()
 }
 
 /// Runs `steps` ticks with a 64x48 camera (the models take 32x24) and returns the log text.

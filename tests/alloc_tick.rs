@@ -1,6 +1,7 @@
 //! No heap allocation per tick outside tract's own `run`: a counting global allocator shows
-//! that a whole control-loop tick (capture, preprocess, α every T steps, π, base, run log)
-//! allocates exactly as often as the bare tract plans it runs, built and run directly.
+//! that a whole control-loop tick (capture, preprocess, α every T steps, π, base, the base's
+//! telemetry and the low-battery check, run log) allocates exactly as often as the bare tract
+//! plans it runs, built and run directly.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
@@ -12,6 +13,7 @@ use vmsr_runtime::control::{ControlLoop, RunLog};
 use vmsr_runtime::executor::{AgentSettings, ExploreAgent};
 use vmsr_runtime::mock::{CameraTx, MockBase, MockCamera};
 use vmsr_runtime::nets::{Affordance, Subroutine};
+use vmsr_runtime::telemetry::{BaseEvent, Battery, EventCounts, Telemetry};
 use vmsr_runtime::Pose;
 
 struct Counting;
@@ -91,9 +93,26 @@ fn still_camera() -> MockCamera {
     MockCamera::repeat(CameraTx::Frame(90))
 }
 
-/// A base that accepts every move and stays where it is (so a far goal runs the budget).
+/// A base that accepts every move and stays where it is (so a far goal runs the budget),
+/// reporting telemetry as a robot's driver does: a stall every fifth action (so some log
+/// lines carry events) and a battery well above the loop's minimum.
 fn still_base() -> MockBase {
-    MockBase::obedient().with_pose(Some(Pose::new(1.0, 2.0, 0.5)))
+    MockBase::obedient()
+        .with_pose(Some(Pose::new(1.0, 2.0, 0.5)))
+        .with_telemetry(robot_telemetry)
+}
+
+fn robot_telemetry(actions: u32) -> Telemetry {
+    let mut events = EventCounts::default();
+    events.set(BaseEvent::Stall, u64::from(actions / 5));
+    Telemetry {
+        events,
+        battery: Some(Battery::new(
+            2000 - (actions % 100) as u16,
+            2696,
+            Some(15_500),
+        )),
+    }
 }
 
 #[test]
@@ -116,7 +135,8 @@ fn a_tick_allocates_only_inside_tract_run() {
         seed: 1,
     };
     let mut agent = ExploreAgent::new(aff, sub, settings).unwrap();
-    let mut control = ControlLoop::new(still_camera(), still_base(), &agent, (32, 24), 1.0);
+    let mut control = ControlLoop::new(still_camera(), still_base(), &agent, (32, 24), 1.0)
+        .with_low_battery_stop(15.0);
     let mut log = RunLog::new(std::io::sink());
     // Warm up, then measure episodes of 2T and 6T ticks: the difference is 4T ticks, free of
     // the per-episode set-up (the pose track's one allocation).
@@ -152,7 +172,8 @@ fn a_goal_tick_allocates_only_inside_tract_run() {
     };
     let mut agent = GoalAgent::load(&dir, settings).unwrap();
     let l = agent.subroutine_length() as u32;
-    let mut control = ControlLoop::new(still_camera(), still_base(), &agent, (32, 24), 1.0);
+    let mut control = ControlLoop::new(still_camera(), still_base(), &agent, (32, 24), 1.0)
+        .with_low_battery_stop(15.0);
     let mut log = RunLog::new(std::io::sink());
     // The goal is farther than the budget can take the base.
     let goal = |budget| PointGoal {

@@ -13,6 +13,9 @@ use vmsr_sim::emulator::{EmulatorHandle, EmulatorOptions};
 use vmsr_sim::robot::read_pose;
 use vmsr_sim::Building;
 
+#[path = "support/hil.rs"]
+mod hil;
+
 const SCALE: f64 = 4.0;
 
 /// A 4 m x 3 m room: free for x in 0.1..4.1, y in 0.1..3.1.
@@ -437,9 +440,13 @@ fn vmsr_run_hardware_in_the_loop() {
         .unwrap()
         .replace("time_scale = 4.0", "time_scale = 10.0")
         .replace(
-            "models = \"models\"",
+            "models = \"../models\"",
             &format!("models = {:?}", root.join("models")),
         );
+    assert!(
+        text.contains(&format!("{:?}", root.join("models"))),
+        "{text}"
+    );
     let config = dir.join("hil.toml");
     std::fs::write(&config, text).unwrap();
     let out_dir = dir.join("out");
@@ -538,39 +545,11 @@ fn a_camera_that_stops_delivering_stops_the_run_with_the_wheels_stopped() {
 /// port with a replayed camera in another; Ctrl-C leaves the robot stopped and in Passive.
 #[test]
 fn ctrl_c_leaves_the_robot_stopped_and_passive() {
-    use std::io::{BufRead, BufReader};
     use std::process::Stdio;
-    use std::sync::Mutex;
     let dir = std::env::temp_dir().join(format!("vmsr-hil-ctrlc-{}", std::process::id()));
-    let frames = dir.join("frames");
-    std::fs::create_dir_all(&frames).unwrap();
-    for k in 0..3u8 {
-        image::RgbImage::from_pixel(80, 60, image::Rgb([40 * k, 90, 160]))
-            .save(frames.join(format!("{k:03}.png")))
-            .unwrap();
-    }
+    let frames = hil::frames(&dir);
     let link = dir.join("create2");
-    let mut emulator = vmsr()
-        .args(["create2", "emulate", "--building", "test", "--seed", "2"])
-        .args(["--time-scale", "4", "--status-every", "0.1", "--link"])
-        .arg(&link)
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let status = Arc::new(Mutex::new(Vec::<String>::new()));
-    let reader = {
-        let status = Arc::clone(&status);
-        let stderr = emulator.stderr.take().unwrap();
-        std::thread::spawn(move || {
-            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-                status.lock().unwrap().push(line);
-            }
-        })
-    };
-    wait_until("the emulator's link", Duration::from_secs(10), || {
-        link.exists()
-    });
+    let emulator = hil::Emulator::start(&link, &[]);
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let config = format!(
         r#"backend = "create2"
@@ -613,11 +592,7 @@ seed = 0
         .unwrap();
     // Let it drive a few steps, then press Ctrl-C.
     wait_until("the robot to drive", Duration::from_secs(20), || {
-        status
-            .lock()
-            .unwrap()
-            .iter()
-            .any(|l| l.contains("mode Safe") && !l.contains("wheels 0/0"))
+        emulator.any(|l| l.contains("mode Safe") && !l.contains("wheels 0/0"))
     });
     let killed = std::process::Command::new("kill")
         .args(["-INT", &run.id().to_string()])
@@ -627,24 +602,15 @@ seed = 0
     let exit = run.wait().unwrap();
     let out = run.wait_with_output().unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(!exit.success(), "an interrupted run is not a success");
-    assert!(stderr.contains("interrupted"), "{stderr}");
+    // 128 + SIGINT, as a shell reports it; a service manager tells it from a failure.
+    assert_eq!(exit.code(), Some(130), "{stderr}");
+    assert!(stderr.contains("interrupted by SIGINT"), "{stderr}");
     // The emulator's status lines after the run ended: stopped and Passive.
-    let n = status.lock().unwrap().len();
-    wait_until(
-        "a status line after the exit",
-        Duration::from_secs(5),
-        || status.lock().unwrap().len() > n + 1,
-    );
-    let last = status.lock().unwrap().last().cloned().unwrap();
+    let last = emulator.line_after(emulator.count(), 1);
     assert!(
         last.contains("mode Passive") && last.contains("wheels 0/0"),
         "{last}"
     );
-    let _ = std::process::Command::new("kill")
-        .args(["-TERM", &emulator.id().to_string()])
-        .status();
-    assert!(emulator.wait().unwrap().success());
-    reader.join().unwrap();
+    emulator.stop();
     assert!(!link.exists(), "the emulator removes its link on SIGTERM");
 }

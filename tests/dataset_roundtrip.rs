@@ -42,6 +42,7 @@ fn spec(kind: DatasetKind, episodes: usize, steps: usize) -> DatasetSpec {
         height: 12,
         hfov_deg: 60.0,
         per_shard: 2,
+        approach_rate: 0.0,
     }
 }
 
@@ -183,6 +184,7 @@ fn walks_round_trip_keeps_the_expert_moves_apart() {
     let dir = temp_dir("walks");
     let s = DatasetSpec {
         per_shard: 3,
+        approach_rate: 0.0,
         ..spec(DatasetKind::Walks, 3, 8)
     };
     make(&dir, &s, &options(ShardSelection::ALL, 1)).unwrap();
@@ -298,4 +300,38 @@ fn bad_input_is_refused_and_nothing_half_written_looks_complete() {
         .iter()
         .all(|(name, _)| !name.ends_with(".partial")));
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn approaching_walkers_are_seeded_recorded_and_refused_for_interaction() {
+    let approach = DatasetSpec {
+        approach_rate: 0.2,
+        ..spec(DatasetKind::Walks, 4, 30)
+    };
+    let (a, b, plain) = (
+        temp_dir("approach-a"),
+        temp_dir("approach-b"),
+        temp_dir("approach-plain"),
+    );
+    let one = ShardSelection { index: 0, count: 1 };
+    let all = options(one, 1);
+    make(&a, &approach, &all).unwrap();
+    make(&b, &approach, &options(one, 2)).unwrap();
+    make(&plain, &spec(DatasetKind::Walks, 4, 30), &all).unwrap();
+    assert_eq!(contents(&a), contents(&b), "same seed, same bytes");
+    let moves = |dir: &Path| read_f32(&dir.join("shard-00000-moves.npy")).1;
+    assert_ne!(moves(&a), moves(&plain), "approaches change the walks");
+    assert_eq!(read_manifest(&a).unwrap().settings["approach_rate"], 0.2);
+    // A dataset without approaches says nothing of them: older manifests read the same.
+    let text = std::fs::read_to_string(plain.join("manifest.json")).unwrap();
+    assert!(!text.contains("approach"), "{text}");
+    let bad = DatasetSpec {
+        approach_rate: 0.2,
+        ..spec(DatasetKind::Interact, 2, 5)
+    };
+    let err = make(&temp_dir("approach-interact"), &bad, &all).unwrap_err();
+    assert!(err.to_string().contains("approach-rate"), "{err}");
+    for d in [a, b, plain] {
+        std::fs::remove_dir_all(d).unwrap();
+    }
 }

@@ -1,24 +1,27 @@
 //! The backend a config names, built once for every command that drives: the simulator, the
 //! real driver on the built-in emulator (hardware in the loop), or a real Create 2 with a
 //! camera source. A command says what to do with a camera and a base ([`Job`]); this file
-//! says where they come from, installs Ctrl-C on a robot, and reports where the world is known.
+//! says where they come from, makes every base stop for SIGINT and SIGTERM ([`StopOnSignal`],
+//! the driver's interrupt flag), and reports where the world is known.
 //!
 //! The robot build (`--no-default-features`) has the real Create 2 only: a config naming the
 //! simulator or the emulator is refused with a message that says how to get them.
 
+use super::exit::{self, Cut, Ended};
 use anyhow::{bail, Context};
 use std::path::Path;
-use std::sync::atomic::Ordering;
 use std::sync::Arc;
+use vmsr_runtime::action::Action;
 use vmsr_runtime::camera::{CameraSource, RobotCamera};
 use vmsr_runtime::config::{Backend, Config};
 use vmsr_runtime::create2::link::Connector;
-use vmsr_runtime::create2::{Create2, SerialConnector};
+use vmsr_runtime::create2::{Create2, DriverError, SerialConnector};
 use vmsr_runtime::executor::{AgentSettings, ExploreAgent, MAX_HIDDEN};
-use vmsr_runtime::hal::{Base, Camera};
+use vmsr_runtime::hal::{self, Base, Camera, ErrorType, Outcome};
 use vmsr_runtime::map::Building;
 use vmsr_runtime::nets::{self, Affordance, Subroutine};
 use vmsr_runtime::pose::Pose;
+use vmsr_runtime::telemetry::Telemetry;
 #[cfg(feature = "lab")]
 use {
     vmsr_runtime::config::Create2Config,
@@ -90,7 +93,7 @@ pub(crate) fn run_on<J: Job>(
             let start = start(&building)?;
             let robot = SimRobot::new(Arc::clone(&building), &config.robot, start, seed);
             let camera = sim_camera(&building, config, robot.pose_handle())?;
-            let out = job.run(camera, robot, false)?;
+            let out = job.run(camera, StopOnSignal(robot), false)?;
             let world = World {
                 building,
                 start,
@@ -120,10 +123,11 @@ pub(crate) fn run_on<J: Job>(
                 }
                 let camera = robot_camera(config)?;
                 let port = SerialConnector::new(&k.port, k.baud);
-                let base = Create2::connect(port, settings, Pose::default())
-                    .with_context(|| format!("connecting to the Create 2 on {}", k.port))?;
-                stop_on_ctrl_c(&base)?;
-                Ok((job.run(camera, base, true)?, None))
+                let base = Create2::connect(port, settings, Pose::default()).map_err(|e| {
+                    connect_error(e, format!("connecting to the Create 2 on {}", k.port))
+                })?;
+                stop_on_signals(&base)?;
+                Ok((job.run(camera, StopOnSignal(base), true)?, None))
             }
         }
     }
@@ -144,13 +148,14 @@ fn run_on_emulator<J: Job>(
     let start = start(&building)?;
     let emulator = spawn_emulator(&building, config, k, start, seed)?;
     let port = SerialConnector::new(emulator.path().to_string_lossy(), k.baud);
-    let base = Create2::connect(port, settings, start).context("connecting to the emulator")?;
-    stop_on_ctrl_c(&base)?;
+    let base = Create2::connect(port, settings, start)
+        .map_err(|e| connect_error(e, "connecting to the emulator".into()))?;
+    stop_on_signals(&base)?;
     let out = if matches!(config.camera.source, CameraSource::Sim {}) {
         let camera = sim_camera(&building, config, emulator.pose_handle())?;
-        job.run(camera, base, true)
+        job.run(camera, StopOnSignal(base), true)
     } else {
-        job.run(robot_camera(config)?, base, true)
+        job.run(robot_camera(config)?, StopOnSignal(base), true)
     };
     let truth = read_pose(&emulator.pose_handle());
     emulator.shutdown();
@@ -162,11 +167,79 @@ fn run_on_emulator<J: Job>(
     Ok((out?, Some(world)))
 }
 
-/// Ctrl-C raises the driver's interrupt flag: it stops the wheels and leaves Passive.
-fn stop_on_ctrl_c<L: Connector>(base: &Create2<L>) -> anyhow::Result<()> {
-    let flag = base.interrupt_flag();
-    ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))
-        .context("cannot install the Ctrl-C handler")
+/// A failed connect: a stop signal or the robot refusing Safe mode (on the charger, a wheel
+/// dropped) has its own status; any other error keeps its causes.
+fn connect_error(e: DriverError, what: String) -> anyhow::Error {
+    match Cut::classify(exit::stop_signal(), hal::Error::kind(&e)) {
+        Cut::Error => anyhow::Error::new(e).context(what),
+        cut => Ended::with(cut, &format!("{what}: {e}"), "the wheels never moved").into(),
+    }
+}
+
+/// SIGINT and SIGTERM raise the driver's interrupt flag: a move under way stops at its next
+/// frame, and the driver, dropped, leaves the robot in Passive.
+fn stop_on_signals<L: Connector>(base: &Create2<L>) -> anyhow::Result<()> {
+    exit::raise_on_stop(base.interrupt_flag())
+}
+
+/// A base that starts no move after a stop signal: the simulator has no interrupt flag of its
+/// own, and the driver's is only read once a move has begun.
+pub(crate) struct StopOnSignal<B>(pub B);
+
+/// A base's own error, or the move it refused because a stop signal had arrived.
+#[derive(Debug)]
+pub(crate) enum SignalError<E> {
+    Base(E),
+    Stopped(i32),
+}
+
+impl<E: std::fmt::Display> std::fmt::Display for SignalError<E> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            SignalError::Base(e) => e.fmt(f),
+            SignalError::Stopped(n) => write!(f, "no move after {}", exit::signal_name(*n)),
+        }
+    }
+}
+
+impl<E: std::error::Error> std::error::Error for SignalError<E> {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            SignalError::Base(e) => e.source(),
+            SignalError::Stopped(_) => None,
+        }
+    }
+}
+
+impl<E: hal::Error> hal::Error for SignalError<E> {
+    fn kind(&self) -> hal::ErrorKind {
+        match self {
+            SignalError::Base(e) => e.kind(),
+            SignalError::Stopped(_) => hal::ErrorKind::Other,
+        }
+    }
+}
+
+impl<B: Base> ErrorType for StopOnSignal<B> {
+    type Error = SignalError<B::Error>;
+}
+
+impl<B: Base> Base for StopOnSignal<B> {
+    fn execute(&mut self, action: Action) -> Result<Outcome, Self::Error> {
+        if let Some(signal) = exit::stop_signal() {
+            return Err(SignalError::Stopped(signal));
+        }
+        self.0.execute(action).map_err(SignalError::Base)
+    }
+    fn pose(&self) -> Option<Pose> {
+        self.0.pose()
+    }
+    fn stop(&mut self) -> Result<(), Self::Error> {
+        self.0.stop().map_err(SignalError::Base)
+    }
+    fn telemetry(&self) -> Option<Telemetry> {
+        self.0.telemetry()
+    }
 }
 
 #[cfg(feature = "lab")]
@@ -225,7 +298,8 @@ pub(crate) fn load_agent(
 ) -> anyhow::Result<ExploreAgent> {
     anyhow::ensure!(
         models.is_dir(),
-        "model folder {} does not exist (set [agent] models in the config or pass --models)",
+        "model folder {} does not exist (set [agent] models in the config, a relative path \
+         being read from the config's folder, or pass --models)",
         models.display()
     );
     let [_, aff_path, sub_path] = nets::model_paths(models);

@@ -1,6 +1,7 @@
 //! `vmsr create2 emulate`: an emulated Create 2 on a pseudo-terminal, for drivers and clients
 //! to be tested without a robot. Runs until SIGINT or SIGTERM, then closes the pty and removes
-//! the link (a SIGKILL leaves the link dangling; the next run replaces it). `--link` replaces
+//! the link (a SIGKILL leaves the link dangling; the next run replaces it). A signal is how it
+//! is meant to end, so it exits 0 then, not 130 or 143 as the commands that drive do. `--link` replaces
 //! only a dangling symlink or one to a terminal, never a file or folder of someone else's.
 //!
 //! The fault switches of `vmsr_sim::emulator::Faults` are options: byte faults as
@@ -10,7 +11,6 @@ use anyhow::Context;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 use vmsr_runtime::pose::Pose;
@@ -46,6 +46,11 @@ pub struct Args {
     /// Seconds between status lines on stderr (0: none).
     #[arg(long, default_value_t = 5.0, value_parser = status_seconds, allow_negative_numbers = true)]
     pub status_every: f64,
+    /// Battery charge at power-on, percent of the capacity, in [0, 100]; it drains as the
+    /// wheels draw current (a low value tests a run's low-battery stop).
+    #[arg(long, value_name = "P", default_value_t = vmsr_sim::emulator::pty::DEFAULT_BATTERY_PERCENT,
+          value_parser = battery_percent, allow_negative_numbers = true)]
+    pub battery_percent: f64,
     #[command(flatten)]
     pub faults: FaultArgs,
 }
@@ -124,6 +129,15 @@ fn finite(s: &str) -> Result<f64, String> {
         Ok(v)
     } else {
         Err(format!("`{s}` is not a finite number"))
+    }
+}
+
+fn battery_percent(s: &str) -> Result<f64, String> {
+    let v = finite(s)?;
+    if (0.0..=100.0).contains(&v) {
+        Ok(v)
+    } else {
+        Err(format!("{v} is not a percentage in [0, 100]"))
     }
 }
 
@@ -310,30 +324,31 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         link: args.link.clone(),
         seed: args.seed,
         encoders: (0, 0),
+        battery_percent: args.battery_percent,
     };
     let emulator = EmulatorHandle::spawn(Arc::clone(&building), options)
         .context("cannot start the Create 2 emulator")?;
     let mut schedule = Schedule::start(&args.faults, emulator.faults());
     schedule.fire(0.0, emulator.faults());
-    // Before the lines a script waits for: a SIGTERM right after them must still stop cleanly
-    // (and remove the link).
-    stop_on_signals()?;
+    // SIGINT and SIGTERM are caught (by main) before the lines a script waits for: a SIGTERM
+    // right after them must still stop cleanly (and remove the link).
     outln!("pty {}", emulator.stats().pty.display())?;
     if let Some(link) = &args.link {
         outln!("link {}", link.display())?;
     }
     eprintln!(
         "emulating a Create 2 in building `{}` at x {:.2} m, y {:.2} m, heading {:.0}°, \
-         time scale {}",
+         time scale {}, battery {} %",
         building.name,
         start.x,
         start.y,
         start.heading.to_degrees(),
-        args.time_scale
+        args.time_scale,
+        args.battery_percent
     );
     let every = Duration::try_from_secs_f64(args.status_every).unwrap_or(Duration::ZERO);
     let mut last = Instant::now();
-    while !STOP.load(Ordering::Relaxed) {
+    while super::exit::stop_signal().is_none() {
         std::thread::sleep(Duration::from_millis(20));
         schedule.fire(emulator.stats().emulated_s, emulator.faults());
         if every.is_zero() || last.elapsed() < every {
@@ -364,14 +379,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     emulator.shutdown();
     eprintln!("emulator stopped");
     Ok(())
-}
-
-/// Set by SIGINT / SIGTERM: the main loop then shuts the emulator down cleanly.
-static STOP: AtomicBool = AtomicBool::new(false);
-
-fn stop_on_signals() -> anyhow::Result<()> {
-    ctrlc::set_handler(|| STOP.store(true, Ordering::Relaxed))
-        .context("cannot install the SIGINT / SIGTERM handler")
 }
 
 fn load_building(args: &Args) -> anyhow::Result<Building> {

@@ -2,14 +2,17 @@
 //! prints what the robot reports as JSON lines: OI mode, battery, bumpers, wheel drops,
 //! cliffs, encoders, and the parser's counters. It is the diagnosis people need when a driver
 //! only says "failed to receive data": no line at all means no valid frame arrived, and the
-//! error says how many bytes and bad frames came instead.
+//! error says how many bytes and bad frames came instead. SIGINT or SIGTERM ends it (the
+//! robot left in Passive) with status 130 or 143.
 
+use super::exit::{self, Cut, Ended};
 use anyhow::Context;
 use std::io::Write;
 use std::time::{Duration, Instant};
 use vmsr_runtime::create2::{Create2, DriverSettings, SerialConnector, STREAM_BAUD};
 
 #[derive(clap::Args)]
+#[command(after_help = exit::after_help())]
 pub struct Args {
     /// Serial port of the robot (or the emulator's pty / link).
     #[arg(long)]
@@ -57,10 +60,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     let mut robot = Create2::connect_passive(SerialConnector::new(&args.port, args.baud), settings)
         .with_context(|| format!("probing {}", args.port))?;
-    let flag = robot.interrupt_flag();
-    let stop = std::sync::Arc::clone(&flag);
-    ctrlc::set_handler(move || stop.store(true, std::sync::atomic::Ordering::Relaxed))
-        .context("cannot install the Ctrl-C handler")?;
+    // Also ends a reconnect under way.
+    exit::raise_on_stop(robot.interrupt_flag())?;
     let started = Instant::now();
     let mut stdout = std::io::stdout().lock();
     let mut printed = 0;
@@ -68,8 +69,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let until = Instant::now() + Duration::from_millis(args.every_ms);
         while Instant::now() < until {
             robot.poll(Duration::from_millis(15))?;
-            if flag.load(std::sync::atomic::Ordering::Relaxed) {
-                return robot.close().map_err(Into::into);
+            if let Some(signal) = exit::stop_signal() {
+                robot.close()?;
+                let left = "the robot left in Passive";
+                return Err(Ended::with(Cut::Signal(signal), &"", left).into());
             }
         }
         anyhow::ensure!(

@@ -53,8 +53,24 @@ pub struct WalksArgs {
     /// Moves per clip (a clip has len + 1 frames), 1..=100000.
     #[arg(long, default_value_t = 40, value_parser = count::<usize>(MAX_STEPS as u64))]
     pub len: usize,
+    /// Chance per move, 0..=1, that the walker walks straight up to what is ahead until it is
+    /// closer than a robot's step, then turns away (0: it always keeps its clearance).
+    #[arg(long, default_value_t = 0.0, value_parser = chance)]
+    pub approach_rate: f32,
     #[command(flatten)]
     pub common: CommonArgs,
+}
+
+/// A chance in 0..=1.
+fn chance(s: &str) -> Result<f32, String> {
+    let v: f32 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{s}` is not a number"))?;
+    if !(0.0..=1.0).contains(&v) {
+        return Err(format!("{s}: expected a chance from 0 to 1"));
+    }
+    Ok(v)
 }
 
 #[derive(clap::Args)]
@@ -105,8 +121,20 @@ fn hfov(s: &str) -> Result<f32, String> {
 
 pub fn run(cmd: Command) -> anyhow::Result<()> {
     match cmd {
-        Command::Interact(a) => make(DatasetKind::Interact, a.split, a.starts, a.steps, a.common),
-        Command::Walks(a) => make(DatasetKind::Walks, a.split, a.clips, a.len, a.common),
+        Command::Interact(a) => make(
+            DatasetKind::Interact,
+            a.split,
+            (a.starts, a.steps),
+            0.0,
+            a.common,
+        ),
+        Command::Walks(a) => make(
+            DatasetKind::Walks,
+            a.split,
+            (a.clips, a.len),
+            a.approach_rate,
+            a.common,
+        ),
         Command::Index { dir } => {
             // Every error names the folder or file at fault.
             let manifest = dataset::index(&dir)?;
@@ -126,8 +154,8 @@ pub fn run(cmd: Command) -> anyhow::Result<()> {
 fn make(
     kind: DatasetKind,
     split: String,
-    episodes: usize,
-    steps: usize,
+    (episodes, steps): (usize, usize),
+    approach_rate: f32,
     c: CommonArgs,
 ) -> anyhow::Result<()> {
     let spec = DatasetSpec {
@@ -140,6 +168,7 @@ fn make(
         height: c.height,
         hfov_deg: c.hfov,
         per_shard: c.per_shard,
+        approach_rate,
     };
     let options = RunOptions {
         shards: c.shard,

@@ -3,10 +3,14 @@
 //! subroutine every L steps from the view and the goal, π `subroutine.onnx` runs it), on
 //! whatever backend the config names: the simulator, a real Create 2 (the pose estimate is
 //! the driver's wheel odometry), or the real driver on the built-in emulator (hardware in the
-//! loop). Ends on success, when the budget is spent, or on an error; the wheels are always
-//! left stopped.
+//! loop). On a Create 2 each step's log line has the driver's events and the battery, and a
+//! battery below `[create2] min_battery_percent` ends the drive before its next step, as
+//! `vmsr run`'s. Ends on success, when the budget is spent, on a stop signal, a safety stop,
+//! a low battery or an error, each with its own exit status (`super::exit`); the wheels are
+//! always left stopped.
 
 use super::backend::{self, Job};
+use super::exit;
 use anyhow::bail;
 use std::io::Write;
 use std::path::PathBuf;
@@ -20,15 +24,8 @@ use vmsr_runtime::map::Building;
 use vmsr_runtime::nets::{self, GoalTask};
 use vmsr_runtime::pose::Pose;
 
-/// Exit status when the budget ran out before the goal was reached (0: reached; 1: an error;
-/// 2: bad command-line usage, clap's own).
-pub const EXIT_BUDGET_SPENT: u8 = 3;
-
 #[derive(clap::Args)]
-#[command(
-    after_help = "Exit status: 0 the goal was reached; 3 the budget ran out first; \
-1 an error (bad model, bad config, a device error); 2 bad command-line usage."
-)]
+#[command(after_help = exit::after_help())]
 pub struct Args {
     /// Goal: metres ahead of the robot's start pose (negative: behind).
     #[arg(long, allow_hyphen_values = true, value_parser = super::arg::metres)]
@@ -36,7 +33,8 @@ pub struct Args {
     /// Goal: metres to the left of the robot's start pose (negative: to the right).
     #[arg(long, default_value_t = 0.0, allow_hyphen_values = true, value_parser = super::arg::metres)]
     pub y: f32,
-    /// Config file: backend (sim, or create2 with a port or "emulator"), robot, camera.
+    /// Config file: backend (sim, or create2 with a port or "emulator"), robot, camera (its
+    /// relative paths are read from its own folder).
     #[arg(long, default_value = "firmware_config/sim.toml")]
     pub config: PathBuf,
     /// Folder holding meta.onnx (a PointGoal meta-controller) and subroutine.onnx.
@@ -69,6 +67,9 @@ pub struct Args {
     /// Simulated start heading, degrees counter-clockwise from the building's +x axis.
     #[arg(long, allow_hyphen_values = true, value_parser = super::arg::degrees)]
     pub start_heading: Option<f32>,
+    /// No progress line on standard error.
+    #[arg(long, short)]
+    pub quiet: bool,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -120,6 +121,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         radius,
         budget,
         frame: (config.camera.width, config.camera.height),
+        min_battery_percent: super::run::min_battery_percent(&config),
+        quiet: args.quiet,
     };
     let started = Instant::now();
     let place = |b: &Building| start(&args, b, &config, seed);
@@ -171,7 +174,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     Ok(if report.success {
         ExitCode::SUCCESS
     } else {
-        ExitCode::from(EXIT_BUDGET_SPENT)
+        ExitCode::from(exit::BUDGET_SPENT)
     })
 }
 
@@ -234,6 +237,10 @@ struct Drive<'a> {
     radius: f32,
     budget: u32,
     frame: (u32, u32),
+    /// Stop before a step below this battery percentage, where the base reports one (a
+    /// robot's driver: the battery is also in the progress line, its events in the log).
+    min_battery_percent: f64,
+    quiet: bool,
 }
 
 impl Job for Drive<'_> {
@@ -256,8 +263,24 @@ impl Job for Drive<'_> {
         if robot {
             control = control.with_wall_clock();
         }
+        // A base that reports no battery (the simulator) never stops on it.
+        control = control.with_low_battery_stop(self.min_battery_percent);
+        // The distance left after each step, by the pose estimate.
+        let distance = move |r: &vmsr_runtime::control::StepRecord<'_>| {
+            r.pose.map(|p| format!("goal {:.2} m", goal.distance(&p)))
+        };
+        if let Some(progress) = super::progress::callback(self.quiet, distance) {
+            control = control.with_progress(progress);
+        }
         control
             .run_to_goal(agent, &goal, &mut self.log)
-            .map_err(|e| anyhow::anyhow!("{e} (wheels stopped)"))
+            .map_err(|e| {
+                let left = if robot {
+                    "wheels stopped, the robot left in Passive"
+                } else {
+                    "wheels stopped"
+                };
+                super::run::ended(&e, left).into()
+            })
     }
 }

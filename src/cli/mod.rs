@@ -22,11 +22,17 @@ pub(crate) fn stdout_line(args: std::fmt::Arguments) -> anyhow::Result<()> {
 pub mod arg;
 pub(crate) mod backend;
 pub mod bench_tick;
+pub mod camera;
 pub mod check_models;
+pub mod create2_calibrate;
+pub mod create2_drive;
 pub mod create2_probe;
 pub mod create2_stop;
+pub mod exit;
 pub mod goto;
 pub mod output;
+pub(crate) mod progress;
+pub mod report;
 pub mod run;
 
 #[cfg(feature = "lab")]

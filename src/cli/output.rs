@@ -466,8 +466,7 @@ pub fn commit(temp: &Path, dest: &Path) -> anyhow::Result<()> {
         .with_context(|| format!("cannot move {} to {}", temp.display(), dest.display()))
 }
 
-/// Encodes `image` as a PNG and writes it whole.
-#[cfg(feature = "lab")]
+/// Encodes `image` as a PNG and writes it whole (never half a file).
 pub fn save_png(path: &Path, image: &image::RgbImage) -> anyhow::Result<()> {
     let mut bytes = Vec::new();
     image

@@ -1,23 +1,33 @@
 //! `vmsr run --config FILE`: the control loop on whatever the config's backend names: the
 //! simulator, a real Create 2 on a serial port with a camera source, or (`port =
 //! "emulator"`) the real driver on the built-in emulator's pseudo-terminal with the camera
-//! rendering the emulated pose (hardware in the loop). Writes `run.jsonl` and `summary.json`
-//! (and `trajectory.png` where the world is known) into an output folder it prints.
-//! Ctrl-C stops the wheels and leaves the robot in Passive.
+//! rendering the emulated pose (hardware in the loop). Writes `run.jsonl`, `summary.json` and
+//! `report.png` (the picture `vmsr report` re-draws; and `trajectory.png` where the world is
+//! known) into an output folder it prints, and a progress line per step on standard error
+//! (`--quiet`: none). On a Create 2 each step's log line has the driver's events and the
+//! battery, the summary their totals, and a battery below `[create2] min_battery_percent`
+//! ends the run before its next step.
+//! SIGINT (Ctrl-C) or SIGTERM stops the wheels and leaves the robot in Passive; a run cut
+//! short, by a signal, a safety stop, a low battery or an error in the loop, still writes its
+//! summary, which says how it ended (the exit statuses: `super::exit`).
 
 use super::backend::{self, load_agent, Job};
+use super::exit::{self, Cut, Ended};
 use super::output;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use vmsr_runtime::config::Config;
-use vmsr_runtime::control::{ControlLoop, EpisodeReport, RunLog, NOMINAL_TICK_S};
+use vmsr_runtime::control::{ControlLoop, EpisodeReport, LoopError, RunLog, NOMINAL_TICK_S};
 use vmsr_runtime::executor::ExploreAgent;
-use vmsr_runtime::hal::{Base, Camera};
+use vmsr_runtime::hal::{self, Base, Camera};
 use vmsr_runtime::map::Building;
+use vmsr_runtime::telemetry::Telemetry;
 
 #[derive(clap::Args)]
+#[command(after_help = exit::after_help())]
 pub struct Args {
-    /// Config file: backend, robot, camera source, [create2] port, agent.
+    /// Config file: backend, robot, camera source, [create2] port, agent (its relative paths
+    /// are read from its own folder).
     #[arg(long, default_value = "firmware_config/create2.toml")]
     pub config: PathBuf,
     /// Ticks to run; default: the config's `[agent] steps`.
@@ -32,10 +42,18 @@ pub struct Args {
     /// Model folder; default: the config's `[agent] models`.
     #[arg(long)]
     pub models: Option<PathBuf>,
+    /// No progress line on standard error.
+    #[arg(long, short)]
+    pub quiet: bool,
 }
 
 /// What a run writes into its folder; an earlier run's are removed before a new one starts.
-const OUTPUTS: &[&str] = &["run.jsonl", "summary.json", "trajectory.png"];
+const OUTPUTS: &[&str] = &[
+    "run.jsonl",
+    "summary.json",
+    "trajectory.png",
+    super::report::REPORT_PNG,
+];
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let config = Config::load(&args.config)?;
@@ -63,12 +81,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         frame: (config.camera.width, config.camera.height),
         steps,
         out: &out,
+        min_battery_percent: min_battery_percent(&config),
+        quiet: args.quiet,
     };
     #[cfg(feature = "lab")]
     let start = |b: &Building| Ok(vmsr_sim::eval::start_pose(b, config.robot.radius_m, seed)?);
     #[cfg(not(feature = "lab"))]
     let start = |_: &Building| Ok(vmsr_runtime::Pose::default());
-    let (report, world) = backend::run_on(&config, &args.config, seed, start, &mut explore)?;
+    let (ran, world) = backend::run_on(&config, &args.config, seed, start, &mut explore)?;
+    let Ran {
+        report,
+        end,
+        telemetry,
+    } = ran;
     let wall_s = started.elapsed().as_secs_f64();
 
     #[cfg_attr(not(feature = "lab"), allow(unused_mut))]
@@ -84,7 +109,22 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "collision_rate": report.collision_rate(),
         "wall_s": wall_s,
         "software": format!("vmsr {}", env!("CARGO_PKG_VERSION")),
+        "ended": "done",
+        "exit_status": exit::SUCCESS,
     });
+    if let Some(end) = &end {
+        end.cut.describe(&mut summary);
+        if !matches!(end.cut, exit::Cut::Signal(_)) {
+            summary["error"] = end.to_string().into();
+        }
+    }
+    // Where the base knew its pose before the first step (the track's first point).
+    if report.poses.len() == report.steps as usize + 1 {
+        summary["start"] = serde_json::to_value(report.poses[0])?;
+    }
+    if let Some((first, last)) = telemetry {
+        describe_telemetry(&mut summary, &first, &last, explore.min_battery_percent);
+    }
     outln!(
         "{label}: {} steps, forward moves {}, collisions {} ({:.1} %), {:.1} s",
         report.steps,
@@ -121,10 +161,69 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             &vmsr_sim::topdown::draw(&building, &[&rollout.report.poses]),
         )?;
     }
+    // The log is complete and closed: the picture is drawn from it as `vmsr report` would.
+    super::report::write_for_run(&out, &summary)?;
     let path = out.join("summary.json");
     output::write_whole(&path, format!("{summary:#}\n").as_bytes())?;
     outln!("wrote {}", out.display())?;
-    Ok(())
+    match end {
+        None => Ok(()),
+        Some(end) => Err(end.into()),
+    }
+}
+
+/// `[create2] min_battery_percent` (0, never, without a `[create2]` section): the battery
+/// below which a drive stops before its next step, where the base reports one.
+pub(crate) fn min_battery_percent(config: &Config) -> f64 {
+    config
+        .create2
+        .as_ref()
+        .map_or(0.0, |k| k.min_battery_percent)
+}
+
+/// How a drive that the loop ended with `e` ended, `left` saying how the robot was left: a
+/// low battery (unless a stop signal had arrived by then: the operator asked first), else as
+/// the error's kind says (`run` and `goto` alike).
+pub(crate) fn ended<CE: hal::Error, BE: hal::Error>(e: &LoopError<CE, BE>, left: &str) -> Ended {
+    match e {
+        LoopError::LowBattery {
+            battery,
+            percent,
+            min_percent,
+        } if exit::stop_signal().is_none() => {
+            let why = format!(
+                "{percent} % left ({} of {} mAh), below [create2] min_battery_percent \
+                 = {min_percent}; charge the robot",
+                battery.charge_mah, battery.capacity_mah
+            );
+            Ended::with(Cut::LowBattery, &why, left)
+        }
+        _ => Ended::of(e.kind(), e, left),
+    }
+}
+
+/// The summary's `events` (each driver event's total over the run, named as in the log) and
+/// `battery` (the first and last readings, and the run's minimum).
+fn describe_telemetry(
+    summary: &mut serde_json::Value,
+    first: &Telemetry,
+    last: &Telemetry,
+    min_percent: f64,
+) {
+    let events: serde_json::Map<String, serde_json::Value> = last
+        .events
+        .since(&first.events)
+        .iter()
+        .map(|(event, n)| (event.name().to_string(), n.into()))
+        .collect();
+    summary["events"] = events.into();
+    if let (Some(start), Some(end)) = (first.battery, last.battery) {
+        summary["battery"] = serde_json::json!({
+            "start": start,
+            "end": end,
+            "min_percent": min_percent,
+        });
+    }
 }
 
 /// One exploration episode, logged to `run.jsonl` in the output folder.
@@ -133,17 +232,24 @@ struct Explore<'a> {
     frame: (u32, u32),
     steps: u32,
     out: &'a Path,
+    /// Stop before a step below this battery percentage, where the base reports one.
+    min_battery_percent: f64,
+    quiet: bool,
+}
+
+/// What a run did, whatever ended it: the summary is written either way.
+struct Ran {
+    report: EpisodeReport,
+    /// Why the loop ended early, if it did.
+    end: Option<Ended>,
+    /// A robot's telemetry when the run began and when it ended.
+    telemetry: Option<(Telemetry, Telemetry)>,
 }
 
 impl Job for Explore<'_> {
-    type Output = EpisodeReport;
+    type Output = Ran;
 
-    fn run<C: Camera, B: Base>(
-        &mut self,
-        camera: C,
-        base: B,
-        robot: bool,
-    ) -> anyhow::Result<EpisodeReport> {
+    fn run<C: Camera, B: Base>(&mut self, camera: C, base: B, robot: bool) -> anyhow::Result<Ran> {
         let path = self.out.join("run.jsonl");
         let mut log = RunLog::new(super::output::create_log(&path)?);
         let agent = &mut self.agent;
@@ -152,13 +258,33 @@ impl Job for Explore<'_> {
             // A robot (or the emulator in real time): the log tells when each step happened.
             control = control.with_wall_clock();
         }
-        control
-            .run_episode(agent, self.steps, &mut log)
-            .map_err(|e| {
-                anyhow::anyhow!(
-                    "{e} (wheels stopped; the log so far is in {})",
-                    path.display()
-                )
-            })
+        // A base that reports no battery (the simulator) never stops on it.
+        control = control.with_low_battery_stop(self.min_battery_percent);
+        if let Some(progress) = super::progress::callback(self.quiet, |_| None) {
+            control = control.with_progress(progress);
+        }
+        let first = control.telemetry();
+        let mut report = EpisodeReport::default();
+        let result = control.run_episode_into(agent, self.steps, &mut log, &mut report);
+        let last = control.telemetry();
+        // The progress line ends before anything else is printed.
+        drop(control);
+        let end = result.err().map(|e| {
+            let left = if robot {
+                "wheels stopped, the robot left in Passive"
+            } else {
+                "wheels stopped"
+            };
+            let left = format!(
+                "{left}; the log so far is in {}, the summary beside it",
+                path.display()
+            );
+            ended(&e, &left)
+        });
+        Ok(Ran {
+            report,
+            end,
+            telemetry: first.zip(last),
+        })
     }
 }

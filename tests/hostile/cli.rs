@@ -103,6 +103,32 @@ fn floats_must_be_finite_and_in_range() {
             "--entropy-spacing",
         ),
         (&["bench", "sim", "--seconds", "nan"][..], "--seconds"),
+        (
+            &[
+                "dataset",
+                "walks",
+                "--clips",
+                "1",
+                "--out",
+                "o",
+                "--approach-rate",
+                "nan",
+            ][..],
+            "--approach-rate",
+        ),
+        (
+            &[
+                "dataset",
+                "walks",
+                "--clips",
+                "1",
+                "--out",
+                "o",
+                "--approach-rate",
+                "1.5",
+            ][..],
+            "--approach-rate",
+        ),
     ] {
         vmsr(&root, args).refused(&[name]);
     }

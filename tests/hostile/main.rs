@@ -8,5 +8,7 @@ mod cli;
 mod data;
 mod files;
 mod harness;
+#[path = "../support/hil.rs"]
+mod hil;
 mod outputs;
 mod robot;

@@ -24,10 +24,13 @@ fn models(s: &Scratch, dir: &str, names: &[&str]) {
 const EXPLORE_MODELS: &[&str] = &["inverse.onnx", "affordance.onnx", "subroutine.onnx"];
 const GOAL_MODELS: &[&str] = &["meta.onnx", "subroutine.onnx"];
 
-/// `firmware_config/NAME` with its model folder set to `models` (and any other edits).
+/// `firmware_config/NAME` with its model folder set to `models` (and any other edits); a
+/// relative `models` is read from the folder the config is written to.
 fn config(name: &str, models: &str, edits: &[(&str, &str)]) -> String {
     let text = std::fs::read_to_string(repo().join("firmware_config").join(name)).unwrap();
-    let mut text = text.replace("models = \"models\"", &format!("models = \"{models}\""));
+    let shipped = "models = \"../models\"";
+    assert!(text.contains(shipped), "{name} has no `{shipped}`");
+    let mut text = text.replace(shipped, &format!("models = \"{models}\""));
     for (from, to) in edits {
         assert!(text.contains(from), "{name} has no `{from}`");
         text = text.replace(from, to);
@@ -298,7 +301,8 @@ fn p5_an_output_that_is_a_model_config_or_map_image_is_refused() {
 #[test]
 fn p5_fixed_names_in_an_output_folder_are_never_inputs_kept_there() {
     let s = world("out-names");
-    let sim = config("sim.toml", "m", &[]);
+    // Written one folder down, so `m` is `../m` from there.
+    let sim = config("sim.toml", "../m", &[]);
     s.write("out1/summary.json", &sim);
     s.write("out4/summary.json", &sim);
     s.write("sv2/first-person.png", &sim);

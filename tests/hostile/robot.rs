@@ -4,121 +4,10 @@
 //! link's counters (11), nonsense options (4, 12) and the emulator's fault switches (13).
 
 use super::harness::{repo, vmsr, vmsr_with, Scratch};
-use std::io::{BufRead, BufReader, Write};
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::sync::{Arc, Mutex};
+use super::hil::Emulator;
+use std::io::Write;
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
-
-/// `vmsr create2 emulate` on a link, its stderr status lines collected; SIGTERM on drop.
-struct Emulator {
-    child: Child,
-    link: PathBuf,
-    status: Arc<Mutex<Vec<String>>>,
-}
-
-impl Emulator {
-    fn start(link: &Path, extra: &[&str]) -> Emulator {
-        let mut child = Command::new(env!("CARGO_BIN_EXE_vmsr"))
-            .args(["create2", "emulate", "--building", "test", "--seed", "1"])
-            .args(["--time-scale", "4", "--status-every", "0.1", "--link"])
-            .arg(link)
-            .args(extra)
-            .stdin(Stdio::null())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .expect("start the emulator");
-        let status = Arc::new(Mutex::new(Vec::new()));
-        let lines = Arc::clone(&status);
-        let stderr = child.stderr.take().unwrap();
-        std::thread::spawn(move || {
-            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-                lines.lock().unwrap().push(line);
-            }
-        });
-        // `link PATH` on stdout once the link points at the pty.
-        let stdout = child.stdout.take().unwrap();
-        let (tx, rx) = std::sync::mpsc::channel();
-        std::thread::spawn(move || {
-            for line in BufReader::new(stdout).lines().map_while(Result::ok) {
-                if line.starts_with("link ") {
-                    let _ = tx.send(());
-                }
-            }
-        });
-        let mut emulator = Emulator {
-            child,
-            link: link.to_path_buf(),
-            status,
-        };
-        if rx.recv_timeout(Duration::from_secs(30)).is_err() {
-            let _ = emulator.child.kill();
-            panic!(
-                "the emulator did not start: {}",
-                emulator.status.lock().unwrap().join("\n")
-            );
-        }
-        emulator
-    }
-
-    fn port(&self) -> &str {
-        self.link.to_str().unwrap()
-    }
-
-    /// Waits (bounded) for a status line that contains every one of `parts`.
-    fn wait_for_status(&self, parts: &[&str], limit: Duration) {
-        let start = Instant::now();
-        let seen = |s: &Vec<String>| {
-            s.iter()
-                .rev()
-                .take(3)
-                .any(|l| parts.iter().all(|p| l.contains(p)))
-        };
-        while start.elapsed() < limit {
-            if seen(&self.status.lock().unwrap()) {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(50));
-        }
-        panic!(
-            "no emulator status with {parts:?} in {limit:?}; last lines:\n{}",
-            self.status
-                .lock()
-                .unwrap()
-                .iter()
-                .rev()
-                .take(5)
-                .cloned()
-                .collect::<Vec<_>>()
-                .join("\n")
-        );
-    }
-
-    fn kill9(mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-        std::mem::forget(self);
-    }
-}
-
-impl Drop for Emulator {
-    fn drop(&mut self) {
-        // SAFETY: a signal to our own child, by its id.
-        unsafe {
-            libc::kill(self.child.id() as libc::pid_t, libc::SIGTERM);
-        }
-        let start = Instant::now();
-        while start.elapsed() < Duration::from_secs(5) {
-            if matches!(self.child.try_wait(), Ok(Some(_))) {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
 
 /// A `vmsr run` config for a Create 2 on `port`, with `source` as its `[camera.source]`.
 fn run_config(dir: &Scratch, port: &str, source: &str) -> PathBuf {
@@ -185,10 +74,10 @@ fn link_never_replaces_a_file_a_folder_or_a_link_to_one() {
 fn link_of_an_emulator_killed_earlier_is_reused() {
     let dir = Scratch::new("robot-relink");
     let link = dir.path("create2");
-    let first = Emulator::start(&link, &[]);
+    let first = Emulator::start_seeded(&link, 1, &[]);
     first.kill9();
     // The SIGKILLed emulator's link is left dangling; the next run takes it over.
-    let second = Emulator::start(&link, &[]);
+    let second = Emulator::start_seeded(&link, 1, &[]);
     assert!(std::fs::symlink_metadata(&link)
         .unwrap()
         .file_type()
@@ -216,7 +105,7 @@ fn leave_driving(port: &str) {
 #[test]
 fn create2_stop_stops_the_wheels_and_leaves_passive() {
     let dir = Scratch::new("robot-stop");
-    let emulator = Emulator::start(&dir.path("create2"), &[]);
+    let emulator = Emulator::start_seeded(&dir.path("create2"), 1, &[]);
     leave_driving(emulator.port());
     emulator.wait_for_status(&["mode Safe", "wheels 100/100"], Duration::from_secs(5));
     let o = vmsr(&dir.0, &["create2", "stop", "--port", emulator.port()]);
@@ -296,11 +185,16 @@ fn create2_stop_names_a_port_that_is_not_there_or_not_a_terminal() {
 #[test]
 fn a_cliff_on_every_action_ends_the_run_with_the_wheels_stopped() {
     let dir = Scratch::new("robot-cliff");
-    let emulator = Emulator::start(&dir.path("create2"), &["--cliff-at", "0"]);
+    let emulator = Emulator::start_seeded(&dir.path("create2"), 1, &["--cliff-at", "0"]);
     let source = frames(&dir);
     let config = run_config(&dir, emulator.port(), &source);
     let out = vmsr(&dir.0, &["run", "--config", config.to_str().unwrap()]);
-    out.refused(&["cliff", "in a row", emulator.port()]);
+    // A safety stop has its own status, 4, so that a service is not restarted into the cliff.
+    out.no_crash();
+    assert_eq!(out.code, Some(4), "{}", out.stderr);
+    for name in ["error: safety stop", "cliff", "in a row", emulator.port()] {
+        assert!(out.stderr.contains(name), "no `{name}` in {}", out.stderr);
+    }
     assert!(out.elapsed < Duration::from_secs(45), "{:?}", out.elapsed);
     emulator.wait_for_status(&["wheels 0/0"], Duration::from_secs(5));
 }
@@ -311,7 +205,7 @@ fn a_cliff_on_every_action_ends_the_run_with_the_wheels_stopped() {
 fn a_camera_command_leaves_no_grandchild_behind() {
     let dir = Scratch::new("robot-group");
     // A robot that never answers, so the run fails after the camera has started.
-    let emulator = Emulator::start(&dir.path("create2"), &["--silence-at", "0"]);
+    let emulator = Emulator::start_seeded(&dir.path("create2"), 1, &["--silence-at", "0"]);
     let pidfile = dir.path("grandchild.pid");
     let script = format!(
         "sleep 100 & echo $! > {}; exec sleep 100",
@@ -339,7 +233,7 @@ fn a_camera_command_leaves_no_grandchild_behind() {
 #[test]
 fn a_y4m_stream_of_another_size_or_cut_short_is_refused() {
     let dir = Scratch::new("robot-y4m");
-    let emulator = Emulator::start(&dir.path("create2"), &[]);
+    let emulator = Emulator::start_seeded(&dir.path("create2"), 1, &[]);
     let source = "{ kind = \"stdin\", format = \"y4m\" }";
     let config = run_config(&dir, emulator.port(), source);
     let config = config.to_str().unwrap();
@@ -371,7 +265,7 @@ fn a_y4m_stream_of_another_size_or_cut_short_is_refused() {
 #[test]
 fn a_link_that_loses_every_byte_is_reported_with_the_parser_counters() {
     let dir = Scratch::new("robot-drop");
-    let emulator = Emulator::start(&dir.path("create2"), &["--drop", "0.3"]);
+    let emulator = Emulator::start_seeded(&dir.path("create2"), 1, &["--drop", "0.3"]);
     let out = vmsr(
         &dir.0,
         &[
@@ -401,8 +295,9 @@ fn a_link_that_loses_every_byte_is_reported_with_the_parser_counters() {
 #[test]
 fn cliff_wheel_drop_and_mode_faults_show_in_the_probe() {
     let dir = Scratch::new("robot-faults");
-    let emulator = Emulator::start(
+    let emulator = Emulator::start_seeded(
         &dir.path("create2"),
+        1,
         &[
             "--cliff-at",
             "0",

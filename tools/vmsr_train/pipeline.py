@@ -60,6 +60,7 @@ class Settings:
     val_starts: int = 100
     walk_clips: int = 5000
     walk_len: int = 40
+    walk_approach: float = 0.0  # chance per move that a walker walks up to what is ahead, then turns away
     data_jobs: int = 2
     # ψ
     inverse_steps: int = 4000
@@ -269,10 +270,12 @@ def run_pipeline(out: Path, s: Settings, vmsr: Path | None, nproc: int, force: s
     stages.update(1)
 
     walks = out / "walks"
-    cfg = {"clips": s.walk_clips, "len": s.walk_len, "seed": s.seed + 2, "w": s.width, "h": s.height}
+    approach = ["--approach-rate", s.walk_approach] if s.walk_approach else []
+    cfg = {"clips": s.walk_clips, "len": s.walk_len, "seed": s.seed + 2, "w": s.width, "h": s.height,
+           "approach": s.walk_approach}
     run.stage("walks", cfg, ["build"], [walks], [], lambda: (fresh_dir(walks), run.sh([
         vmsr, "dataset", "walks", "--split", "train-video", "--clips", s.walk_clips, "--len", s.walk_len,
-        "--out", walks, "--seed", s.seed + 2, "--jobs", s.data_jobs, *image])))
+        "--out", walks, "--seed", s.seed + 2, "--jobs", s.data_jobs, *approach, *image])))
     stages.update(1)
 
     labels, probs, psi_models = out / "labels.npy", out / "label-probs.npy", out / "psi-model"
@@ -324,13 +327,14 @@ def run_pipeline(out: Path, s: Settings, vmsr: Path | None, nproc: int, force: s
     def heldout() -> None:
         fresh_dir(walks_val)
         run.sh([vmsr, "dataset", "walks", "--split", "val", "--clips", s.heldout_walks, "--len", s.walk_len,
-                "--out", walks_val, "--seed", s.seed + 3, "--jobs", s.data_jobs, "--quiet", *image])
+                "--out", walks_val, "--seed", s.seed + 3, "--jobs", s.data_jobs, "--quiet", *approach, *image])
         run.sh([vmsr, "label", walks_val, "--out", labels_val, "--probs", probs_val, "--models", psi_models])
         run.python_stage("heldout", ["--walks", walks_val, "--labels", labels_val, "--probs", probs_val,
                                      "--f", f_ck, "--alpha", alpha_ck, "--out", heldout_json,
                                      "--clip-stride", s.clip_stride, "--threads", s.threads])
 
-    cfg = {"walks": s.heldout_walks, "len": s.walk_len, "seed": s.seed + 3, "stride": s.clip_stride}
+    cfg = {"walks": s.heldout_walks, "len": s.walk_len, "seed": s.seed + 3, "stride": s.clip_stride,
+           "approach": s.walk_approach}
     run.stage("heldout", cfg, ["label", "affordance"], [heldout_json], ["heldout", "train_affordance"], heldout)
     stages.update(1)
 

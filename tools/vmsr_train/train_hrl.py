@@ -6,7 +6,9 @@ The hierarchical policy, as the runtime's `vmsr goto` executes it:
   every L steps (and at an episode's start) z ~ softmax(μ(o, goal)), h = 0 and a_prev = stay
   (`--clip-start-prev episode`: a_prev carries over, stay only at an episode's start);
   every step a ~ softmax(π(o, z, a_prev, h)), h = h_next.
-PPO (clipped surrogate, GAE) over N environments of the Rust simulator (`vmsr_env.VecEnv`).
+PPO (clipped surrogate, GAE) over N environments of the Rust simulator, through the Gymnasium
+vector environment `vmsr_env.gym.GoalVectorEnv` (autoreset in the same step; `terminated` = the
+goal reached, `truncated` = the step budget spent).
 Both levels are fine-tuned: step t's log-probability is log π(a_t) + [an option began] log μ(z_t).
 The image trunks stay frozen (this is what makes paper-style curves fit two CPU cores: a step
 costs one trunk forward, no backward through the convs, and PPO's epochs re-run only the heads
@@ -24,6 +26,13 @@ Initialisations (`--init`):
 The run writes `episodes.jsonl` (one line per finished episode: env step, success, SPL, steps),
 `summary.json` (settings, wall time, final greedy-free evaluation) and, with `--export`,
 `models/{meta,subroutine}.onnx` for `vmsr goto`. Same seed, same run.
+
+GAE and episode ends: by default (the shipped runs) an episode's end cuts the return there
+whatever ended it, so a time-out is scored as if the episode's value had run out with it.
+`--bootstrap-truncation` instead bootstraps a truncated step (the step budget spent, goal not
+reached) from the critic's value of the episode's final observation, γ·V(o_final), and cuts
+only at termination (the goal reached): the textbook treatment of a time limit that is not part
+of the task's state. It changes the advantages, so runs with it differ from the shipped ones.
 """
 
 from __future__ import annotations
@@ -81,6 +90,9 @@ class HrlArgs:
     seed: int = 0
     threads: int = 1
     export: bool = False
+    # GAE: bootstrap a time-out from V(final observation) instead of cutting the return there
+    # (off: the shipped runs' behaviour, same seed, same run)
+    bootstrap_truncation: bool = False
 
     def __post_init__(self):
         cliargs.check_choices(self)
@@ -134,7 +146,7 @@ def build_policy(args: HrlArgs) -> tuple[MetaController, SubroutinePolicy, Criti
     elif args.init == "inverse":
         psi, _, _ = load_checkpoint(ckpt / "psi.pt", InverseModel)
         alpha, _, _ = load_checkpoint(ckpt / "alpha.pt", AffordanceModel)
-        frames, *_ = make_env(args, spec, 64, args.seed + 20_000).reset()
+        frames, _ = split_obs(make_env(args, spec, 64, args.seed + 20_000).reset()[0], 64)
         obs = normalise(torch.from_numpy(frames.copy()), spec)
         for trunk in (mu.trunk, pi.trunk):
             trunk_from_inverse(trunk, psi)
@@ -147,26 +159,58 @@ def build_policy(args: HrlArgs) -> tuple[MetaController, SubroutinePolicy, Criti
     return mu, pi, critic, spec, source
 
 
+def split_obs(obs, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(frames [n, H, W, 3] uint8, goals [n, 2] float32) of a GoalVectorEnv observation: a
+    PointGoal Dict, or an AreaGoal frame batch alone (its goal vector is zeros, as the policy's
+    goal input has always been for AreaGoal)."""
+    if isinstance(obs, dict):
+        return obs["image"], obs["goal"]
+    return obs, np.zeros((n, 2), dtype=np.float32)
+
+
+def split_single(obs) -> tuple[np.ndarray, np.ndarray]:
+    """(frame [H, W, 3], goal [2]) of one environment's observation, as `split_obs`."""
+    if isinstance(obs, dict):
+        return obs["image"], obs["goal"]
+    return obs, np.zeros(2, dtype=np.float32)
+
+
+def finished_episodes(infos: dict) -> list[dict]:
+    """One dict per episode that ended in a step (`env` and the final info's values as Python
+    scalars), in environment order, from a SAME_STEP vector env's `infos["final_info"]`."""
+    if "final_info" not in infos:
+        return []
+    final, mask = infos["final_info"], infos["_final_info"]
+    return [{"env": int(i), **{k: v[i].item() for k, v in final.items() if not k.startswith("_")}}
+            for i in np.flatnonzero(mask)]
+
+
 class Rollouts:
-    """Steps the hierarchical policy over a VecEnv, keeping each environment's option state.
+    """Steps the hierarchical policy over a GoalVectorEnv, keeping each environment's option state.
 
     The image trunks are frozen, so a step stores features, not frames: PPO's epochs re-run
     only the heads (μ's goal path and head, π's GRU and head, the critic).
+
+    `step` returns (rewards, dones = terminated or truncated, finished episodes) and keeps the
+    step's `terminated`, `truncated` and final observations (`final_value` scores them).
     """
 
     def __init__(self, env, mu, pi, critic, spec: ModelSpec, option_length: int, gen: torch.Generator,
                  start_prev: str = "stay"):
         self.env, self.mu, self.pi, self.critic, self.spec = env, mu, pi, critic, spec
         self.L, self.gen, self.start_prev = option_length, gen, start_prev
-        n = env.n
+        n = env.num_envs
         self.k = spec.num_subroutines
         self.z = torch.zeros(n, dtype=torch.long)
         self.counter = torch.zeros(n, dtype=torch.long)
         self.prev = torch.full((n,), STAY, dtype=torch.long)
         self.h = torch.zeros(n, spec.hidden_size)
         self.returns = np.zeros(n)
-        frames, goals, *_ = env.reset()
+        # the streams the env was built with (`make_env`'s seed): same seed, same episodes
+        frames, goals = split_obs(env.reset()[0], n)
         self.frames, self.goals = frames.copy(), goals.copy()
+        self.terminated = self.truncated = np.zeros(n, dtype=bool)
+        self.final_obs: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     @torch.no_grad()
     def act(self) -> dict:
@@ -198,9 +242,17 @@ class Rollouts:
         return step
 
     def step(self, action: torch.Tensor) -> tuple[np.ndarray, np.ndarray, list]:
-        frames, goals, rewards, dones, infos = self.env.step(action.numpy().astype(np.int64))
+        obs, rewards, terminated, truncated, step_infos = self.env.step(action.numpy().astype(np.int64))
+        frames, goals = split_obs(obs, len(rewards))
         self.frames[...], self.goals[...] = frames, goals
-        done = torch.from_numpy(dones.astype(bool))
+        self.terminated, self.truncated = terminated, truncated
+        self.final_obs = {}  # env -> (frame, goal) of the episode that ended there
+        if "final_obs" in step_infos:
+            for i in np.flatnonzero(step_infos["_final_obs"]):
+                self.final_obs[int(i)] = split_single(step_infos["final_obs"][i])
+        dones = terminated | truncated
+        infos = finished_episodes(step_infos)
+        done = torch.from_numpy(dones)
         self.counter = torch.where(done, 0, (self.counter + 1) % self.L)
         self.prev = torch.where(done, STAY, action)
         self.returns += rewards
@@ -213,6 +265,18 @@ class Rollouts:
     def value(self) -> torch.Tensor:
         obs = normalise(torch.from_numpy(self.frames), self.spec)
         return self.critic(self.pi.trunk(obs), torch.from_numpy(self.goals))
+
+    @torch.no_grad()
+    def final_value(self) -> torch.Tensor:
+        """[n]: V(final observation) where the last step truncated an episode, 0 elsewhere."""
+        out = torch.zeros(len(self.truncated))
+        idx = [int(i) for i in np.flatnonzero(self.truncated)]
+        if idx:
+            frames = np.stack([self.final_obs[i][0] for i in idx])
+            goals = np.stack([self.final_obs[i][1] for i in idx])
+            obs = normalise(torch.from_numpy(frames), self.spec)
+            out[idx] = self.critic(self.pi.trunk(obs), torch.from_numpy(goals))
+        return out
 
 
 def rescore(mu, pi, critic, batch: dict, h0: torch.Tensor, k: int) -> tuple[torch.Tensor, ...]:
@@ -237,14 +301,20 @@ def rescore(mu, pi, critic, batch: dict, h0: torch.Tensor, k: int) -> tuple[torc
     return logp, ent, value
 
 
-def gae(rewards, values, dones, last_value, gamma: float, lam: float) -> torch.Tensor:
-    """Generalised advantage estimates over [T, N] tensors; `dones[t]` ends the episode after t."""
+def gae(rewards, values, dones, last_value, gamma: float, lam: float, bootstrap=None) -> torch.Tensor:
+    """Generalised advantage estimates over [T, N] tensors; `dones[t]` ends the episode after t.
+
+    `bootstrap` ([T, N], optional): V(final observation) where step t truncated its episode, 0
+    elsewhere (and where it terminated); its γ·V is added to that step's TD target. Without it a
+    truncation is cut like a termination (the shipped runs)."""
     adv = torch.zeros_like(rewards)
     running = torch.zeros_like(last_value)
     next_value = last_value
     for t in reversed(range(len(rewards))):
         alive = 1.0 - dones[t]
         delta = rewards[t] + gamma * next_value * alive - values[t]
+        if bootstrap is not None:
+            delta = delta + gamma * bootstrap[t]
         running = delta + gamma * lam * alive * running
         adv[t] = running
         next_value = values[t]
@@ -252,18 +322,22 @@ def gae(rewards, values, dones, last_value, gamma: float, lam: float) -> torch.T
 
 
 def make_env(args: HrlArgs, spec: ModelSpec, n: int, seed: int):
-    """The paper's goal task at the models' image size (the binding is built by maturin)."""
-    from vmsr_env import VecEnv
+    """The paper's goal task at the models' image size, as a Gymnasium vector env whose first
+    `reset()` plays the episodes of `seed` (env i: `seed + i`, as `vmsr_env.VecEnv(seed=seed)`
+    always did). The binding is built by maturin; observations are views of its buffers
+    (`copy=False`): `Rollouts` copies them."""
+    from vmsr_env.gym import GoalVectorEnv
 
-    return VecEnv(
+    return GoalVectorEnv(
+        num_envs=n,
         task=args.task,
         building=args.building,
-        n=n,
         width=spec.image_width,
         height=spec.image_height,
         seed=seed,
         reward=args.reward,
         scoring="paper",
+        copy=False,
     )
 
 
@@ -306,7 +380,7 @@ def train(args: HrlArgs) -> dict:
     recent: list[float] = []
     for update in range(updates):
         h0 = roll.h.clone()
-        steps, rewards, dones = [], [], []
+        steps, rewards, dones, bootstrap = [], [], [], []
         for _ in range(args.rollout):
             s = roll.act()
             r, d, infos = roll.step(s["action"])
@@ -314,12 +388,15 @@ def train(args: HrlArgs) -> dict:
             steps.append(s)
             rewards.append(torch.from_numpy(r))
             dones.append(torch.from_numpy(d))
+            if args.bootstrap_truncation:
+                bootstrap.append(roll.final_value())
             for info in infos:
                 recent = (recent + [float(info["success"])])[-100:]
                 row = {k: info[k] for k in ("success", "spl", "steps", "collisions", "return")}
                 log.write(json.dumps({"env_step": env_steps, **row}) + "\n")
         batch = {key: torch.stack([s[key] for s in steps]) for key in steps[0]}
-        adv = gae(torch.stack(rewards), batch["value"], torch.stack(dones), roll.value(), args.gamma, args.gae)
+        adv = gae(torch.stack(rewards), batch["value"], torch.stack(dones), roll.value(), args.gamma, args.gae,
+                  torch.stack(bootstrap) if args.bootstrap_truncation else None)
         returns = adv + batch["value"]
         for _ in range(args.epochs):
             order = torch.randperm(args.envs, generator=gen)

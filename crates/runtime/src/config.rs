@@ -3,6 +3,13 @@
 //! Unknown keys are refused by serde (`deny_unknown_fields`, the message names the key), and
 //! every number is range-checked in [`Config::validate`], which names the key that is wrong.
 //! The `backend` key chooses the simulator or the real robot without touching code.
+//!
+//! A relative path in a config file (`[agent] models`, `[sim] map`, a camera folder, device or
+//! program path, a serial port) is read from the folder of the file itself, the file a symbolic
+//! link points at, not the working directory: a config and what it names move together, and a
+//! service started from anywhere finds them. [`Config::load`] resolves them once; absolute
+//! paths are kept as written, and paths given on the command line stay relative to the working
+//! directory.
 
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -99,6 +106,9 @@ pub struct Create2Config {
     pub action_timeout_s: f64,
     /// Emulated time per real second when `port = "emulator"` (faster-than-real-time tests).
     pub time_scale: f64,
+    /// `vmsr run` and `vmsr goto` stop, wheels stopped and the robot left in Passive, before a
+    /// step when the battery is below this percentage of its capacity (0: never).
+    pub min_battery_percent: f64,
 }
 
 impl Default for Create2Config {
@@ -119,9 +129,14 @@ impl Default for Create2Config {
             reconnect_backoff_ms: d.reconnect_backoff.as_millis() as u64,
             action_timeout_s: d.action_timeout.as_secs_f64(),
             time_scale: 1.0,
+            min_battery_percent: DEFAULT_MIN_BATTERY_PERCENT,
         }
     }
 }
+
+/// `[create2] min_battery_percent` when left out: a Create 2's battery has some minutes of
+/// driving left at 15 %, enough to be carried or driven to its charger.
+pub const DEFAULT_MIN_BATTERY_PERCENT: f64 = 15.0;
 
 impl Create2Config {
     /// True when the port is the built-in emulator.
@@ -273,14 +288,56 @@ impl Default for AgentConfig {
 }
 
 impl Config {
-    /// Reads, parses and validates a config file.
+    /// Reads, parses and validates a config file, and resolves its relative paths against the
+    /// folder it is in ([`Config::folder_of`]).
     pub fn load(path: &Path) -> Result<Config, ConfigError> {
         // Bounded, regular files only: a FIFO or /dev/zero as a config is refused, not read.
         let text = crate::input::read_text(path, crate::input::TEXT_LIMIT, "a config")?;
-        Config::parse(&text, path)
+        let mut config = Config::parse(&text, path)?;
+        config.resolve_paths(&Config::folder_of(path), path)?;
+        Ok(config)
     }
 
-    /// Parses and validates config text; `path` is only used in messages.
+    /// The folder a config file's relative paths are read from: the folder of the file itself,
+    /// symbolic links followed (a config linked into `/etc` still finds the models it ships
+    /// beside), as an absolute path; the folder as named if the file cannot be resolved.
+    pub fn folder_of(path: &Path) -> PathBuf {
+        let named = || match path.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+            _ => PathBuf::from("."),
+        };
+        std::fs::canonicalize(path)
+            .ok()
+            .and_then(|real| real.parent().map(Path::to_path_buf))
+            .unwrap_or_else(named)
+    }
+
+    /// Makes every relative path the config names relative to `folder` (absolute ones are
+    /// kept): `[agent] models`, `[sim] map`, the camera source's folder, device, or program
+    /// when it is a path (a bare name is looked up on `PATH`), and `[create2] port` (but for
+    /// "emulator"). `path` is the config file, for messages.
+    pub fn resolve_paths(&mut self, folder: &Path, path: &Path) -> Result<(), ConfigError> {
+        use crate::camera::CameraSource;
+        resolve(folder, &mut self.agent.models);
+        if let Some(map) = &mut self.sim.map {
+            resolve(folder, map);
+        }
+        match &mut self.camera.source {
+            CameraSource::Folder { path, .. } => resolve(folder, path),
+            CameraSource::V4l2 { device, .. } => resolve(folder, device),
+            CameraSource::Command { program, .. } if program.contains('/') => {
+                *program = resolved_string(folder, program, path, "camera.source.program")?;
+            }
+            _ => {}
+        }
+        if let Some(k) = self.create2.as_mut().filter(|k| !k.is_emulator()) {
+            k.port = resolved_string(folder, &k.port, path, "create2.port")?;
+        }
+        Ok(())
+    }
+
+    /// Parses and validates config text; `path` is only used in messages, and relative paths
+    /// are kept as written (see [`Config::load`]).
     pub fn parse(text: &str, path: &Path) -> Result<Config, ConfigError> {
         // A byte-order mark (Windows editors write one) is not part of the text.
         let text = text.strip_prefix('\u{feff}').unwrap_or(text);
@@ -498,6 +555,13 @@ impl Config {
                 k.time_scale,
                 "expected 0.1..=100",
             )?;
+            check(
+                (0.0..=100.0).contains(&k.min_battery_percent),
+                "create2.min_battery_percent",
+                k.min_battery_percent,
+                "expected a percentage of the battery's capacity in 0..=100 (0: never stop for \
+                 the battery)",
+            )?;
         } else if self.backend == Backend::Create2 {
             return Err(ConfigError::Range {
                 path: path.to_owned(),
@@ -508,6 +572,55 @@ impl Config {
         }
         Ok(())
     }
+}
+
+/// `folder/p` for a relative `p`; leading `..` steps are taken out of an absolute, resolved
+/// `folder` (whose parent is its real parent), so messages name `/robot/models`, not
+/// `/robot/firmware_config/../models`.
+fn resolve(folder: &Path, p: &mut PathBuf) {
+    use std::path::Component;
+    if p.is_absolute() || p.as_os_str().is_empty() {
+        return;
+    }
+    let mut base = folder.to_path_buf();
+    let mut rest = p.components().peekable();
+    while let Some(c) = rest.peek() {
+        match c {
+            Component::CurDir => {}
+            Component::ParentDir if base.is_absolute() && base.parent().is_some() => {
+                base.pop();
+            }
+            _ => break,
+        }
+        rest.next();
+    }
+    let rest: PathBuf = rest.collect();
+    *p = if rest.as_os_str().is_empty() {
+        base
+    } else {
+        base.join(rest)
+    };
+}
+
+/// [`resolve`] for a path kept as a string (a serial port, a program): refused, naming the
+/// key, if the resolved path is not UTF-8.
+fn resolved_string(
+    folder: &Path,
+    value: &str,
+    path: &Path,
+    key: &'static str,
+) -> Result<String, ConfigError> {
+    let mut p = PathBuf::from(value);
+    resolve(folder, &mut p);
+    p.into_os_string()
+        .into_string()
+        .map_err(|p| ConfigError::Parse {
+            path: path.to_owned(),
+            message: format!(
+                "key `{key}`: {value} read from the config's folder is {}, which is not UTF-8",
+                Path::new(&p).display()
+            ),
+        })
 }
 
 /// Characters of one line of a parse message that are kept: toml repeats the offending line,
@@ -587,6 +700,16 @@ height = 60
     }
 
     #[test]
+    fn shipped_configs_name_the_shipped_models_from_their_own_folder() {
+        let repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+        let models = std::fs::canonicalize(repo.join("models")).unwrap();
+        for name in ["sim.toml", "create2.toml", "hil.toml"] {
+            let c = Config::load(&repo.join("firmware_config").join(name)).unwrap();
+            assert_eq!(c.agent.models, models, "{name}");
+        }
+    }
+
+    #[test]
     fn shipped_create2_and_hil_configs_parse() {
         let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../firmware_config");
         let robot = Config::load(&dir.join("create2.toml")).unwrap();
@@ -638,6 +761,30 @@ height = 60
     }
 
     #[test]
+    fn min_battery_percent_defaults_to_15_and_is_a_percentage() {
+        let robot = GOOD.replace("backend = \"sim\"", "backend = \"create2\"");
+        let base = format!("{robot}\n[create2]\nport = \"/dev/ttyUSB0\"\n");
+        let c = Config::parse(&base, Path::new("x.toml")).unwrap();
+        let k = c.create2.as_ref().unwrap();
+        assert_eq!(k.min_battery_percent, DEFAULT_MIN_BATTERY_PERCENT);
+        assert_eq!(k.min_battery_percent, 15.0);
+        for ok in ["0", "0.0", "12.5", "100"] {
+            let text = format!("{base}min_battery_percent = {ok}\n");
+            Config::parse(&text, Path::new("x.toml")).unwrap();
+        }
+        for bad in ["-1", "100.5", "nan", "1000"] {
+            let text = format!("{base}min_battery_percent = {bad}\n");
+            let e = Config::parse(&text, Path::new("x.toml"))
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.contains("create2.min_battery_percent") && e.contains("0..=100"),
+                "{bad}: {e}"
+            );
+        }
+    }
+
+    #[test]
     fn good_config_parses_with_defaults() {
         let c = Config::parse(GOOD, Path::new("x.toml")).unwrap();
         assert_eq!(c.agent.steps, 408);
@@ -651,6 +798,174 @@ height = 60
             .unwrap_err()
             .to_string();
         assert!(e.contains("wheel_size"), "{e}");
+    }
+
+    /// A fresh scratch folder, resolved (the temp folder may itself be a link).
+    fn scratch(name: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("vmsr-config-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::canonicalize(&dir).unwrap()
+    }
+
+    fn write(path: &Path, text: &str) {
+        std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+        std::fs::write(path, text).unwrap();
+    }
+
+    #[test]
+    fn relative_paths_are_read_from_the_configs_folder() {
+        let dir = scratch("relative");
+        let path = dir.join("firmware_config/c.toml");
+        let text = format!(
+            "{GOOD}[sim]\nmap = \"maps/floor.yaml\"\n[agent]\nmodels = \"../models\"\n\
+             z = \"affordance\"\naction = \"sample\"\nsteps = 8\nseed = 0\n"
+        );
+        write(&path, &text);
+        let c = Config::load(&path).unwrap();
+        assert_eq!(c.agent.models, dir.join("models"));
+        assert_eq!(
+            c.sim.map.as_deref(),
+            Some(dir.join("firmware_config/maps/floor.yaml").as_path())
+        );
+        // parse keeps them as written: it knows no folder.
+        let c = Config::parse(&text, &path).unwrap();
+        assert_eq!(c.agent.models, Path::new("../models"));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn absolute_paths_are_kept_as_written() {
+        let dir = scratch("absolute");
+        let path = dir.join("c.toml");
+        let text = format!(
+            "{GOOD}[sim]\nmap = \"/srv/maps/floor.yaml\"\n[agent]\nmodels = \"/opt/vmsr/models\"\n\
+             z = \"affordance\"\naction = \"sample\"\nsteps = 8\nseed = 0\n"
+        );
+        write(&path, &text);
+        let c = Config::load(&path).unwrap();
+        assert_eq!(c.agent.models, Path::new("/opt/vmsr/models"));
+        assert_eq!(
+            c.sim.map.as_deref(),
+            Some(Path::new("/srv/maps/floor.yaml"))
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn camera_and_port_paths_resolve_but_names_and_the_emulator_do_not() {
+        let dir = scratch("robot");
+        let robot = GOOD.replace("backend = \"sim\"", "backend = \"create2\"");
+        let config = |source: &str, port: &str| {
+            let path = dir.join("etc/c.toml");
+            write(
+                &path,
+                &format!("{robot}source = {source}\n[create2]\nport = \"{port}\"\n"),
+            );
+            Config::load(&path).unwrap()
+        };
+        let c = config("{ kind = \"folder\", path = \"./frames\" }", "tty0");
+        assert_eq!(
+            c.camera.source,
+            crate::camera::CameraSource::Folder {
+                path: dir.join("etc/frames"),
+                looped: false
+            }
+        );
+        assert_eq!(
+            c.create2.unwrap().port,
+            dir.join("etc/tty0").to_str().unwrap()
+        );
+        let program = |c: Config| match c.camera.source {
+            crate::camera::CameraSource::Command { program, .. } => program,
+            other => panic!("not a command source: {other:?}"),
+        };
+        let c = config(
+            "{ kind = \"command\", program = \"bin/cam.sh\" }",
+            "emulator",
+        );
+        assert_eq!(c.create2.as_ref().unwrap().port, "emulator");
+        assert_eq!(program(c), dir.join("etc/bin/cam.sh").to_str().unwrap());
+        // A bare name is looked up on PATH; an absolute port is kept.
+        let c = config(
+            "{ kind = \"command\", program = \"ffmpeg\" }",
+            "/dev/ttyUSB0",
+        );
+        assert_eq!(c.create2.as_ref().unwrap().port, "/dev/ttyUSB0");
+        assert_eq!(program(c), "ffmpeg");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_config_through_a_symlink_or_a_dot_path_reads_from_the_real_files_folder() {
+        let dir = scratch("link");
+        let real = dir.join("opt/vmsr/firmware_config/c.toml");
+        write(
+            &real,
+            &format!(
+                "{GOOD}[agent]\nmodels = \"../models\"\nz = \"affordance\"\n\
+                 action = \"sample\"\nsteps = 8\nseed = 0\n"
+            ),
+        );
+        let link = dir.join("etc/vmsr.toml");
+        std::fs::create_dir_all(link.parent().unwrap()).unwrap();
+        std::os::unix::fs::symlink(&real, &link).unwrap();
+        let models = dir.join("opt/vmsr/models");
+        assert_eq!(Config::load(&link).unwrap().agent.models, models);
+        // `.` and `..` in the config's own path change nothing.
+        let dotted = dir.join("etc/./../opt/vmsr/./firmware_config/c.toml");
+        assert_eq!(Config::load(&dotted).unwrap().agent.models, models);
+        // A config named relative to the working directory (tests run in the crate's folder).
+        let here = std::fs::canonicalize(env!("CARGO_MANIFEST_DIR")).unwrap();
+        assert_eq!(Config::folder_of(Path::new("./Cargo.toml")), here);
+        assert_eq!(Config::folder_of(Path::new("Cargo.toml")), here);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_missing_resolved_path_is_the_one_named() {
+        // Nothing is checked for being there at load (`--models` may replace the folder);
+        // the command that reads a path names it as resolved, so the path the config holds
+        // is that resolved one.
+        let dir = scratch("missing");
+        let path = dir.join("conf/c.toml");
+        write(
+            &path,
+            &format!(
+                "{GOOD}[agent]\nmodels = \"models\"\nz = \"affordance\"\n\
+                 action = \"sample\"\nsteps = 8\nseed = 0\n"
+            ),
+        );
+        let c = Config::load(&path).unwrap();
+        assert_eq!(c.agent.models, dir.join("conf/models"));
+        assert!(!c.agent.models.exists());
+        // A config that is itself missing (a dangling link) is named as given.
+        let link = dir.join("gone.toml");
+        std::os::unix::fs::symlink(dir.join("nowhere.toml"), &link).unwrap();
+        let e = Config::load(&link).unwrap_err().to_string();
+        assert!(e.contains("gone.toml"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn leading_parent_steps_leave_a_resolved_folder() {
+        let mut p = PathBuf::from("../../models");
+        resolve(Path::new("/a/b/c"), &mut p);
+        assert_eq!(p, Path::new("/a/models"));
+        let mut p = PathBuf::from("..");
+        resolve(Path::new("/a/b"), &mut p);
+        assert_eq!(p, Path::new("/a"));
+        // Inside the path, `..` is kept (it may follow a link); at the root it stays put.
+        let mut p = PathBuf::from("m/../n");
+        resolve(Path::new("/a"), &mut p);
+        assert_eq!(p, Path::new("/a/m/../n"));
+        let mut p = PathBuf::from("../x");
+        resolve(Path::new("/"), &mut p);
+        assert_eq!(p, Path::new("/../x"));
+        // A folder that is not absolute keeps every step.
+        let mut p = PathBuf::from("../x");
+        resolve(Path::new("conf"), &mut p);
+        assert_eq!(p, Path::new("conf/../x"));
     }
 
     #[test]

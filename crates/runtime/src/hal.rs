@@ -7,6 +7,7 @@
 
 use crate::action::Action;
 use crate::pose::Pose;
+use crate::telemetry::Telemetry;
 use serde::{Deserialize, Serialize};
 use std::time::{Duration, Instant};
 
@@ -110,6 +111,15 @@ pub trait Base: ErrorType {
     fn pose(&self) -> Option<Pose>;
     /// Stops the wheels now. Called by the loop on any doubt.
     fn stop(&mut self) -> Result<(), Self::Error>;
+    /// What the base's driver has reported so far: the events it handled on its own since it
+    /// connected (counts that only grow) and its newest battery reading. The control loop
+    /// reads it before and after every step (the step's events are the difference) and logs
+    /// it, shows it and stops on a low battery. `None`, the default, is a base that reports
+    /// nothing (the simulator): its run logs and summaries have no events and no battery.
+    /// Called every step: it must not allocate.
+    fn telemetry(&self) -> Option<Telemetry> {
+        None
+    }
 }
 
 impl<T: Base + ?Sized> Base for &mut T {
@@ -121,6 +131,9 @@ impl<T: Base + ?Sized> Base for &mut T {
     }
     fn stop(&mut self) -> Result<(), Self::Error> {
         T::stop(self)
+    }
+    fn telemetry(&self) -> Option<Telemetry> {
+        T::telemetry(self)
     }
 }
 

@@ -4,7 +4,8 @@
 //! `done()` checks that nothing expected is left.
 //!
 //! - [`MockCamera`]: captures that deliver a test pattern or fail with an [`ErrorKind`];
-//! - [`MockBase`]: expected moves and stops, or a rule that answers any move;
+//! - [`MockBase`]: expected moves and stops, or a rule that answers any move; optionally the
+//!   telemetry a robot's driver reports ([`MockBase::with_telemetry`]);
 //! - [`MockLink`] / [`MockConnector`]: the serial link under the Create 2 driver: the bytes it
 //!   must write, the bytes the robot sends, connects that succeed or are refused;
 //! - [`ManualClock`]: time that moves only when told (or when a mock read times out), so
@@ -17,6 +18,7 @@ use crate::action::Action;
 use crate::create2::link::{Connector, Link};
 use crate::hal::{self, Base, Camera, Clock, ErrorKind, ErrorType, Outcome};
 use crate::pose::Pose;
+use crate::telemetry::Telemetry;
 use std::collections::VecDeque;
 use std::io;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -138,6 +140,10 @@ pub enum BaseTx {
 /// How a responding base answers a move: `(action, forward moves so far including this one)`.
 pub type BaseRule = fn(Action, u32) -> Result<Outcome, ErrorKind>;
 
+/// What a base reports ([`Base::telemetry`]) after this many `execute` calls (failed ones
+/// included), 0 being before the first.
+pub type TelemetryRule = fn(u32) -> Telemetry;
+
 /// A base that plays expected transactions, or answers any move by a rule. It keeps a pose
 /// estimate: `Moved` goes 1 m ahead, `Turned` turns ±30°; and a transcript of what it did.
 pub struct MockBase {
@@ -145,8 +151,11 @@ pub struct MockBase {
     rule: BaseRule,
     pose: Option<Pose>,
     forwards: u32,
+    /// `execute` calls so far, failed ones included.
+    actions: u32,
     executed: Vec<Action>,
     stops: u32,
+    telemetry: Option<TelemetryRule>,
 }
 
 /// Moves the transcript holds before it would allocate.
@@ -168,8 +177,10 @@ impl MockBase {
             rule,
             pose: Some(Pose::default()),
             forwards: 0,
+            actions: 0,
             executed: Vec::with_capacity(TRANSCRIPT),
             stops: 0,
+            telemetry: None,
         }
     }
 
@@ -181,6 +192,13 @@ impl MockBase {
     /// Starts from `pose` (`None`: a base without a pose estimate).
     pub fn with_pose(mut self, pose: Option<Pose>) -> MockBase {
         self.pose = pose;
+        self
+    }
+
+    /// Reports telemetry as a robot's driver does: `rule(n)` after n actions (without it, the
+    /// base reports nothing, as the simulator).
+    pub fn with_telemetry(mut self, rule: TelemetryRule) -> MockBase {
+        self.telemetry = Some(rule);
         self
     }
 
@@ -230,6 +248,7 @@ impl Base for MockBase {
         if self.executed.len() < self.executed.capacity() {
             self.executed.push(action);
         }
+        self.actions = self.actions.saturating_add(1);
         if action == Action::Forward {
             self.forwards += 1;
         }
@@ -266,6 +285,10 @@ impl Base for MockBase {
             Some(BaseTx::Stop) | None => Ok(()),
             Some(tx) => panic!("MockBase: expected {tx:?}, got stop()"),
         }
+    }
+
+    fn telemetry(&self) -> Option<Telemetry> {
+        self.telemetry.map(|rule| rule(self.actions))
     }
 }
 

@@ -201,6 +201,14 @@ pub struct DatasetSpec {
     pub height: u32,
     pub hfov_deg: f32,
     pub per_shard: usize,
+    /// Walks only: the walker's [`ExpertSettings::approach_rate`]. Left out of the JSON at 0,
+    /// so datasets made before it existed read (and index) as they were.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub approach_rate: f32,
+}
+
+fn is_zero(v: &f32) -> bool {
+    *v == 0.0
 }
 
 impl DatasetSpec {
@@ -253,6 +261,13 @@ impl DatasetSpec {
             "per-shard",
             self.per_shard.to_string(),
             "expected 1..=1000000 episodes per shard",
+        )?;
+        check(
+            (0.0..=1.0).contains(&self.approach_rate)
+                && (self.approach_rate == 0.0 || self.kind == DatasetKind::Walks),
+            "approach-rate",
+            self.approach_rate.to_string(),
+            "expected a chance per move, 0 to 1, and only for walks",
         )?;
         check(
             self.shard_count() <= MAX_SHARDS,
@@ -328,6 +343,12 @@ impl DatasetSpec {
         let mut all = common;
         if let (Some(a), Some(b)) = (all.as_object_mut(), specific.as_object()) {
             a.extend(b.clone());
+            if self.approach_rate > 0.0 {
+                a.insert(
+                    "approach_rate".into(),
+                    serde_json::json!(tidy(self.approach_rate)),
+                );
+            }
         }
         all
     }
@@ -1194,7 +1215,8 @@ fn write_shard(
                     Entry::Occupied(o) => o.into_mut(),
                     Entry::Vacant(v) => {
                         let mut rng = ChaCha8Rng::seed_from_u64(mix(seed ^ mix(0xB11D ^ b as u64)));
-                        let settings = ExpertSettings::sample_video(ROBOT_RADIUS_M, &mut rng);
+                        let mut settings = ExpertSettings::sample_video(ROBOT_RADIUS_M, &mut rng);
+                        settings.approach_rate = spec.approach_rate;
                         let planner =
                             ExpertPlanner::new(&lb.building, &settings).map_err(|source| {
                                 DatasetError::Episode {
@@ -1767,6 +1789,7 @@ mod tests {
             height: 60,
             hfov_deg: 60.0,
             per_shard: 100,
+            approach_rate: 0.0,
         };
         assert_eq!(spec.shard_count(), 3);
         let sizes: Vec<_> = (0..3).map(|k| spec.shard_episodes(k)).collect();

@@ -44,6 +44,11 @@ pub struct ExpertSettings {
     /// a corridor; false turns whenever the aim is over half a turn away, which zigzags along
     /// any path between the discrete headings.
     pub straight_runs: bool,
+    /// Chance per move, while following its path, that the walker walks straight up to
+    /// whatever is ahead (shortening its last step) until a robot's next step would bump, then
+    /// turns away to a new goal, as a person walks to a wall, a desk or a corridor's end. 0 never: a planner that keeps its clearance never shows a camera
+    /// the views that come just before a bump, nor what a walker does there.
+    pub approach_rate: f32,
 }
 
 impl ExpertSettings {
@@ -55,6 +60,7 @@ impl ExpertSettings {
             clearance_m: 0.12,
             min_goal_m: 8.0,
             straight_runs: true,
+            approach_rate: 0.0,
         }
     }
 
@@ -107,6 +113,12 @@ impl ExpertSettings {
             "expert.min_goal_m",
             self.min_goal_m,
             "expected 0 <= distance <= 500 m",
+        )?;
+        check(
+            (0.0..=1.0).contains(&self.approach_rate),
+            "expert.approach_rate",
+            self.approach_rate,
+            "expected a chance per move, 0 to 1",
         )
     }
 }
@@ -150,6 +162,8 @@ pub struct ExpertWalk {
     pub goals: Vec<(f32, f32)>,
     /// How many of `goals` were reached.
     pub goals_reached: usize,
+    /// How many approaches (see [`ExpertSettings::approach_rate`]) the walk made.
+    pub approaches: usize,
 }
 
 impl ExpertWalk {
@@ -184,6 +198,16 @@ pub fn walk(
 
 /// Safety kept beyond the radius when checking the real (not inflated) building before a step.
 const STEP_SAFETY_M: f32 = 0.03;
+/// An approach walks up to this far short of contact (free run left ahead of the disc plus
+/// safety), then turns away: just over the robot's 0.4 m step (`firmware_config`'s `step_m`),
+/// so the turn comes where the robot's next step would nearly bump, and no forward move of an
+/// approach starts where the robot's would bump. (Walking on to 0.05-0.4 m before turning
+/// measured worse: more forward moves at walls the robot cannot tell apart from far ones.)
+const APPROACH_STOP_M: f32 = 0.45;
+/// The shortest forward move an approach takes.
+const APPROACH_MIN_STEP_M: f32 = 0.05;
+/// Moves an approach may take before the walker gives up on reaching anything.
+const APPROACH_MAX_MOVES: usize = 30;
 /// Clearance (metres) below which the wall cost starts to grow, and its weight.
 const PREFERRED_CLEARANCE_M: f32 = 1.0;
 const WALL_COST: f32 = 4.0;
@@ -323,7 +347,40 @@ impl<'a> ExpertPlanner<'a> {
         // A heading the expert committed to after a blocked step: turn to it, then go.
         let mut committed: Option<f32> = None;
         let mut since_progress = 0;
+        // Moves left in an approach (walking straight at what is ahead), if one is under way.
+        let mut approach: Option<usize> = None;
+        let mut approaches = 0;
         while steps.len() < len {
+            if approach.is_none()
+                && self.settings.approach_rate > 0.0
+                && rng.random_bool(self.settings.approach_rate as f64)
+            {
+                approach = Some(APPROACH_MAX_MOVES);
+                approaches += 1;
+            }
+            if let Some(left) = approach {
+                // Strides up to APPROACH_STOP_M short of contact, the last one shortened.
+                let free = self.free_run(pose, step + APPROACH_STOP_M);
+                let forward_m = (free - APPROACH_STOP_M).min(step);
+                if left > 0 && forward_m >= APPROACH_MIN_STEP_M {
+                    let after = pose.moved_to(pose.ahead(forward_m));
+                    steps.push(ExpertStep {
+                        pose_before: pose,
+                        forward_m,
+                        turn_rad: 0.0,
+                        pose_after: after,
+                    });
+                    pose = after;
+                    approach = Some(left - 1);
+                    continue;
+                }
+                // Close enough (or it went on too long): on to somewhere new.
+                approach = None;
+                route = self.new_route(pose, rng);
+                goals.push(route.goal());
+                committed = None;
+                since_progress = 0;
+            }
             let (gx, gy) = route.goal();
             let reached = (pose.x - gx).hypot(pose.y - gy) <= reach;
             if reached || since_progress > patience {
@@ -378,6 +435,7 @@ impl<'a> ExpertPlanner<'a> {
             steps,
             goals,
             goals_reached,
+            approaches,
         })
     }
 
@@ -387,6 +445,37 @@ impl<'a> ExpertPlanner<'a> {
         let to = (pose.x + step * heading.cos(), pose.y + step * heading.sin());
         self.building
             .segment_is_free((pose.x, pose.y), to, self.settings.radius_m + STEP_SAFETY_M)
+    }
+
+    /// How far the walker can go straight ahead, up to `most` metres, with the disc (plus
+    /// safety) free: to a centimetre, by bisection on [`Building::segment_is_free`].
+    fn free_run(&self, pose: Pose, most: f32) -> f32 {
+        let r = self.settings.radius_m + STEP_SAFETY_M;
+        let along = |d: f32| {
+            (
+                pose.x + d * pose.heading.cos(),
+                pose.y + d * pose.heading.sin(),
+            )
+        };
+        if self
+            .building
+            .segment_is_free((pose.x, pose.y), along(most), r)
+        {
+            return most;
+        }
+        let (mut lo, mut hi) = (0.0f32, most);
+        while hi - lo > 0.01 {
+            let mid = 0.5 * (lo + hi);
+            if self
+                .building
+                .segment_is_free((pose.x, pose.y), along(mid), r)
+            {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        lo
     }
 
     /// The disc (plus safety) can travel straight from the pose to `p`. Conservative and fast:
@@ -801,6 +890,44 @@ mod tests {
             "{straight:?} vs {zigzag:?}"
         );
         assert!(straight.turn_back_fraction < zigzag.turn_back_fraction);
+    }
+
+    #[test]
+    fn approaches_come_close_and_never_collide() {
+        let building = crate::splits::building("val").unwrap();
+        let mut rng = <ChaCha8Rng as rand::SeedableRng>::seed_from_u64(9);
+        let (mut approaches, mut close, mut plain_close) = (0, 0, 0);
+        for k in 0..20 {
+            let mut settings = ExpertSettings::sample_video(0.18, &mut rng);
+            settings.approach_rate = if k % 2 == 0 { 0.05 } else { 0.0 };
+            let planner = ExpertPlanner::new(&building, &settings).unwrap();
+            let w = planner.walk(60, &mut rng).unwrap();
+            approaches += w.approaches;
+            for s in &w.steps {
+                if s.forward_m > 0.0 {
+                    let to = (s.pose_after.x, s.pose_after.y);
+                    let from = (s.pose_before.x, s.pose_before.y);
+                    assert!(building.segment_is_free(from, to, 0.18), "{s:?}");
+                }
+                // Facing something within half a metre of a robot's 0.4 m step.
+                let ahead = s.pose_after.ahead(0.9);
+                let blocked = !building.segment_is_free(
+                    (s.pose_after.x, s.pose_after.y),
+                    (ahead.x, ahead.y),
+                    0.18,
+                );
+                match (blocked, settings.approach_rate > 0.0) {
+                    (true, true) => close += 1,
+                    (true, false) => plain_close += 1,
+                    _ => {}
+                }
+            }
+        }
+        eprintln!(
+            "{approaches} approaches; views facing a bump: {close} with, {plain_close} without"
+        );
+        assert!(approaches >= 10, "{approaches} approaches");
+        assert!(close >= approaches && close > 2 * plain_close.max(1));
     }
 
     #[test]

@@ -5,6 +5,7 @@
 //! washrooms blue. Each trajectory is a coloured polyline with a dot at its start.
 
 use image::{Rgb, RgbImage};
+use vmsr_runtime::draw::{dot, line, palette};
 use vmsr_runtime::map::grid::RegionKind;
 use vmsr_runtime::map::Building;
 use vmsr_runtime::pose::Pose;
@@ -15,17 +16,6 @@ const MIN_LONG_SIDE_PX: usize = 600;
 const WALL: Rgb<u8> = Rgb([40, 40, 46]);
 const DOOR: Rgb<u8> = Rgb([230, 140, 40]);
 const FURNITURE: Rgb<u8> = Rgb([150, 105, 70]);
-/// Trajectory colours, cycled (a qualitative palette that reads on light floors).
-const TRAJECTORY_COLOURS: [[u8; 3]; 8] = [
-    [214, 39, 40],
-    [31, 119, 180],
-    [44, 160, 44],
-    [148, 103, 189],
-    [255, 127, 14],
-    [23, 190, 207],
-    [140, 86, 75],
-    [227, 119, 194],
-];
 
 /// The building seen from above with `trajectories` drawn on it.
 pub fn draw(building: &Building, trajectories: &[&[Pose]]) -> RgbImage {
@@ -72,7 +62,7 @@ pub fn draw(building: &Building, trajectories: &[&[Pose]]) -> RgbImage {
     };
     let thickness = (scale as f32 * 0.6).max(1.0);
     for (n, trajectory) in trajectories.iter().enumerate() {
-        let colour = Rgb(TRAJECTORY_COLOURS[n % TRAJECTORY_COLOURS.len()]);
+        let colour = palette(n);
         for pair in trajectory.windows(2) {
             line(
                 &mut img,
@@ -112,40 +102,5 @@ fn floor_colour(kind: RegionKind, id: u16) -> Rgb<u8> {
         RegionKind::Room | RegionKind::Area => {
             Rgb([200 + jitter(0), 195 + jitter(5), 190 + jitter(10)])
         }
-    }
-}
-
-fn put(img: &mut RgbImage, x: i64, y: i64, colour: Rgb<u8>) {
-    if x >= 0 && y >= 0 && (x as u32) < img.width() && (y as u32) < img.height() {
-        img.put_pixel(x as u32, y as u32, colour);
-    }
-}
-
-fn dot(img: &mut RgbImage, (cx, cy): (f32, f32), r: f32, colour: Rgb<u8>) {
-    let ri = r.ceil() as i64;
-    for dy in -ri..=ri {
-        for dx in -ri..=ri {
-            if (dx * dx + dy * dy) as f32 <= r * r {
-                put(img, cx as i64 + dx, cy as i64 + dy, colour);
-            }
-        }
-    }
-}
-
-/// A thick segment: dots of radius `thickness / 2` every half pixel along it.
-fn line(img: &mut RgbImage, a: (f32, f32), b: (f32, f32), thickness: f32, colour: Rgb<u8>) {
-    let length = (b.0 - a.0).hypot(b.1 - a.1);
-    if !length.is_finite() {
-        return;
-    }
-    let n = (length * 2.0).ceil().max(1.0) as usize;
-    for s in 0..=n {
-        let t = s as f32 / n as f32;
-        dot(
-            img,
-            (a.0 + t * (b.0 - a.0), a.1 + t * (b.1 - a.1)),
-            thickness / 2.0,
-            colour,
-        );
     }
 }

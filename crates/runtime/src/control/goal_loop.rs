@@ -84,6 +84,8 @@ impl<C: Camera, B: Base> ControlLoop<C, B> {
         let started = std::time::Instant::now();
         let mut pose = start;
         while !report.success && report.episode.steps < goal.budget {
+            self.check_battery()?;
+            let before = self.telemetry();
             let vector = goal.vector(&pose);
             agent.set_goal(vector);
             let tick = self.tick(agent)?;
@@ -93,16 +95,14 @@ impl<C: Camera, B: Base> ControlLoop<C, B> {
             };
             pose = after;
             let d = tick.decision;
-            let record = tick.record(
+            let mut record = tick.record(
                 report.episode.steps,
                 self.log_time(report.episode.steps, started),
                 agent.chooser_probs(),
                 Some(vector),
             );
-            if let Err(e) = log.record(&record) {
-                let _ = self.stop();
-                return Err(LoopError::Log(e));
-            }
+            self.annotate(&mut record, before);
+            self.log_step(log, &record, goal.budget)?;
             report.episode.record(d.action, tick.outcome, Some(pose));
             report.final_distance_m = goal.distance(&pose);
             report.success = report.final_distance_m <= goal.radius_m;

@@ -8,5 +8,7 @@ pub mod run_loop;
 
 pub use goal_loop::{GoalReport, PointGoal};
 pub use preprocess::{PreprocessError, Preprocessor};
-pub use run_log::{RunLog, StepEntry, StepRecord};
-pub use run_loop::{ControlLoop, EpisodeReport, LoopError, Tick, CAPTURE_RETRIES, NOMINAL_TICK_S};
+pub use run_log::{ReadLog, RunLog, StepEntry, StepRecord};
+pub use run_loop::{
+    ControlLoop, EpisodeReport, LoopError, Progress, Tick, CAPTURE_RETRIES, NOMINAL_TICK_S,
+};

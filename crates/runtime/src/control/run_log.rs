@@ -1,10 +1,12 @@
 //! The run log: one JSON object per step (JSON lines), readable by a person and parseable by
 //! tools. It carries only deterministic fields (step, nominal time, decisions, outcomes,
-//! poses), so the same seed gives the same bytes; wall-clock latencies go elsewhere.
+//! poses), so the same seed gives the same bytes; wall-clock latencies go elsewhere. A robot's
+//! lines also carry its driver's events and battery, where it reported them.
 
 use crate::action::Action;
 use crate::hal::Outcome;
 use crate::pose::Pose;
+use crate::telemetry::{BaseEvent, Battery, EventCounts};
 use serde::{Deserialize, Serialize};
 use std::io::Write;
 
@@ -28,6 +30,13 @@ pub struct StepRecord<'a> {
     /// exploration logs, so they keep their bytes.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub goal: Option<[f32; 2]>,
+    /// What the base's driver did on its own during the step (a stall, a reconnect, ...), one
+    /// name per time; left out where nothing happened (always, in the simulator).
+    #[serde(skip_serializing_if = "EventCounts::is_empty")]
+    pub events: EventCounts,
+    /// The battery after the step, where the base reads one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub battery: Option<Battery>,
 }
 
 /// One step as read back by tools and tests.
@@ -44,6 +53,10 @@ pub struct StepEntry {
     pub pose: Option<Pose>,
     #[serde(default)]
     pub goal: Option<[f32; 2]>,
+    #[serde(default)]
+    pub events: Vec<BaseEvent>,
+    #[serde(default)]
+    pub battery: Option<Battery>,
 }
 
 /// Writes step records as JSON lines to any writer (a file, a buffer, `io::sink()`).
@@ -95,6 +108,34 @@ pub fn parse(text: &str) -> Result<Vec<StepEntry>, ParseLogError> {
         .collect()
 }
 
+/// A log as a run left it: the steps of its complete lines, and the number of the line a run
+/// killed mid-write cut short at the end, if it did.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ReadLog {
+    pub entries: Vec<StepEntry>,
+    pub cut_line: Option<usize>,
+}
+
+/// As [`parse`], but a last line with no newline that does not parse is set aside as cut
+/// short (the log is flushed a line at a time, so only the last can be); a bad line
+/// anywhere else is still an error.
+pub fn parse_complete(text: &str) -> Result<ReadLog, ParseLogError> {
+    let (body, tail) = match text.rfind('\n') {
+        Some(end) => text.split_at(end + 1),
+        None => ("", text),
+    };
+    let mut entries = parse(body)?;
+    let mut cut_line = None;
+    if !tail.trim().is_empty() {
+        let line = body.lines().count() + 1;
+        match serde_json::from_str(tail) {
+            Ok(entry) => entries.push(entry),
+            Err(_) => cut_line = Some(line),
+        }
+    }
+    Ok(ReadLog { entries, cut_line })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -114,19 +155,83 @@ mod tests {
             outcome: Outcome::Collided,
             pose: Some(Pose::new(1.0, 2.0, 0.5)),
             goal: None,
+            events: EventCounts::default(),
+            battery: None,
         })
         .unwrap();
         let text = String::from_utf8(log.into_inner()).unwrap();
         assert_eq!(text.lines().count(), 1);
         assert!(text.contains("\"action\":\"forward\""), "{text}");
-        assert!(
-            !text.contains("goal"),
-            "no goal field outside goal runs: {text}"
-        );
+        for key in ["goal", "events", "battery"] {
+            assert!(
+                !text.contains(key),
+                "no {key} field where none is known: {text}"
+            );
+        }
         let entries = parse(&text).unwrap();
         assert_eq!(entries[0].outcome, Outcome::Collided);
         assert_eq!(entries[0].affordance_probs, Some(vec![0.25, 0.75]));
         assert_eq!(parse("{\"step\":1}").unwrap_err().line, 1);
+    }
+
+    #[test]
+    fn a_line_cut_short_at_the_end_is_set_aside_and_one_inside_is_an_error() {
+        let mut log = RunLog::new(Vec::new());
+        let record = StepRecord {
+            step: 0,
+            time_s: 0.0,
+            z: 0,
+            new_subroutine: true,
+            affordance_probs: None,
+            action_probs: [0.25; 4],
+            action: Action::Stay,
+            outcome: Outcome::Stayed,
+            pose: None,
+            goal: None,
+            events: EventCounts::default(),
+            battery: None,
+        };
+        log.record(&record).unwrap();
+        log.record(&StepRecord { step: 1, ..record }).unwrap();
+        let text = String::from_utf8(log.into_inner()).unwrap();
+        let whole = parse_complete(&text).unwrap();
+        assert_eq!((whole.entries.len(), whole.cut_line), (2, None));
+        let cut = &text[..text.len() - 10];
+        let read = parse_complete(cut).unwrap();
+        assert_eq!((read.entries.len(), read.cut_line), (1, Some(2)));
+        // Complete but for its newline: a whole step.
+        let read = parse_complete(text.trim_end()).unwrap();
+        assert_eq!((read.entries.len(), read.cut_line), (2, None));
+        let inside = format!("{}\n{text}", &text[..20]);
+        assert_eq!(parse_complete(&inside).unwrap_err().line, 1);
+        assert_eq!(parse_complete("").unwrap().entries.len(), 0);
+    }
+
+    #[test]
+    fn a_robot_step_carries_its_events_and_battery() {
+        let mut events = EventCounts::default();
+        events.set(BaseEvent::Reconnect, 1);
+        let mut log = RunLog::new(Vec::new());
+        log.record(&StepRecord {
+            step: 0,
+            time_s: 1.5,
+            z: 0,
+            new_subroutine: true,
+            affordance_probs: None,
+            action_probs: [0.25; 4],
+            action: Action::Left,
+            outcome: Outcome::Turned,
+            pose: None,
+            goal: None,
+            events,
+            battery: Some(Battery::new(2000, 2696, Some(16_000))),
+        })
+        .unwrap();
+        let text = String::from_utf8(log.into_inner()).unwrap();
+        assert!(text.contains(r#""events":["reconnect"]"#), "{text}");
+        let entry = &parse(&text).unwrap()[0];
+        assert_eq!(entry.events, vec![BaseEvent::Reconnect]);
+        assert_eq!(entry.battery.unwrap().percent, Some(74.2));
     }
 
     #[test]
@@ -143,6 +248,8 @@ mod tests {
             outcome: Outcome::Moved,
             pose: None,
             goal: None,
+            events: EventCounts::default(),
+            battery: None,
         };
         log.record(&record).unwrap();
         // Nothing waits in the buffer: a reader of the file sees the line now.

@@ -1,6 +1,10 @@
 //! The control loop: capture → preprocess → executor → `Base::execute` → log, generic over the
 //! `Camera` and `Base` traits. On any error the base is told to stop before the error returns.
 //! Buffers (frame, pose track) are allocated when the loop is built, not per tick.
+//!
+//! A base that reports telemetry ([`Base::telemetry`]: a robot's driver) has each step's
+//! events and the battery after it in the step's log line; optional: a low-battery stop on
+//! it, and a [`Progress`] callback that sees every step's line as it is logged.
 
 use super::preprocess::{PreprocessError, Preprocessor};
 use super::run_log::{RunLog, StepRecord};
@@ -8,6 +12,7 @@ use crate::action::Action;
 use crate::executor::{Agent, AgentError, Chooser, Decision};
 use crate::hal::{self, Base, Camera, Error as _, ErrorKind, Outcome};
 use crate::pose::Pose;
+use crate::telemetry::{Battery, EventCounts, Telemetry};
 use image::RgbImage;
 use std::io::Write;
 
@@ -34,6 +39,17 @@ pub enum LoopError<CE: std::error::Error + 'static, BE: std::error::Error + 'sta
     /// A goal is re-expressed from the pose estimate every tick: no estimate, no goal.
     #[error("base: no pose estimate, and a goal task needs one (wheels stopped)")]
     NoPose,
+    /// The battery fell below the loop's minimum ([`ControlLoop::with_low_battery_stop`]).
+    #[error(
+        "battery at {percent} % ({} of {} mAh), below the {min_percent} % minimum (wheels stopped)",
+        battery.charge_mah,
+        battery.capacity_mah
+    )]
+    LowBattery {
+        battery: Battery,
+        percent: f64,
+        min_percent: f64,
+    },
 }
 
 impl<CE: hal::Error, BE: hal::Error> LoopError<CE, BE> {
@@ -79,9 +95,15 @@ impl Tick {
             outcome: self.outcome,
             pose: self.pose,
             goal,
+            events: EventCounts::default(),
+            battery: None,
         }
     }
 }
+
+/// Called with every step's log line once it is written, and the steps the run plans (a
+/// progress line on a terminal or a journal).
+pub type Progress = Box<dyn FnMut(&StepRecord<'_>, u32)>;
 
 /// Counts and the pose track of one episode: the one episode accounting of every loop (the
 /// control loop, the goal loop, the batched evaluations).
@@ -145,6 +167,9 @@ pub struct ControlLoop<C: Camera, B: Base> {
     wall_clock: bool,
     /// When the last move ended: the next decision needs a frame captured after it.
     moved_at: Option<std::time::Instant>,
+    /// Stop before a step when the battery is below this percentage (0: never).
+    min_battery_percent: f64,
+    progress: Option<Progress>,
 }
 
 impl<C: Camera, B: Base> ControlLoop<C, B> {
@@ -164,7 +189,74 @@ impl<C: Camera, B: Base> ControlLoop<C, B> {
             tick_s,
             wall_clock: false,
             moved_at: None,
+            min_battery_percent: 0.0,
+            progress: None,
         }
+    }
+
+    /// Ends a run before its next step, wheels stopped, once the battery the base reports
+    /// ([`Base::telemetry`]) is below `min_percent` (0: never; no telemetry or no reading:
+    /// never).
+    pub fn with_low_battery_stop(mut self, min_percent: f64) -> Self {
+        self.min_battery_percent = min_percent;
+        self
+    }
+
+    /// Calls `progress` after every logged step.
+    pub fn with_progress(mut self, progress: Progress) -> Self {
+        self.progress = Some(progress);
+        self
+    }
+
+    /// What the base has reported so far, where it reports anything ([`Base::telemetry`]).
+    pub fn telemetry(&self) -> Option<Telemetry> {
+        self.base.telemetry()
+    }
+
+    /// Before a step: a battery below the minimum stops the wheels and ends the run.
+    pub(crate) fn check_battery(&mut self) -> Result<(), LoopError<C::Error, B::Error>> {
+        if self.min_battery_percent <= 0.0 {
+            return Ok(());
+        }
+        let Some(battery) = self.telemetry().and_then(|t| t.battery) else {
+            return Ok(());
+        };
+        match battery.percent {
+            Some(percent) if percent < self.min_battery_percent => {
+                self.base.stop().map_err(LoopError::Base)?;
+                Err(LoopError::LowBattery {
+                    battery,
+                    percent,
+                    min_percent: self.min_battery_percent,
+                })
+            }
+            _ => Ok(()),
+        }
+    }
+
+    /// Adds to a step's line what the base reported since `before` (taken before the step).
+    pub(crate) fn annotate(&self, record: &mut StepRecord<'_>, before: Option<Telemetry>) {
+        if let (Some(before), Some(now)) = (before, self.telemetry()) {
+            record.events = now.events.since(&before.events);
+            record.battery = now.battery;
+        }
+    }
+
+    /// Logs a step's line, then shows it; a log that cannot be written stops the wheels.
+    pub(crate) fn log_step<W: Write>(
+        &mut self,
+        log: &mut RunLog<W>,
+        record: &StepRecord<'_>,
+        planned: u32,
+    ) -> Result<(), LoopError<C::Error, B::Error>> {
+        if let Err(e) = log.record(record) {
+            let _ = self.base.stop();
+            return Err(LoopError::Log(e));
+        }
+        if let Some(progress) = self.progress.as_mut() {
+            progress(record, planned);
+        }
+        Ok(())
     }
 
     /// Logs seconds since the episode began instead of `step × tick_s`.
@@ -263,25 +355,38 @@ impl<C: Camera, B: Base> ControlLoop<C, B> {
         steps: u32,
         log: &mut RunLog<W>,
     ) -> Result<EpisodeReport, LoopError<C::Error, B::Error>> {
+        let mut report = EpisodeReport::default();
+        self.run_episode_into(agent, steps, log, &mut report)?;
+        Ok(report)
+    }
+
+    /// As [`ControlLoop::run_episode`], counting into `report` (reset first) as it goes, so
+    /// that a run cut short (a stop signal, a safety stop) still has its steps so far.
+    pub fn run_episode_into<Ch: Chooser, W: Write>(
+        &mut self,
+        agent: &mut Agent<Ch>,
+        steps: u32,
+        log: &mut RunLog<W>,
+        report: &mut EpisodeReport,
+    ) -> Result<(), LoopError<C::Error, B::Error>> {
         agent.reset();
-        let mut report = EpisodeReport::starting_at(self.base.pose(), steps);
+        *report = EpisodeReport::starting_at(self.base.pose(), steps);
         let started = std::time::Instant::now();
         for step in 0..steps {
+            self.check_battery()?;
+            let before = self.telemetry();
             let tick = self.tick(agent)?;
             let d = tick.decision;
-            let record = tick.record(
+            let mut record = tick.record(
                 step,
                 self.log_time(step, started),
                 agent.chooser_probs(),
                 None,
             );
-            if let Err(e) = log.record(&record) {
-                let _ = self.base.stop();
-                return Err(LoopError::Log(e));
-            }
+            self.annotate(&mut record, before);
+            self.log_step(log, &record, steps)?;
             report.record(d.action, tick.outcome, tick.pose);
         }
-        log.flush().map_err(LoopError::Log)?;
-        Ok(report)
+        log.flush().map_err(LoopError::Log)
     }
 }

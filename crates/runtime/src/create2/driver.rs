@@ -18,6 +18,7 @@ use super::parser::{ParserStats, StreamParser};
 use crate::action::Action;
 use crate::hal::{Base, Clock, ErrorType, Outcome, SystemClock};
 use crate::pose::Pose;
+use crate::telemetry::{BaseEvent, Battery, EventCounts, Telemetry};
 use std::io::{ErrorKind as IoKind, Read, Write};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -236,6 +237,37 @@ impl<C: Connector, K: Clock> Create2<C, K> {
     /// The newest value of every streamed packet.
     pub fn sensors(&self) -> &SensorValues {
         &self.latest
+    }
+
+    /// The newest battery reading (charge, capacity, voltage), once a frame has brought one.
+    pub fn battery(&self) -> Option<Battery> {
+        let v = &self.latest;
+        Some(Battery::new(
+            v.battery_charge_mah()?,
+            v.battery_capacity_mah()?,
+            v.voltage_mv(),
+        ))
+    }
+
+    /// The events the driver handled on its own since it connected (stalls, reconnects, drops
+    /// to Passive, encoder glitches) and the newest battery reading: what
+    /// [`Base::telemetry`] reports. Reads only the driver's counters: no I/O, no allocation.
+    fn read_telemetry(&self) -> Telemetry {
+        let s = self.stats();
+        let mut events = EventCounts::default();
+        for (event, n) in [
+            (BaseEvent::Stall, s.watchdog_stops),
+            (BaseEvent::StallRecovered, s.stalls_recovered),
+            (BaseEvent::Reconnect, s.reconnects),
+            (BaseEvent::SafeReentry, s.safe_reentries),
+            (BaseEvent::OdometryGlitch, s.odometry_glitches),
+        ] {
+            events.set(event, n);
+        }
+        Telemetry {
+            events,
+            battery: self.battery(),
+        }
     }
 
     /// The OI mode, corrected for firmware that reports it one too high.
@@ -666,8 +698,9 @@ impl<C: Connector, K: Clock> ErrorType for Create2<C, K> {
     type Error = DriverError;
 }
 
-impl<C: Connector, K: Clock> Base for Create2<C, K> {
-    fn execute(&mut self, action: Action) -> Result<Outcome, DriverError> {
+impl<C: Connector, K: Clock> Create2<C, K> {
+    /// One action with its safety rules (see [`Base::execute`]).
+    fn act(&mut self, action: Action) -> Result<Outcome, DriverError> {
         self.prepare()?;
         let outcome = match action {
             Action::Stay => {
@@ -695,6 +728,12 @@ impl<C: Connector, K: Clock> Base for Create2<C, K> {
         }
         Ok(outcome)
     }
+}
+
+impl<C: Connector, K: Clock> Base for Create2<C, K> {
+    fn execute(&mut self, action: Action) -> Result<Outcome, DriverError> {
+        self.act(action)
+    }
 
     fn pose(&self) -> Option<Pose> {
         Some(self.odometry.pose())
@@ -702,6 +741,13 @@ impl<C: Connector, K: Clock> Base for Create2<C, K> {
 
     fn stop(&mut self) -> Result<(), DriverError> {
         self.drive((0, 0))
+    }
+
+    /// Always known: the driver's event counters since it connected and the newest battery
+    /// reading (none until a frame brought one), as they stand now, a failed action's
+    /// included (what it went through is what its log and summary need most).
+    fn telemetry(&self) -> Option<Telemetry> {
+        Some(self.read_telemetry())
     }
 }
 

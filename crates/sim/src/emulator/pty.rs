@@ -57,9 +57,14 @@ pub enum EmulatorError {
     },
     #[error("time scale {0} must be a positive finite number")]
     TimeScale(f64),
+    #[error("battery charge {0} % must be a percentage of the capacity in 0..=100")]
+    BatteryPercent(f64),
     #[error("cannot start the emulator thread: {0}")]
     Thread(std::io::Error),
 }
+
+/// The battery charge a powered-on emulator starts with, percent of the capacity.
+pub const DEFAULT_BATTERY_PERCENT: f64 = 90.0;
 
 /// How to run the emulator.
 #[derive(Clone, Debug, PartialEq)]
@@ -76,6 +81,9 @@ pub struct EmulatorOptions {
     pub seed: u64,
     /// Encoder counts at power-on (left, right); a real robot's are wherever they wrapped to.
     pub encoders: (i16, i16),
+    /// Battery charge at power-on, percent of the capacity (a nearly flat battery: tests of a
+    /// run's low-battery stop).
+    pub battery_percent: f64,
 }
 
 impl EmulatorOptions {
@@ -88,6 +96,7 @@ impl EmulatorOptions {
             link: None,
             seed: 0,
             encoders: (0, 0),
+            battery_percent: DEFAULT_BATTERY_PERCENT,
         }
     }
 }
@@ -267,6 +276,9 @@ impl EmulatorHandle {
         if !(options.time_scale.is_finite() && options.time_scale > 0.0) {
             return Err(EmulatorError::TimeScale(options.time_scale));
         }
+        if !(0.0..=100.0).contains(&options.battery_percent) {
+            return Err(EmulatorError::BatteryPercent(options.battery_percent));
+        }
         let s = options.start;
         if !building.disc_is_free(s.x, s.y, options.radius_m) {
             return Err(EmulatorError::StartNotFree {
@@ -289,6 +301,7 @@ impl EmulatorHandle {
             Geometry::default(),
         );
         robot.set_encoders(options.encoders);
+        robot.set_battery_percent(options.battery_percent);
         let shared = Arc::new(Mutex::new(EmulatorStats {
             pty: pty.path.clone(),
             mode: Some(OiMode::Off),

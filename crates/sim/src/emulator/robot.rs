@@ -158,7 +158,7 @@ impl EmulatedRobot {
             song_number: 0,
             song_left_s: 0.0,
             baud_code: 11,
-            charge_mah: 0.9 * CAPACITY_MAH,
+            charge_mah: super::pty::DEFAULT_BATTERY_PERCENT / 100.0 * CAPACITY_MAH,
             time_s: 0.0,
             counters: RobotCounters::default(),
         }
@@ -181,6 +181,12 @@ impl EmulatedRobot {
     /// Sets the encoder counts (a robot that has driven a while: wrap tests start near ±32768).
     pub fn set_encoders(&mut self, counts: (i16, i16)) {
         self.encoders = counts;
+    }
+
+    /// Sets the battery's charge, percent of its capacity (clamped to 0..=100); it drains
+    /// from there with the current the wheels draw.
+    pub fn set_battery_percent(&mut self, percent: f64) {
+        self.charge_mah = percent.clamp(0.0, 100.0) / 100.0 * CAPACITY_MAH;
     }
 
     pub fn pose(&self) -> Pose {
