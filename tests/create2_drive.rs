@@ -6,11 +6,11 @@
 #[path = "support/hil.rs"]
 mod hil;
 
-use hil::{signal, vmsr, wait_until, Emulator};
+use hil::{signal, vmsr, wait_bounded, wait_until, Emulator};
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Child, ExitStatus, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 fn scratch(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("vmsr-drive-{name}-{}", std::process::id()));
@@ -33,18 +33,7 @@ fn finish(mut child: Child, limit: Duration) -> (ExitStatus, String, String) {
         let _ = err.read_to_string(&mut text);
         text
     });
-    let start = Instant::now();
-    let status = loop {
-        if let Some(status) = child.try_wait().unwrap() {
-            break status;
-        }
-        if start.elapsed() > limit {
-            let _ = child.kill();
-            let _ = child.wait();
-            panic!("vmsr did not exit within {limit:?}");
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    };
+    let status = wait_bounded(&mut child, limit, "vmsr");
     (status, reader.join().unwrap(), err_reader.join().unwrap())
 }
 

@@ -79,6 +79,32 @@ pub fn lattice_spacing(s: &str) -> Result<f32, String> {
     Ok(v)
 }
 
+/// A field of view in 10..=170 degrees (NaN and infinities refused by name here, not later).
+#[cfg(feature = "lab")]
+pub fn hfov(s: &str) -> Result<f32, String> {
+    let v: f32 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{s}` is not a number"))?;
+    if !(10.0..=170.0).contains(&v) {
+        return Err(format!("{s}: expected 10..=170 degrees"));
+    }
+    Ok(v)
+}
+
+/// A chance in 0..=1 (NaN refused).
+#[cfg(feature = "lab")]
+pub fn chance(s: &str) -> Result<f32, String> {
+    let v: f32 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{s}` is not a number"))?;
+    if !(0.0..=1.0).contains(&v) {
+        return Err(format!("{s}: expected a chance from 0 to 1"));
+    }
+    Ok(v)
+}
+
 /// An angle in degrees, any finite value up to a million (angles wrap).
 pub fn degrees(s: &str) -> Result<f32, String> {
     let v = finite(s)?;

@@ -4,7 +4,7 @@
 //! Every count has a range, checked by clap before anything is made (the library checks the
 //! same ranges, and that an episode's frames fit in memory).
 
-use super::arg::{count, count_from};
+use super::arg::{self, count, count_from};
 use anyhow::Context;
 use std::path::PathBuf;
 use vmsr_sim::dataset::{
@@ -55,22 +55,10 @@ pub struct WalksArgs {
     pub len: usize,
     /// Chance per move, 0..=1, that the walker walks straight up to what is ahead until it is
     /// closer than a robot's step, then turns away (0: it always keeps its clearance).
-    #[arg(long, default_value_t = 0.0, value_parser = chance)]
+    #[arg(long, default_value_t = 0.0, value_parser = arg::chance)]
     pub approach_rate: f32,
     #[command(flatten)]
     pub common: CommonArgs,
-}
-
-/// A chance in 0..=1.
-fn chance(s: &str) -> Result<f32, String> {
-    let v: f32 = s
-        .trim()
-        .parse()
-        .map_err(|_| format!("`{s}` is not a number"))?;
-    if !(0.0..=1.0).contains(&v) {
-        return Err(format!("{s}: expected a chance from 0 to 1"));
-    }
-    Ok(v)
 }
 
 #[derive(clap::Args)]
@@ -94,7 +82,7 @@ pub struct CommonArgs {
     #[arg(long, default_value_t = 60, value_parser = count_from::<u32>(8, 4096))]
     pub height: u32,
     /// Horizontal field of view, degrees, 10..=170.
-    #[arg(long, default_value_t = 60.0, value_parser = hfov)]
+    #[arg(long, default_value_t = 60.0, value_parser = arg::hfov)]
     pub hfov: f32,
     /// Episodes per shard, 1..=1000000.
     #[arg(long, default_value_t = 100, value_parser = count::<usize>(1_000_000))]
@@ -105,18 +93,6 @@ pub struct CommonArgs {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
-}
-
-/// A field of view in 10..=170 degrees (NaN and infinities refused by name here, not later).
-fn hfov(s: &str) -> Result<f32, String> {
-    let v: f32 = s
-        .trim()
-        .parse()
-        .map_err(|_| format!("`{s}` is not a number"))?;
-    if !(10.0..=170.0).contains(&v) {
-        return Err(format!("{s}: expected 10..=170 degrees"));
-    }
-    Ok(v)
 }
 
 pub fn run(cmd: Command) -> anyhow::Result<()> {

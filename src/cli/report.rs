@@ -181,36 +181,21 @@ pub(crate) fn draw(log: &ReadLog, summary: Option<&serde_json::Value>) -> RgbIma
     let mut y = 8;
     let header = y;
     y += 2 * LABEL_H + 4;
-    let track = Area {
-        x: LEFT,
-        y: y + LABEL_H,
-        w: inner,
-        h: TRACK_H,
+    // Panels one under another, each below its label.
+    let mut below = |h: i64| {
+        let area = Area {
+            x: LEFT,
+            y: y + LABEL_H,
+            w: inner,
+            h,
+        };
+        y = area.y + area.h + GAP;
+        area
     };
-    y = track.y + track.h + GAP;
-    let timeline = Area {
-        x: LEFT,
-        y: y + LABEL_H,
-        w: inner,
-        h: TIMELINE_H,
-    };
-    y = timeline.y + timeline.h + GAP;
-    let affordance = Area {
-        x: LEFT,
-        y: y + LABEL_H,
-        w: inner,
-        h: AFFORDANCE_H,
-    };
-    y = affordance.y + affordance.h + GAP;
-    let battery = has_battery.then(|| Area {
-        x: LEFT,
-        y: y + LABEL_H,
-        w: inner,
-        h: BATTERY_H,
-    });
-    if let Some(b) = battery {
-        y = b.y + b.h + GAP;
-    }
+    let track = below(TRACK_H);
+    let timeline = below(TIMELINE_H);
+    let affordance = below(AFFORDANCE_H);
+    let battery = has_battery.then(|| below(BATTERY_H));
     let axis = y;
     let height = (axis + LABEL_H + 8) as u32;
     let mut img = RgbImage::from_pixel(WIDTH, height, BACKGROUND);
@@ -303,16 +288,24 @@ fn draw_header(
     }
 }
 
+/// A panel's label, in the band above it.
+fn label(img: &mut RgbImage, area: Area, words: &str) {
+    text(img, area.x, area.y - LABEL_H + 4, words, INK);
+}
+
+/// A labelled white panel.
+fn panel(img: &mut RgbImage, area: Area, words: &str) {
+    label(img, area, words);
+    fill(img, area.x, area.y, area.w, area.h, WHITE);
+}
+
 /// The odometry track in equal scale, with a light grid and a scale bar.
 fn draw_track(img: &mut RgbImage, area: Area, entries: &[StepEntry], start: Option<Pose>) {
-    text(
+    panel(
         img,
-        area.x,
-        area.y - LABEL_H + 4,
+        area,
         "TRACK (ODOMETRY OR SIMULATED POSE), COLOURED BY Z",
-        INK,
     );
-    fill(img, area.x, area.y, area.w, area.h, WHITE);
     let poses: Vec<Pose> = start
         .into_iter()
         .chain(entries.iter().filter_map(|e| e.pose))
@@ -414,12 +407,10 @@ fn metres(m: f32) -> String {
 /// z per step as coloured bars; ticks above where a new z was drawn, marks below for
 /// collisions (red) and the driver's events (orange).
 fn draw_timeline(img: &mut RgbImage, area: Area, entries: &[StepEntry]) {
-    text(
+    label(
         img,
-        area.x,
-        area.y - LABEL_H + 4,
+        area,
         "SUBROUTINE PER STEP (TICK: NEW Z; RED: COLLISION; ORANGE: DRIVER EVENT)",
-        INK,
     );
     let n = entries.len();
     let bar = Area {
@@ -448,14 +439,11 @@ fn draw_timeline(img: &mut RgbImage, area: Area, entries: &[StepEntry]) {
 
 /// α's softmax at each choice, stacked per z (z 0 at the bottom), held until the next choice.
 fn draw_affordance(img: &mut RgbImage, area: Area, entries: &[StepEntry]) {
-    text(
+    panel(
         img,
-        area.x,
-        area.y - LABEL_H + 4,
+        area,
         "AFFORDANCE SOFTMAX OVER Z AT EACH CHOICE (HELD UNTIL THE NEXT)",
-        INK,
     );
-    fill(img, area.x, area.y, area.w, area.h, WHITE);
     let n = entries.len();
     // The probabilities in force at each step: the latest choice's, at or before it.
     let mut held: Vec<Option<&[f32]>> = Vec::with_capacity(n);
@@ -512,8 +500,7 @@ fn draw_battery(img: &mut RgbImage, area: Area, entries: &[StepEntry], min: Opti
         Some(m) if m > 0.0 => format!("BATTERY, 0-100 % (RED: THE RUN'S MINIMUM, {m} %)"),
         _ => "BATTERY, 0-100 %".to_string(),
     };
-    text(img, area.x, area.y - LABEL_H + 4, &label, INK);
-    fill(img, area.x, area.y, area.w, area.h, WHITE);
+    panel(img, area, &label);
     let n = entries.len();
     let to_y = |p: f32| area.y + area.h - 1 - ((p / 100.0) * (area.h - 1) as f32).round() as i64;
     fill(img, area.x, to_y(50.0), area.w, 1, GRID);

@@ -37,6 +37,15 @@ fn video_bytes(n: usize, h: usize, w: usize) -> Vec<u8> {
         .collect()
 }
 
+/// A well-formed three-frame 12x16 video, `.npy` version 1.0.
+fn small_video() -> Vec<u8> {
+    npy(
+        (1, 0),
+        &u8_header("(3, 12, 16, 3)", false),
+        &video_bytes(3, 12, 16),
+    )
+}
+
 /// `vmsr label ARGS --models <tiny fixtures>`.
 fn label(dir: &Path, args: &[&str]) -> Outcome {
     let models = repo().join("tests/fixtures/tiny");
@@ -109,14 +118,7 @@ fn hidden_leftovers(s: &Scratch) -> Vec<PathBuf> {
 #[test]
 fn p1_counts_are_bounded_before_anything_is_made() {
     let s = Scratch::new("data-counts");
-    s.write(
-        "v.npy",
-        npy(
-            (1, 0),
-            &u8_header("(3, 12, 16, 3)", false),
-            &video_bytes(3, 12, 16),
-        ),
-    );
+    s.write("v.npy", small_video());
     label(&s.0, &["v.npy", "--out", "l.npy", "--batch", "100000000"])
         .refused(&["--batch", "100000000"]);
     label(&s.0, &["v.npy", "--out", "l.npy", "--batch", "0"]).refused(&["--batch"]);
@@ -413,14 +415,7 @@ fn p3_dataset_shards_must_match_the_manifest() {
 #[test]
 fn p5_an_output_that_is_an_input_is_refused() {
     let s = Scratch::new("data-clobber");
-    s.write(
-        "v.npy",
-        npy(
-            (1, 0),
-            &u8_header("(3, 12, 16, 3)", false),
-            &video_bytes(3, 12, 16),
-        ),
-    );
+    s.write("v.npy", small_video());
     std::os::unix::fs::symlink("v.npy", s.path("link.npy")).unwrap();
     std::fs::hard_link(s.path("v.npy"), s.path("hard.npy")).unwrap();
     std::fs::create_dir_all(s.path("sub")).unwrap();
@@ -472,14 +467,7 @@ fn p5_an_output_that_is_an_input_is_refused() {
 #[test]
 fn p6_a_failed_label_run_leaves_no_output_and_no_temporaries() {
     let s = Scratch::new("data-half");
-    s.write(
-        "v.npy",
-        npy(
-            (1, 0),
-            &u8_header("(3, 12, 16, 3)", false),
-            &video_bytes(3, 12, 16),
-        ),
-    );
+    s.write("v.npy", small_video());
     std::fs::create_dir_all(s.path("outdir")).unwrap();
     let before = s.snapshot();
     label(&s.0, &["v.npy", "--out", "outdir"]).refused(&["outdir", "folder"]);

@@ -568,16 +568,21 @@ fn map_and_config_floats_out_of_range_are_refused_by_key() {
 // ---------------------------------------------------------------------------------------
 // Principle 7: what check-models accepts, the control loop runs.
 
+/// Renames the node output that was π's `h_next`, so an edit can give `h_next` anew.
+fn detach_h_next(g: &mut pb::GraphProto) {
+    for node in &mut g.node {
+        for o in node.output.iter_mut().filter(|o| *o == "h_next") {
+            *o = "h_next_unused".into();
+        }
+    }
+}
+
 /// π whose `h_next` is `h` passed through (no recurrence): a model the loop can run, though
 /// its output holds the input's tensor and the old graph may leave inputs unused.
 fn pi_passing_h_through() -> Vec<u8> {
     edited("subroutine.onnx", |p| {
         let g = p.graph.as_mut().unwrap();
-        for node in &mut g.node {
-            for o in node.output.iter_mut().filter(|o| *o == "h_next") {
-                *o = "h_next_unused".into();
-            }
-        }
+        detach_h_next(g);
         g.node.push(pb::NodeProto {
             op_type: "Identity".into(),
             name: "pass".into(),
@@ -593,11 +598,7 @@ fn pi_passing_h_through() -> Vec<u8> {
 fn pi_that_fails_when_h_is_fed_back() -> Vec<u8> {
     edited("subroutine.onnx", |p| {
         let g = p.graph.as_mut().unwrap();
-        for node in &mut g.node {
-            for o in node.output.iter_mut().filter(|o| *o == "h_next") {
-                *o = "h_next_unused".into();
-            }
-        }
+        detach_h_next(g);
         g.initializer.push(pb::TensorProto {
             name: "big".into(),
             data_type: 1,

@@ -40,20 +40,25 @@ pub fn signal(child: &Child, signal: libc::c_int) {
     assert_eq!(r, 0, "kill: {}", std::io::Error::last_os_error());
 }
 
-/// Waits (bounded) for a child and returns its status and standard error.
-pub fn finish(mut child: Child, limit: Duration) -> (ExitStatus, String) {
+/// Waits for a child; after `limit` it is killed and the test fails, saying `what` did not end.
+pub fn wait_bounded(child: &mut Child, limit: Duration, what: &str) -> ExitStatus {
     let start = Instant::now();
-    let status = loop {
+    loop {
         if let Some(status) = child.try_wait().unwrap() {
-            break status;
+            return status;
         }
         if start.elapsed() > limit {
             let _ = child.kill();
             let _ = child.wait();
-            panic!("vmsr did not exit within {limit:?} of the signal");
+            panic!("{what} did not end within {limit:?}");
         }
         std::thread::sleep(Duration::from_millis(20));
-    };
+    }
+}
+
+/// Waits (bounded) for a child and returns its status and standard error.
+pub fn finish(mut child: Child, limit: Duration) -> (ExitStatus, String) {
+    let status = wait_bounded(&mut child, limit, "vmsr (after the signal)");
     let mut err = String::new();
     if let Some(mut stderr) = child.stderr.take() {
         let _ = stderr.read_to_string(&mut err);
@@ -68,15 +73,7 @@ pub fn bounded(mut cmd: Command, limit: Duration) -> Output {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let start = Instant::now();
-    while child.try_wait().unwrap().is_none() {
-        if start.elapsed() > limit {
-            let _ = child.kill();
-            let _ = child.wait();
-            panic!("{cmd:?} did not end within {limit:?}");
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    wait_bounded(&mut child, limit, &format!("{cmd:?}"));
     child.wait_with_output().unwrap()
 }
 

@@ -140,6 +140,24 @@ pub fn parse_complete(text: &str) -> Result<ReadLog, ParseLogError> {
 mod tests {
     use super::*;
 
+    /// Step 0: a first subroutine, stay, with `outcome`; nothing else known.
+    fn plain(outcome: Outcome) -> StepRecord<'static> {
+        StepRecord {
+            step: 0,
+            time_s: 0.0,
+            z: 0,
+            new_subroutine: true,
+            affordance_probs: None,
+            action_probs: [0.25; 4],
+            action: Action::Stay,
+            outcome,
+            pose: None,
+            goal: None,
+            events: EventCounts::default(),
+            battery: None,
+        }
+    }
+
     #[test]
     fn record_round_trips_as_one_line() {
         let mut log = RunLog::new(Vec::new());
@@ -177,20 +195,7 @@ mod tests {
     #[test]
     fn a_line_cut_short_at_the_end_is_set_aside_and_one_inside_is_an_error() {
         let mut log = RunLog::new(Vec::new());
-        let record = StepRecord {
-            step: 0,
-            time_s: 0.0,
-            z: 0,
-            new_subroutine: true,
-            affordance_probs: None,
-            action_probs: [0.25; 4],
-            action: Action::Stay,
-            outcome: Outcome::Stayed,
-            pose: None,
-            goal: None,
-            events: EventCounts::default(),
-            battery: None,
-        };
+        let record = plain(Outcome::Stayed);
         log.record(&record).unwrap();
         log.record(&StepRecord { step: 1, ..record }).unwrap();
         let text = String::from_utf8(log.into_inner()).unwrap();
@@ -213,18 +218,11 @@ mod tests {
         events.set(BaseEvent::Reconnect, 1);
         let mut log = RunLog::new(Vec::new());
         log.record(&StepRecord {
-            step: 0,
             time_s: 1.5,
-            z: 0,
-            new_subroutine: true,
-            affordance_probs: None,
-            action_probs: [0.25; 4],
             action: Action::Left,
-            outcome: Outcome::Turned,
-            pose: None,
-            goal: None,
             events,
             battery: Some(Battery::new(2000, 2696, Some(16_000))),
+            ..plain(Outcome::Turned)
         })
         .unwrap();
         let text = String::from_utf8(log.into_inner()).unwrap();
@@ -237,20 +235,7 @@ mod tests {
     #[test]
     fn each_record_reaches_the_writer_at_once() {
         let mut log = RunLog::new(std::io::BufWriter::new(Vec::new()));
-        let record = StepRecord {
-            step: 0,
-            time_s: 0.0,
-            z: 0,
-            new_subroutine: true,
-            affordance_probs: None,
-            action_probs: [0.25; 4],
-            action: Action::Stay,
-            outcome: Outcome::Moved,
-            pose: None,
-            goal: None,
-            events: EventCounts::default(),
-            battery: None,
-        };
+        let record = plain(Outcome::Moved);
         log.record(&record).unwrap();
         // Nothing waits in the buffer: a reader of the file sees the line now.
         assert_eq!(log.out.buffer().len(), 0);
