@@ -126,12 +126,12 @@ fn main() -> ExitCode {
     match result {
         Ok(code) => code,
         Err(e) => {
-            // A stop signal or a low battery is a requested, safe stop, not an error (a
-            // safety stop is one: someone must look at the robot).
+            // A stop signal, the robot's stop button or a low battery is a requested, safe
+            // stop, not an error (a safety stop is one: someone must look at the robot).
             let stopped = cli::exit::ended(&e).is_some_and(|end| {
                 matches!(
                     end.cut,
-                    cli::exit::Cut::Signal(_) | cli::exit::Cut::LowBattery
+                    cli::exit::Cut::Signal(_) | cli::exit::Cut::LowBattery | cli::exit::Cut::Button
                 )
             });
             let prefix = if stopped { "" } else { "error: " };

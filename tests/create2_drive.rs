@@ -199,8 +199,26 @@ fn sigterm_while_waiting_for_a_key_parks_the_robot_and_exits_143() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// What `calibrate` says odometry measured (`odometry measured X UNIT`).
+fn odometry_measured(out: &str) -> f64 {
+    let rest = out
+        .split("odometry measured ")
+        .nth(1)
+        .unwrap_or_else(|| panic!("no odometry line: {out}"));
+    rest.split_whitespace().next().unwrap().parse().unwrap()
+}
+
+/// The value `calibrate` printed after `says` (`... = X (was ...`, `would be X (was ...`).
+fn value_after(out: &str, says: &str) -> f64 {
+    let rest = out
+        .split(says)
+        .nth(1)
+        .unwrap_or_else(|| panic!("no `{says}`: {out}"));
+    rest.split_whitespace().next().unwrap().parse().unwrap()
+}
+
 #[test]
-fn calibrate_step_rewrites_only_step_m() {
+fn calibrate_step_writes_the_distance_scale_and_nothing_else() {
     let dir = scratch("cal-step");
     let emulator = Emulator::start(&dir.join("create2"), &[]);
     let config = robot_config(&dir, &emulator.link);
@@ -219,24 +237,39 @@ fn calibrate_step_rewrites_only_step_m() {
         "0.38\n",
     );
     assert_eq!(status.code(), Some(0), "{out}\n{err}");
-    assert!(out.contains("would be 0.4211"), "{out}");
+    // The emulated robot goes what its encoders say: about the 0.40 m step.
+    let odometry = odometry_measured(&out);
+    assert!((odometry - 0.40).abs() < 0.01, "{out}");
+    let would = value_after(&out, "would be ");
+    assert!((would - 0.38 / odometry).abs() < 2e-4, "{out}");
     assert_eq!(std::fs::read_to_string(&config).unwrap(), before);
-    // 2 steps of 0.40 m commanded; the tape says 0.84 m: 0.40 / (0.84 / 0.80).
+    // 2 steps; the tape says 0.84 m: the wheels go 0.84 / odometry's metres a metre.
     let (status, out, err) = run_with_input(
         &["create2", "calibrate", "--measure", "step", "--count", "2"],
         &config,
         "0.84\n",
     );
     assert_eq!(status.code(), Some(0), "{out}\n{err}");
-    assert!(
-        out.contains("commanded 0.8000 m, odometry measured 0.7"),
-        "{out}"
-    );
-    assert!(out.contains("[robot] step_m = 0.3810 (was 0.4)"), "{out}");
+    let odometry = odometry_measured(&out);
+    let scale = value_after(&out, "[create2] distance_scale = ");
+    assert!((scale - 0.84 / odometry).abs() < 2e-4, "{out}");
+    assert!(out.contains("(was 1)"), "{out}");
+    // Added to [create2], the last table; every byte before it kept, comments included.
     let after = std::fs::read_to_string(&config).unwrap();
-    assert_eq!(
-        after,
-        before.replace("step_m = 0.40   #", "step_m = 0.3810   #")
+    assert_eq!(after, format!("{before}distance_scale = {scale}\n"));
+    // The next connect uses it: a step is now 0.40 m by the corrected odometry, which the
+    // emulated robot (true to its encoders) covers in fewer real metres.
+    let (status, out, err) = run_with_input(
+        &["create2", "calibrate", "--measure", "step", "--count", "1"],
+        &config,
+        "0.40\n",
+    );
+    assert_eq!(status.code(), Some(0), "{out}\n{err}");
+    assert!((odometry_measured(&out) - 0.40).abs() < 0.01, "{out}");
+    let again = value_after(&out, "[create2] distance_scale = ");
+    assert!(
+        (again - scale * 0.40 / odometry_measured(&out)).abs() < 2e-4,
+        "{out}"
     );
     assert_parked(&emulator);
     // No temporary left beside it.
@@ -251,7 +284,7 @@ fn calibrate_step_rewrites_only_step_m() {
 }
 
 #[test]
-fn calibrate_turn_rewrites_only_turn_deg_and_refuses_wild_measurements() {
+fn calibrate_turn_writes_the_turn_scale_and_refuses_wild_measurements() {
     let dir = scratch("cal-turn");
     let emulator = Emulator::start(&dir.join("create2"), &[]);
     let config = robot_config(&dir, &emulator.link);
@@ -276,16 +309,20 @@ fn calibrate_turn_rewrites_only_turn_deg_and_refuses_wild_measurements() {
         );
         assert_eq!(std::fs::read_to_string(&config).unwrap(), before, "{bad:?}");
     }
-    // 3 turns of 30 degrees commanded; the operator saw 99 degrees: 30 / 1.1.
+    // 3 turns of 30 degrees; the operator saw 99 degrees.
     let (status, out, err) = run_with_input(
         &["create2", "calibrate", "--measure", "turn", "--count", "3"],
         &config,
         "99\n",
     );
     assert_eq!(status.code(), Some(0), "{out}\n{err}");
-    assert!(out.contains("commanded 90.0000 degrees"), "{out}");
+    // Each turn ends within the driver's 2 mm of wheel travel (about 1 degree) of 30.
+    let odometry = odometry_measured(&out);
+    assert!((86.0..=91.0).contains(&odometry), "{out}");
+    let scale = value_after(&out, "[create2] turn_scale = ");
+    assert!((scale - 99.0 / odometry).abs() < 2e-4, "{out}");
     let after = std::fs::read_to_string(&config).unwrap();
-    assert_eq!(after, before.replace("turn_deg = 30.0", "turn_deg = 27.27"));
+    assert_eq!(after, format!("{before}turn_scale = {scale}\n"));
     assert_parked(&emulator);
     emulator.stop();
     let _ = std::fs::remove_dir_all(&dir);

@@ -346,6 +346,48 @@ fn firmware_that_reports_the_mode_one_too_high_still_works() {
 }
 
 #[test]
+fn the_clean_button_cuts_a_move_short_and_refuses_every_move_after() {
+    use vmsr_runtime::create2::DriverError;
+    use vmsr_sim::emulator::faults::CLEAN;
+    let r = rig("clean", Pose::new(1.0, 1.5, 0.0));
+    let mut robot = connect(&r);
+    let before = true_pose(&r);
+    // Pressed a quarter of the way into a 1.6 s (emulated) step, held 0.4 s real.
+    let faults = r.emulator.faults().clone();
+    let press = std::thread::spawn(move || {
+        std::thread::sleep(Duration::from_secs_f64(0.4 / SCALE));
+        faults.set_buttons(CLEAN);
+        std::thread::sleep(Duration::from_millis(400));
+        faults.set_buttons(0);
+    });
+    let started = Instant::now();
+    let e = robot.execute(Action::Forward).unwrap_err();
+    let took = started.elapsed();
+    press.join().unwrap();
+    assert!(matches!(e, DriverError::StopButton { .. }), "{e}");
+    assert_eq!(e.kind(), ErrorKind::Stopped);
+    assert!(e.to_string().contains("Clean button"), "{e}");
+    assert!(robot.stop_pressed());
+    assert_stopped(&r);
+    // Cut short: well under the 40 cm step.
+    let went = true_pose(&r).x - before.x;
+    assert!(went < 0.3, "went {went} m");
+    // It waited, in Safe mode, for the button to come up before returning.
+    assert!(took >= Duration::from_millis(400), "{took:?}");
+    assert_eq!(r.emulator.stats().mode, Some(OiMode::Safe));
+    // Latched: nothing moves again on this driver.
+    for action in [Action::Left, Action::Stay] {
+        let e = robot.execute(action).unwrap_err();
+        assert_eq!(e.kind(), ErrorKind::Stopped, "{action:?}: {e}");
+    }
+    drop(robot);
+    wait_until("passive", Duration::from_secs(2), || {
+        r.emulator.stats().mode == Some(OiMode::Passive)
+    });
+    assert_stopped(&r);
+}
+
+#[test]
 fn dropping_the_driver_leaves_the_robot_stopped_and_passive() {
     let r = rig("park", Pose::new(1.0, 1.5, 0.0));
     let robot = connect(&r);

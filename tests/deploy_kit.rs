@@ -217,10 +217,10 @@ fn unit_exit_statuses_and_paths_match_the_binary() {
     let e = unit_entries(&unit_text());
     let v = |section: &str, key: &str| unit_value(&e, section, key);
     // The binary's exit statuses: 0 success, 1 error, 2 usage, 3 goto budget, 4 safety stop,
-    // 5 low battery, 130 SIGINT, 143 SIGTERM.
+    // 5 low battery, 6 the robot's stop button, 130 SIGINT, 143 SIGTERM.
     assert_eq!(
         numbers(v("Service", "SuccessExitStatus")),
-        BTreeSet::from([130, 143])
+        BTreeSet::from([6, 130, 143])
     );
     assert_eq!(
         numbers(v("Service", "RestartPreventExitStatus")),

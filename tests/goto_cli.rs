@@ -112,6 +112,37 @@ fn goto_in_the_simulator_prints_the_summary_and_exits_by_outcome() {
     let near = run("0.2", &[]);
     assert_eq!(near.status.code(), Some(0), "{:?}", text(&near));
     assert!(text(&near).0.contains("success: yes, steps 0"));
+    // A time cap passed long before 400 steps gives up as a spent budget does.
+    let capped = vmsr()
+        .args([
+            "goto",
+            "--models",
+            "tests/fixtures/tiny",
+            "--seed",
+            "3",
+            "--json",
+        ])
+        .args([
+            "--x",
+            "30",
+            "--budget",
+            "400",
+            "--max-minutes",
+            "0.00001",
+            "--config",
+        ])
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    assert_eq!(
+        capped.status.code(),
+        Some(BUDGET_SPENT),
+        "{:?}",
+        text(&capped)
+    );
+    let summary = parse(&text(&capped).0);
+    assert_eq!(summary["time_capped"], true, "{summary}");
+    assert!(summary["steps"].as_u64().unwrap() < 400, "{summary}");
     // An explicit start pose that is not free is refused.
     let wall = run("1", &["--start-x", "-50", "--start-y", "0"]);
     assert_eq!(wall.status.code(), Some(1));

@@ -485,3 +485,79 @@ fn the_emulator_refuses_a_battery_that_is_not_a_percentage() {
         );
     }
 }
+
+#[test]
+fn the_clean_button_over_hil_stops_the_run_with_status_6_and_a_summary() {
+    let dir = scratch("hil-clean");
+    // At 4x, 6 emulated seconds is a few steps in.
+    let (emulator, config) = emulated_robot(&dir, &["--press-clean-at", "6"], 400, "");
+    let out = dir.join("out");
+    let o = robot_run(&dir, &config, &out, Duration::from_secs(120));
+    let stderr = text(&o.stderr);
+    assert_eq!(o.status.code(), Some(6), "{stderr}");
+    let line = stderr
+        .lines()
+        .find(|l| l.contains("Clean button"))
+        .unwrap_or_else(|| panic!("no stop-button message: {stderr}"));
+    assert!(
+        line.starts_with("stopped at the robot: ") && line.contains("Passive"),
+        "{stderr}"
+    );
+    assert!(
+        !stderr.contains("error:"),
+        "the stop button is a requested stop, not an error: {stderr}"
+    );
+    let s = summary(&out);
+    assert_eq!(s["ended"], "stop button", "{s}");
+    assert_eq!(s["exit_status"], 6, "{s}");
+    let steps = log_lines(&out).len();
+    assert_eq!(s["steps"].as_u64().unwrap() as usize, steps, "{s}");
+    assert!((1..400).contains(&steps), "{s}");
+    emulator.assert_stopped_and_passive();
+    // The driver waited for the button to come up before leaving the robot in Passive.
+    let released = emulator.any(|l| l.contains("Clean button released"));
+    assert!(released, "the emulator released the button");
+    drop(emulator);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_time_cap_ends_a_run_cleanly_and_says_so() {
+    let dir = scratch("time-cap");
+    let out = dir.join("out");
+    // A cap no simulated run reaches: the run is unchanged, and the summary names the cap.
+    let o = sim_run(&dir, &out, 5, &["--max-minutes", "60"]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let s = summary(&out);
+    assert_eq!(
+        (s["ended"].as_str(), s["steps"].as_u64()),
+        (Some("done"), Some(5))
+    );
+    assert_eq!(s["max_minutes"], 60.0, "{s}");
+    // A cap of 0.6 ms, passed long before 400 simulated steps are done: it ends cleanly,
+    // status 0, `ended: "time cap"` (on a slow machine even before the first step).
+    let o = sim_run(&dir, &out, 400, &["--max-minutes", "0.00001"]);
+    let stderr = text(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+    assert!(
+        text(&o.stdout).contains("(the time cap was reached)"),
+        "{}",
+        text(&o.stdout)
+    );
+    let s = summary(&out);
+    assert_eq!(s["ended"], "time cap", "{s}");
+    assert_eq!(s["exit_status"], 0, "{s}");
+    let steps = s["steps"].as_u64().unwrap();
+    assert!(steps < 400, "{s}");
+    assert_eq!(log_lines(&out).len() as u64, steps);
+    for bad in ["0", "-1", "nan", "100000"] {
+        let o = sim_run(&dir, &dir.join("bad"), 5, &["--max-minutes", bad]);
+        assert_eq!(o.status.code(), Some(2), "{bad}");
+        assert!(
+            text(&o.stderr).contains("--max-minutes"),
+            "{}",
+            text(&o.stderr)
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

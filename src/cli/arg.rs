@@ -114,7 +114,6 @@ pub fn degrees(s: &str) -> Result<f32, String> {
     Ok(v)
 }
 
-#[cfg(feature = "lab")]
 /// A duration in seconds, above 0 and at most `max`.
 #[cfg(feature = "lab")]
 pub fn seconds(max: f64) -> impl Fn(&str) -> Result<f64, String> + Clone + Send + Sync + 'static {
@@ -127,9 +126,35 @@ pub fn seconds(max: f64) -> impl Fn(&str) -> Result<f64, String> + Clone + Send 
     }
 }
 
+/// The longest time cap a drive takes: a week, far past any battery.
+pub const MAX_MINUTES: f64 = 7.0 * 24.0 * 60.0;
+
+/// A time cap in minutes, above 0 and at most [`MAX_MINUTES`].
+pub fn minutes(s: &str) -> Result<f64, String> {
+    let v = f64::from(finite(s)?);
+    if !(v > 0.0 && v <= MAX_MINUTES) {
+        return Err(format!("{v} min is not in (0, {MAX_MINUTES}]"));
+    }
+    Ok(v)
+}
+
+/// `--max-minutes` as a duration.
+pub fn cap(minutes: f64) -> std::time::Duration {
+    std::time::Duration::from_secs_f64(minutes * 60.0)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_time_cap_is_positive_and_at_most_a_week() {
+        assert_eq!(minutes("0.5"), Ok(0.5));
+        assert_eq!(cap(0.5), std::time::Duration::from_secs(30));
+        for bad in ["0", "-1", "nan", "inf", "10081", "x"] {
+            assert!(minutes(bad).is_err(), "{bad}");
+        }
+    }
 
     #[test]
     fn floats_are_finite_and_in_range() {

@@ -1,16 +1,19 @@
-//! `vmsr create2 calibrate --config FILE --measure step|turn`: measures what one forward step
-//! or one turn really is on this robot and floor, and corrects the config.
+//! `vmsr create2 calibrate --config FILE --measure step|turn`: measures how far this robot
+//! really goes, on this floor, for what its encoders count, and writes the correction into
+//! the config.
 //!
-//! It drives `--count` forward steps of `[robot] step_m` (or turns left of `turn_deg`) through
+//! It drives `--count` forward steps of `[robot] step_m` (or left turns of `turn_deg`) through
 //! the driver, as the run loop would, prints what odometry measured, parks the robot (wheels
 //! 0/0, Passive) and asks for what the operator measured against a tape mark: metres
-//! travelled, or degrees turned. The driver ends each move when odometry says it is done, so a
-//! robot that goes `r` times the commanded distance needs `target / r` commanded to go
-//! `target` (`--target`; default 0.40 m or 30 degrees, the moves the shipped models were
-//! trained on): that value is written to the config, in place of the old one only (the rest
-//! of the file kept byte for byte, comments included), through a temporary file and a rename.
-//! A measurement that is not a number, zero, negative or off by more than a factor 2 from
-//! what was commanded is refused, and the file left as it was.
+//! travelled, or degrees turned. A robot that really goes `r` times what its odometry says
+//! has `[create2] distance_scale` (or `turn_scale`) multiplied by `r`; odometry then counts
+//! true metres and degrees, so every step is the trained 0.40 m and 30 degrees, the logged
+//! poses are right, and so are `vmsr goto`'s distances. Calibrating again keeps a right value.
+//! Only that value changes in the file (found by `toml_edit`'s parser and spliced in, every
+//! other byte kept; the key added to `[create2]` where it was left out), through a temporary
+//! file and a rename. A
+//! measurement that is not a number, zero, negative, or off by more than a factor 2 from what
+//! odometry measured is refused, and the file left as it was.
 
 use super::create2_drive::{connect, ended_by, sensor_line, signalled};
 use super::exit;
@@ -20,23 +23,23 @@ use std::path::{Path, PathBuf};
 use std::sync::mpsc;
 use std::time::Duration;
 use vmsr_runtime::action::Action;
-use vmsr_runtime::config::Config;
+use vmsr_runtime::config::{Config, SCALE_RANGE};
 use vmsr_runtime::hal::{Base, Outcome};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum Measure {
-    /// Forward steps; the operator measures metres travelled (`[robot] step_m`).
+    /// Forward steps; the operator measures metres travelled (`[create2] distance_scale`).
     Step,
-    /// Turns to the left; the operator measures degrees turned (`[robot] turn_deg`).
+    /// Turns to the left; the operator measures degrees turned (`[create2] turn_scale`).
     Turn,
 }
 
 impl Measure {
-    /// The config key corrected.
+    /// The config key corrected, in `[create2]`.
     pub fn key(self) -> &'static str {
         match self {
-            Measure::Step => "step_m",
-            Measure::Turn => "turn_deg",
+            Measure::Step => "distance_scale",
+            Measure::Turn => "turn_scale",
         }
     }
 }
@@ -44,8 +47,8 @@ impl Measure {
 #[derive(clap::Args)]
 #[command(after_help = exit::after_help())]
 pub struct Args {
-    /// The robot's config (as for `vmsr create2 drive`); its `[robot] step_m` or `turn_deg` is
-    /// rewritten.
+    /// The robot's config (as for `vmsr create2 drive`); its `[create2] distance_scale` or
+    /// `turn_scale` is written.
     #[arg(long)]
     pub config: PathBuf,
     /// What to measure: `step` (forward steps, metres) or `turn` (left turns, degrees).
@@ -54,110 +57,94 @@ pub struct Args {
     /// Moves to make, 1 to 50 (default: 5 steps, or the turns that make a full circle).
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=50))]
     pub count: Option<u32>,
-    /// The real move wanted, in metres (step) or degrees (turn); default: 0.40 m or 30
-    /// degrees, the moves the shipped models were trained on. It is what a move should really
-    /// be, not what is commanded, so calibrating again after a correction keeps the value.
-    #[arg(long)]
-    pub target: Option<f64>,
     /// Print the corrected value but leave the config as it is.
     #[arg(long)]
     pub dry_run: bool,
 }
 
-/// Largest factor between what was commanded and what was measured that is believed.
+/// Largest factor between what odometry measured and what the tape measured that is believed.
 pub const MAX_FACTOR: f64 = 2.0;
 
-/// The real moves the shipped models were trained on: 0.40 m forward, 30 degrees a turn.
-pub const TRAINED_STEP_M: f64 = 0.40;
-pub const TRAINED_TURN_DEG: f64 = 30.0;
-
-/// The value to command for a real move of `target`, the key being now at `old` and `count`
-/// moves of it measured as `measured` in all (metres or degrees): the robot goes `measured /
-/// (old x count)` times what it is told, so it is told `target` divided by that. An error
-/// says why the measurement is refused.
-pub fn corrected(
-    old: f64,
-    count: u32,
-    measured: f64,
-    target: f64,
-    unit: &str,
-) -> anyhow::Result<f64> {
-    let commanded = old * f64::from(count);
+/// The scale that makes odometry right, the scale being `old` and odometry having measured
+/// `odometry` where the operator measured `measured` (metres or degrees): the robot goes
+/// `measured / odometry` times what odometry says. An error says why the measurement is
+/// refused.
+pub fn corrected(old: f64, odometry: f64, measured: f64, unit: &str) -> anyhow::Result<f64> {
     if !measured.is_finite() || measured <= 0.0 {
         bail!("the measured value must be a positive number of {unit}, not {measured}");
     }
-    let ratio = measured / commanded;
+    anyhow::ensure!(
+        odometry.is_finite() && odometry > 0.0,
+        "odometry measured {odometry} {unit}: the robot did not move"
+    );
+    let ratio = measured / odometry;
     if !(1.0 / MAX_FACTOR..=MAX_FACTOR).contains(&ratio) {
         bail!(
-            "measured {measured} {unit} for {commanded:.4} {unit} commanded: off by a factor \
-             {:.2}, more than {MAX_FACTOR}; check the count, the unit ({unit}) and the tape, \
-             and measure again",
+            "measured {measured} {unit} where odometry measured {odometry:.4} {unit}: off by a \
+             factor {:.2}, more than {MAX_FACTOR}; check the count, the unit ({unit}) and the \
+             tape, and measure again",
             if ratio > 1.0 { ratio } else { 1.0 / ratio }
         );
     }
-    Ok(target / ratio)
+    let new = old * ratio;
+    anyhow::ensure!(
+        SCALE_RANGE.contains(&new),
+        "the scale would be {new:.4} ({old} x {ratio:.4}), outside {}..={}: measure again, or \
+         reset it to 1 in the config and start over",
+        SCALE_RANGE.start(),
+        SCALE_RANGE.end()
+    );
+    Ok(new)
 }
 
-/// `text` (a config) with `[robot] KEY`'s value replaced by `value`, every other byte kept;
-/// an error if the key is not written exactly once as `KEY = NUMBER` in the `[robot]` table
-/// (or as `robot.KEY` before any table).
-pub fn replace_robot_key(text: &str, key: &str, value: &str) -> anyhow::Result<String> {
-    let mut table = String::new();
-    let mut found = Vec::new();
-    let mut at = 0;
-    for line in text.split_inclusive('\n') {
-        let start = at;
-        at += line.len();
-        let body = line.trim_start_matches('\u{feff}');
-        let lead = line.len() - body.trim_start().len();
-        let trimmed = body.trim();
-        if trimmed.starts_with('[') {
-            let header = trimmed.split('#').next().unwrap_or("").trim();
-            table = header
-                .trim_start_matches('[')
-                .trim_end_matches(']')
-                .trim()
-                .to_string();
-            continue;
-        }
-        let rest = &line[lead..];
-        let name = if table == "robot" {
-            key.to_string()
-        } else if table.is_empty() {
-            format!("robot.{key}")
-        } else {
-            continue;
-        };
-        let Some(after) = rest.strip_prefix(name.as_str()) else {
-            continue;
-        };
-        let after_ws = after.trim_start_matches([' ', '\t']);
-        let Some(value_part) = after_ws.strip_prefix('=') else {
-            continue;
-        };
-        let value_ws = value_part.trim_start_matches([' ', '\t']);
-        let value_start = start + lead + name.len() + (after.len() - value_ws.len());
-        let len = value_ws
-            .find(|c: char| c.is_whitespace() || c == '#')
-            .unwrap_or(value_ws.len());
-        found.push(value_start..value_start + len);
+/// `text` (a config) with `[create2] KEY = value`: the value replaced where the key is
+/// written, else a line `KEY = value` added after the table's last line; every other byte
+/// kept (comments, layout, line endings: the parser says where things are, the text is
+/// spliced). An error if the file has no `[create2]` table or the key is not a number.
+pub fn set_create2_key(text: &str, key: &str, value: f64) -> anyhow::Result<String> {
+    let doc = toml_edit::ImDocument::parse(text).context("the config is not TOML")?;
+    let table = doc
+        .as_table()
+        .get("create2")
+        .and_then(toml_edit::Item::as_table_like)
+        .context("the config has no [create2] table")?;
+    let repr = toml_edit::Value::from(value).to_string();
+    let repr = repr.trim();
+    let splice = |at: std::ops::Range<usize>, with: &str| {
+        format!("{}{with}{}", &text[..at.start], &text[at.end..])
+    };
+    if let Some(item) = table.get(key) {
+        let old = item
+            .as_value()
+            .with_context(|| format!("[create2] {key} is not a plain value"))?;
+        anyhow::ensure!(
+            old.as_float().is_some() || old.as_integer().is_some(),
+            "[create2] {key} is written as `{}`, not a number",
+            old.to_string().trim()
+        );
+        let span = old.span().context("the parser lost the value's place")?;
+        return Ok(splice(span, repr));
     }
-    match found.as_slice() {
-        [range] => {
-            let old = &text[range.clone()];
-            anyhow::ensure!(
-                old.parse::<f64>().is_ok(),
-                "[robot] {key} is written as `{old}`, not a plain number"
-            );
-            Ok(format!(
-                "{}{value}{}",
-                &text[..range.start],
-                &text[range.end..]
-            ))
+    // After the line where the table's last value (or its header) ends.
+    let end = table
+        .iter()
+        .filter_map(|(_, item)| item.span())
+        .chain(doc.as_table().get("create2").and_then(|t| t.span()))
+        .map(|span| span.end)
+        .max()
+        .context("the parser lost the [create2] table's place")?;
+    // The new line ends as the line before it does.
+    Ok(match text[end..].find('\n').map(|n| end + n + 1) {
+        Some(at) => {
+            let eol = if text[..at].ends_with("\r\n") {
+                "\r\n"
+            } else {
+                "\n"
+            };
+            splice(at..at, &format!("{key} = {repr}{eol}"))
         }
-        [] => bail!("no `{key} = ...` line in the config's [robot] table"),
-        _ => bail!("`{key}` is written more than once in the config's [robot] table"),
-    }
+        None => format!("{text}\n{key} = {repr}\n"),
+    })
 }
 
 /// Writes `text` over `path` through a temporary beside it and a rename, keeping the
@@ -206,42 +193,30 @@ fn read_line() -> anyhow::Result<Option<String>> {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let (config, mut robot) = connect(&args.config)?;
     let key = args.measure.key();
-    // As written (0.4, not 0.4000000059604645).
-    let shortest = |v: f32| v.to_string().parse::<f64>().unwrap_or(f64::from(v));
+    let k = config.create2.clone().unwrap_or_default();
     let (old, unit, action, done) = match args.measure {
-        Measure::Step => (
-            shortest(config.robot.step_m),
-            "m",
-            Action::Forward,
-            Outcome::Moved,
-        ),
-        Measure::Turn => (
-            shortest(config.robot.turn_deg),
-            "degrees",
-            Action::Left,
-            Outcome::Turned,
-        ),
+        Measure::Step => (k.distance_scale, "m", Action::Forward, Outcome::Moved),
+        Measure::Turn => (k.turn_scale, "degrees", Action::Left, Outcome::Turned),
     };
-    let target = args.target.unwrap_or(match args.measure {
-        Measure::Step => TRAINED_STEP_M,
-        Measure::Turn => TRAINED_TURN_DEG,
-    });
-    anyhow::ensure!(
-        target.is_finite() && target > 0.0,
-        "--target {target}: a move must be a positive number of {unit}"
-    );
     let count = args.count.unwrap_or(match args.measure {
         Measure::Step => 5,
-        Measure::Turn => (360.0 / target).round().clamp(1.0, 50.0) as u32,
+        Measure::Turn => (360.0 / f64::from(config.robot.turn_deg))
+            .round()
+            .clamp(1.0, 50.0) as u32,
     });
+    let (moves, size) = match args.measure {
+        Measure::Step => (
+            "forward steps",
+            format!("step_m = {} m", config.robot.step_m),
+        ),
+        Measure::Turn => (
+            "left turns",
+            format!("turn_deg = {}", config.robot.turn_deg),
+        ),
+    };
     let _ = writeln!(
         std::io::stderr(),
-        "driving {count} {} of {key} = {old} {unit}",
-        if action == Action::Forward {
-            "forward steps"
-        } else {
-            "left turns"
-        }
+        "driving {count} {moves} of {size}, {key} = {old}"
     );
     let start = robot.pose().unwrap_or_default();
     let mut heading = start.heading;
@@ -281,11 +256,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Measure::Step => path,
         Measure::Turn => turned,
     };
-    let commanded = old * f64::from(count);
-    outln!(
-        "commanded {commanded:.4} {unit}, odometry measured {odometry:.4} {unit} \
-         (the robot is stopped and in Passive)"
-    )?;
+    outln!("odometry measured {odometry:.4} {unit} (the robot is stopped and in Passive)")?;
     let question = match args.measure {
         Measure::Step => "metres travelled, measured against the tape mark",
         Measure::Turn => "degrees turned, measured against the tape mark",
@@ -300,42 +271,41 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             line.trim()
         )
     })?;
-    let new = corrected(old, count, measured, target, unit)
+    let new = corrected(old, odometry, measured, unit)
         .map_err(|e| e.context("the config is unchanged"))?;
-    let written = match args.measure {
-        Measure::Step => format!("{new:.4}"),
-        Measure::Turn => format!("{new:.2}"),
-    };
+    // Four decimals: a tape measures to a millimetre in metres.
+    let new = (new * 1e4).round() / 1e4;
     let path = &args.config;
     let text = vmsr_runtime::input::read_text(path, vmsr_runtime::input::TEXT_LIMIT, "a config")
         .with_context(|| format!("cannot read {}", path.display()))?;
-    let new_text = replace_robot_key(&text, key, &written)
-        .with_context(|| format!("{}: set [robot] {key} = {written} by hand", path.display()))?;
+    let new_text = set_create2_key(&text, key, new)
+        .with_context(|| format!("{}: set [create2] {key} = {new} by hand", path.display()))?;
     let check = Config::parse(&new_text, path).with_context(|| {
         format!(
-            "{}: {key} = {written} would make the config invalid; it is unchanged",
+            "{}: {key} = {new} would make the config invalid; it is unchanged",
             path.display()
         )
     })?;
+    let k = check.create2.unwrap_or_default();
     let back = match args.measure {
-        Measure::Step => f64::from(check.robot.step_m),
-        Measure::Turn => f64::from(check.robot.turn_deg),
+        Measure::Step => k.distance_scale,
+        Measure::Turn => k.turn_scale,
     };
     anyhow::ensure!(
-        (back - written.parse::<f64>().unwrap_or(f64::NAN)).abs() < 1e-3,
-        "{}: rewriting [robot] {key} did not take; set it to {written} by hand",
+        back == new,
+        "{}: writing [create2] {key} did not take; set it to {new} by hand",
         path.display()
     );
     if args.dry_run {
         return outln!(
-            "measured {measured} {unit}: [robot] {key} would be {written} (was {old}); \
+            "measured {measured} {unit}: [create2] {key} would be {new} (was {old}); \
              --dry-run: {} unchanged",
             path.display()
         );
     }
     rewrite(path, &new_text)?;
     outln!(
-        "measured {measured} {unit}: [robot] {key} = {written} (was {old}) written to {}",
+        "measured {measured} {unit}: [create2] {key} = {new} (was {old}) written to {}",
         path.display()
     )
 }
@@ -345,33 +315,48 @@ mod tests {
     use super::*;
 
     #[test]
-    fn only_the_value_changes() {
-        let text = "# robot\nbackend = \"create2\"\n[robot]\nradius_m = 0.17 # r\n\
-                    step_m   =  0.40   # one step\nturn_deg=30\n[create2]\nstep_m = 9\n";
-        let out = replace_robot_key(text, "step_m", "0.3812").unwrap();
-        assert_eq!(out, text.replace("0.40   #", "0.3812   #"));
-        let out = replace_robot_key(text, "turn_deg", "31.50").unwrap();
-        assert_eq!(out, text.replace("turn_deg=30", "turn_deg=31.50"));
-        assert!(replace_robot_key("[robot]\nradius_m = 1\n", "step_m", "1").is_err());
-        let twice = "[robot]\nstep_m = 1\n[robot]\nstep_m = 2\n";
-        assert!(replace_robot_key(twice, "step_m", "1").is_err());
-        let dotted = "robot.step_m = 0.4\r\n[camera]\n";
+    fn only_the_value_changes_or_the_key_is_added() {
+        let text = "# robot\r\nbackend = \"create2\"\n[robot]\nstep_m = 0.40 # one step\n\
+                    [create2]\nport = \"/dev/create2\"\ndistance_scale   =  1.0   # tape\n\
+                    [agent]\nsteps = 4\n";
+        let out = set_create2_key(text, "distance_scale", 1.0312).unwrap();
+        assert_eq!(out, text.replace("=  1.0   #", "=  1.0312   #"));
+        // Left out: added to [create2], nothing else moved.
+        let out = set_create2_key(text, "turn_scale", 0.97).unwrap();
+        assert_eq!(out, text.replace("# tape\n", "# tape\nturn_scale = 0.97\n"));
+        let int = "[create2]\nport = \"p\"\nturn_scale = 1\n";
         assert_eq!(
-            replace_robot_key(dotted, "step_m", "0.5").unwrap(),
-            "robot.step_m = 0.5\r\n[camera]\n"
+            set_create2_key(int, "turn_scale", 1.05).unwrap(),
+            "[create2]\nport = \"p\"\nturn_scale = 1.05\n"
         );
+        let dotted = "create2.port = \"p\"\ncreate2.turn_scale = 1.0\n";
+        assert_eq!(
+            set_create2_key(dotted, "turn_scale", 1.1).unwrap(),
+            "create2.port = \"p\"\ncreate2.turn_scale = 1.1\n"
+        );
+        for (bad, says) in [
+            ("[robot]\nstep_m = 1\n", "no [create2]"),
+            ("[create2]\nturn_scale = \"x\"\n", "not a number"),
+            ("[create2\n", "not TOML"),
+        ] {
+            let e = set_create2_key(bad, "turn_scale", 1.0).unwrap_err();
+            assert!(format!("{e:#}").contains(says), "{bad}: {e:#}");
+        }
     }
 
     #[test]
-    fn wild_measurements_are_refused() {
-        let new = corrected(0.4, 5, 2.2, 0.4, "m").unwrap();
-        assert!((new - 0.4 * 2.0 / 2.2).abs() < 1e-12);
-        // Calibrating again with the corrected value, which now goes 0.40 m, keeps it.
-        let again = corrected(new, 5, 2.0, 0.4, "m").unwrap();
-        assert!((again - new).abs() < 1e-12);
+    fn the_scale_follows_the_tape_and_wild_measurements_are_refused() {
+        // Odometry said 2.0 m, the tape 2.2 m: the wheels go 1.1 times what they count.
+        let new = corrected(1.0, 2.0, 2.2, "m").unwrap();
+        assert!((new - 1.1).abs() < 1e-12);
+        // Calibrating again, odometry now right, keeps it.
+        assert!((corrected(new, 2.2, 2.2, "m").unwrap() - new).abs() < 1e-12);
         for bad in [f64::NAN, f64::INFINITY, 0.0, -2.0, 0.9, 4.5] {
-            assert!(corrected(0.4, 5, bad, 0.4, "m").is_err(), "{bad}");
+            assert!(corrected(1.0, 2.0, bad, "m").is_err(), "{bad}");
         }
-        assert!((corrected(30.0, 12, 360.0, 30.0, "degrees").unwrap() - 30.0).abs() < 1e-12);
+        assert!(corrected(1.0, 0.0, 1.0, "m").is_err());
+        // Each factor believable, the product outside 0.5..=2.
+        let e = corrected(1.9, 360.0, 396.0, "degrees").unwrap_err();
+        assert!(e.to_string().contains("outside"), "{e}");
     }
 }

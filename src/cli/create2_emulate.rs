@@ -104,10 +104,17 @@ pub struct FaultArgs {
         default_value = "both"
     )]
     pub wheel_drop_side: WheelSide,
+    /// At S emulated seconds, press the Clean button and hold it for half a second (a
+    /// driver in Safe mode takes it as the operator's stop).
+    #[arg(long, value_name = "S", value_parser = event_time, allow_negative_numbers = true)]
+    pub press_clean_at: Option<f64>,
     /// Report the OI mode one too high in packet 35, as some 600-series firmware does.
     #[arg(long)]
     pub mode_off_by_one: bool,
 }
+
+/// Emulated seconds `--press-clean-at` holds the Clean button down.
+const CLEAN_HELD_S: f64 = 0.5;
 
 #[derive(Clone, Copy, Debug, Default, clap::ValueEnum)]
 pub enum WheelSide {
@@ -230,6 +237,9 @@ struct Schedule {
     force_passive: Option<f64>,
     cliff: Option<(f64, [bool; 4])>,
     wheel_drop: Option<(f64, WheelSide)>,
+    /// When the Clean button goes down, then up.
+    clean: Option<f64>,
+    clean_release: Option<f64>,
 }
 
 impl Schedule {
@@ -256,6 +266,8 @@ impl Schedule {
                 .cliff_at
                 .map(|t| (t, f.cliff_sensors.unwrap_or([false, true, true, false]))),
             wheel_drop: f.wheel_drop_at.map(|t| (t, f.wheel_drop_side)),
+            clean: f.press_clean_at,
+            clean_release: None,
         }
     }
 
@@ -303,6 +315,17 @@ impl Schedule {
                 faults.set_wheel_drops(l, r);
                 eprintln!("fault: wheel drop at {t:.1} s");
             }
+        }
+        if self.clean.is_some_and(|at| t >= at) {
+            self.clean = None;
+            self.clean_release = Some(t + CLEAN_HELD_S);
+            faults.set_buttons(vmsr_sim::emulator::faults::CLEAN);
+            eprintln!("fault: Clean button pressed at {t:.1} s");
+        }
+        if self.clean_release.is_some_and(|at| t >= at) {
+            self.clean_release = None;
+            faults.set_buttons(0);
+            eprintln!("fault: Clean button released at {t:.1} s");
         }
     }
 }

@@ -47,7 +47,7 @@ fn stream_baud(s: &str) -> Result<u32, String> {
     match baud(s)? {
         STREAM_BAUD => Ok(STREAM_BAUD),
         b => Err(format!(
-            "{b}: the sensor stream (35 bytes every 15 ms) needs 115200; a robot left at {b} \
+            "{b}: the sensor stream (37 bytes every 15 ms) needs 115200; a robot left at {b} \
              returns to 115200 when its battery is taken out"
         )),
     }

@@ -1,5 +1,6 @@
 //! Exit statuses of the commands that drive, in one place, so that a script or a service
-//! manager can tell how a run ended (systemd: `RestartPreventExitStatus=2 4 5`). A stop signal
+//! manager can tell how a run ended (systemd: `SuccessExitStatus=6 130 143`,
+//! `RestartPreventExitStatus=2 4 5`). A stop signal
 //! (SIGINT, SIGTERM) does not end the process: it is recorded, the command stops the wheels,
 //! leaves the robot in Passive and writes what it has, and the process exits 128 + the
 //! signal's number, the status a shell reports for a process a signal ended.
@@ -16,7 +17,8 @@ pub const SUCCESS: u8 = 0;
 pub const ERROR: u8 = 1;
 /// Bad command-line usage (clap's own status).
 pub const USAGE: u8 = 2;
-/// `goto`: the step budget ran out before the goal was reached.
+/// `goto`: the step budget or the time cap (`--max-minutes`) ran out before the goal was
+/// reached.
 pub const BUDGET_SPENT: u8 = 3;
 /// The robot's safety rules ended the run: a cliff on too many actions in a row, a wheel
 /// drop, the robot not entering or not staying in Safe mode. Restarting does not help until
@@ -26,16 +28,20 @@ pub const SAFETY_STOP: u8 = 4;
 /// (wheels stopped, the robot left in Passive). Restarting does not help until it has been
 /// charged.
 pub const LOW_BATTERY: u8 = 5;
+/// `run`, `goto`, `create2 drive`: someone pressed the robot's Clean button, its stop
+/// button (wheels stopped, the robot left in Passive): as deliberate as a stop signal.
+pub const STOP_BUTTON: u8 = 6;
 /// Stopped by SIGINT (Ctrl-C): 128 + 2.
 pub const SIGINT_STATUS: u8 = 128 + SIGINT as u8;
 /// Stopped by SIGTERM (`systemctl stop`, `kill`): 128 + 15.
 pub const SIGTERM_STATUS: u8 = 128 + SIGTERM as u8;
 
 /// Every status and what it means, as `--help` and the README's "Exit statuses" say.
-pub const STATUSES: [(u8, &str); 8] = [
+pub const STATUSES: [(u8, &str); 9] = [
     (
         SUCCESS,
-        "done: every step run (run), the goal reached (goto), the lines printed (probe)",
+        "done: every step run or the time cap (--max-minutes) reached (run), the goal \
+         reached (goto), the lines printed (probe)",
     ),
     (
         ERROR,
@@ -44,7 +50,8 @@ pub const STATUSES: [(u8, &str); 8] = [
     (USAGE, "bad command-line usage"),
     (
         BUDGET_SPENT,
-        "goto: the step budget ran out before the goal was reached",
+        "goto: the step budget or the time cap (--max-minutes) ran out before the goal was \
+         reached",
     ),
     (
         SAFETY_STOP,
@@ -55,6 +62,11 @@ pub const STATUSES: [(u8, &str); 8] = [
         LOW_BATTERY,
         "run, goto: the battery fell below [create2] min_battery_percent (wheels stopped, \
          the robot left in Passive; run writes its log and summary)",
+    ),
+    (
+        STOP_BUTTON,
+        "run, goto, create2 drive: the robot's Clean button was pressed (wheels stopped, the \
+         robot left in Passive; run writes its log and summary)",
     ),
     (
         SIGINT_STATUS,
@@ -141,6 +153,8 @@ pub enum Cut {
     Safety,
     /// The battery fell below the run's minimum.
     LowBattery,
+    /// The robot's stop button was pressed.
+    Button,
     /// Anything else: the camera, the link, the models, the log.
     Error,
 }
@@ -152,6 +166,7 @@ impl Cut {
         match (signal, kind) {
             (Some(signal), _) => Cut::Signal(signal),
             (None, ErrorKind::Safety) => Cut::Safety,
+            (None, ErrorKind::Stopped) => Cut::Button,
             (None, _) => Cut::Error,
         }
     }
@@ -162,6 +177,7 @@ impl Cut {
             Cut::Signal(signal) => signal_status(signal),
             Cut::Safety => SAFETY_STOP,
             Cut::LowBattery => LOW_BATTERY,
+            Cut::Button => STOP_BUTTON,
             Cut::Error => ERROR,
         }
     }
@@ -173,6 +189,7 @@ impl Cut {
             Cut::Signal(n) => ("signal", Some(signal_name(n))),
             Cut::Safety => ("safety stop", None),
             Cut::LowBattery => ("low battery", None),
+            Cut::Button => ("stop button", None),
             Cut::Error => ("error", None),
         };
         summary["ended"] = ended.into();
@@ -205,6 +222,7 @@ impl Ended {
             Cut::Signal(n) => format!("interrupted by {} ({left})", signal_name(n)),
             Cut::Safety => format!("safety stop: {error} ({left})"),
             Cut::LowBattery => format!("low battery: {error} ({left})"),
+            Cut::Button => format!("stopped at the robot: {error} ({left})"),
             Cut::Error => format!("{error} ({left})"),
         };
         Ended { cut, message }
@@ -255,9 +273,14 @@ mod tests {
                 USAGE,
                 BUDGET_SPENT,
                 SAFETY_STOP,
-                LOW_BATTERY
+                LOW_BATTERY,
+                STOP_BUTTON
             ),
-            (0, 1, 2, 3, 4, 5)
+            (0, 1, 2, 3, 4, 5, 6)
+        );
+        assert_eq!(
+            Cut::classify(None, ErrorKind::Stopped).status(),
+            STOP_BUTTON
         );
         assert_eq!(Cut::LowBattery.status(), LOW_BATTERY);
         let mut summary = serde_json::json!({});

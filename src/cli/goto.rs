@@ -67,6 +67,10 @@ pub struct Args {
     /// Simulated start heading, degrees counter-clockwise from the building's +x axis.
     #[arg(long, allow_hyphen_values = true, value_parser = super::arg::degrees)]
     pub start_heading: Option<f32>,
+    /// Give up, as when the budget is spent (exit 3), before any step that would start this
+    /// many minutes or more after the first.
+    #[arg(long, value_name = "MIN", value_parser = super::arg::minutes, allow_negative_numbers = true)]
+    pub max_minutes: Option<f64>,
     /// No progress line on standard error.
     #[arg(long, short)]
     pub quiet: bool,
@@ -122,6 +126,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         budget,
         frame: (config.camera.width, config.camera.height),
         min_battery_percent: super::run::min_battery_percent(&config),
+        max_minutes: args.max_minutes,
         quiet: args.quiet,
     };
     let started = Instant::now();
@@ -148,6 +153,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             "models": args.models,
             "config": args.config,
             "option_length": agent.subroutine_length(),
+            "time_capped": report.episode.time_capped,
             "wall_s": wall_s,
             "software": format!("vmsr {}", env!("CARGO_PKG_VERSION")),
         });
@@ -159,9 +165,14 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             args.y
         )?;
         outln!(
-            "success: {}, steps {} of {budget}, final distance to the goal {:.2} m (pose estimate)",
+            "success: {}, steps {} of {budget}{}, final distance to the goal {:.2} m (pose estimate)",
             if report.success { "yes" } else { "no" },
             report.episode.steps,
+            if report.episode.time_capped {
+                " (the time cap was reached)"
+            } else {
+                ""
+            },
             report.final_distance_m
         )?;
         outln!(
@@ -240,6 +251,8 @@ struct Drive<'a> {
     /// Stop before a step below this battery percentage, where the base reports one (a
     /// robot's driver: the battery is also in the progress line, its events in the log).
     min_battery_percent: f64,
+    /// `--max-minutes`.
+    max_minutes: Option<f64>,
     quiet: bool,
 }
 
@@ -265,6 +278,9 @@ impl Job for Drive<'_> {
         }
         // A base that reports no battery (the simulator) never stops on it.
         control = control.with_low_battery_stop(self.min_battery_percent);
+        if let Some(minutes) = self.max_minutes {
+            control = control.with_time_cap(super::arg::cap(minutes));
+        }
         // The distance left after each step, by the pose estimate.
         let distance = move |r: &vmsr_runtime::control::StepRecord<'_>| {
             r.pose.map(|p| format!("goal {:.2} m", goal.distance(&p)))

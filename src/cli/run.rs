@@ -6,7 +6,8 @@
 //! known) into an output folder it prints, and a progress line per step on standard error
 //! (`--quiet`: none). On a Create 2 each step's log line has the driver's events and the
 //! battery, the summary their totals, and a battery below `[create2] min_battery_percent`
-//! ends the run before its next step.
+//! ends the run before its next step. `--max-minutes` caps a run's time: it ends cleanly before
+//! the first step past the cap.
 //! SIGINT (Ctrl-C) or SIGTERM stops the wheels and leaves the robot in Passive; a run cut
 //! short, by a signal, a safety stop, a low battery or an error in the loop, still writes its
 //! summary, which says how it ended (the exit statuses: `super::exit`).
@@ -42,6 +43,10 @@ pub struct Args {
     /// Model folder; default: the config's `[agent] models`.
     #[arg(long)]
     pub models: Option<PathBuf>,
+    /// Stop, cleanly (exit 0, `ended: "time cap"`), before any step that would start this many
+    /// minutes or more after the first; a step under way is finished.
+    #[arg(long, value_name = "MIN", value_parser = super::arg::minutes, allow_negative_numbers = true)]
+    pub max_minutes: Option<f64>,
     /// No progress line on standard error.
     #[arg(long, short)]
     pub quiet: bool,
@@ -82,6 +87,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         steps,
         out: &out,
         min_battery_percent: min_battery_percent(&config),
+        max_minutes: args.max_minutes,
         quiet: args.quiet,
     };
     #[cfg(feature = "lab")]
@@ -112,6 +118,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "ended": "done",
         "exit_status": exit::SUCCESS,
     });
+    if report.time_capped {
+        summary["ended"] = "time cap".into();
+    }
+    if let Some(minutes) = args.max_minutes {
+        summary["max_minutes"] = minutes.into();
+    }
     if let Some(end) = &end {
         end.cut.describe(&mut summary);
         if !matches!(end.cut, exit::Cut::Signal(_)) {
@@ -126,8 +138,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         describe_telemetry(&mut summary, &first, &last, explore.min_battery_percent);
     }
     outln!(
-        "{label}: {} steps, forward moves {}, collisions {} ({:.1} %), {:.1} s",
+        "{label}: {} steps{}, forward moves {}, collisions {} ({:.1} %), {:.1} s",
         report.steps,
+        if report.time_capped {
+            format!(" of {steps} (the time cap was reached)")
+        } else {
+            String::new()
+        },
         report.forwards,
         report.forward_collisions,
         summary["collision_rate"].as_f64().unwrap_or(0.0) * 100.0,
@@ -234,6 +251,8 @@ struct Explore<'a> {
     out: &'a Path,
     /// Stop before a step below this battery percentage, where the base reports one.
     min_battery_percent: f64,
+    /// `--max-minutes`.
+    max_minutes: Option<f64>,
     quiet: bool,
 }
 
@@ -260,6 +279,9 @@ impl Job for Explore<'_> {
         }
         // A base that reports no battery (the simulator) never stops on it.
         control = control.with_low_battery_stop(self.min_battery_percent);
+        if let Some(minutes) = self.max_minutes {
+            control = control.with_time_cap(super::arg::cap(minutes));
+        }
         if let Some(progress) = super::progress::callback(self.quiet, |_| None) {
             control = control.with_progress(progress);
         }

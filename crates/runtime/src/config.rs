@@ -109,7 +109,18 @@ pub struct Create2Config {
     /// `vmsr run` and `vmsr goto` stop, wheels stopped and the robot left in Passive, before a
     /// step when the battery is below this percentage of its capacity (0: never).
     pub min_battery_percent: f64,
+    /// Real distance over what the encoders' nominal 0.4446 mm a count says (1: the OI
+    /// spec's wheels). Odometry, and so every step, uses it; `vmsr create2 calibrate
+    /// --measure step` writes it.
+    pub distance_scale: f64,
+    /// Real rotation over what the encoders say with the nominal 235 mm wheel base;
+    /// `vmsr create2 calibrate --measure turn` writes it.
+    pub turn_scale: f64,
 }
+
+/// The range a calibration scale may take: a factor 2 off is a wrong count or a wrong unit,
+/// not a robot.
+pub const SCALE_RANGE: std::ops::RangeInclusive<f64> = 0.5..=2.0;
 
 impl Default for Create2Config {
     /// The driver's own defaults, so they are written down once (`DriverSettings::default`).
@@ -130,6 +141,8 @@ impl Default for Create2Config {
             action_timeout_s: d.action_timeout.as_secs_f64(),
             time_scale: 1.0,
             min_battery_percent: DEFAULT_MIN_BATTERY_PERCENT,
+            distance_scale: 1.0,
+            turn_scale: 1.0,
         }
     }
 }
@@ -160,7 +173,7 @@ impl Create2Config {
             reconnect_attempts: self.reconnect_attempts,
             reconnect_backoff: Duration::from_millis(self.reconnect_backoff_ms),
             action_timeout: Duration::from_secs_f64(self.action_timeout_s),
-            geometry: crate::create2::Geometry::default(),
+            geometry: crate::create2::Geometry::scaled(self.distance_scale, self.turn_scale),
         }
     }
 }
@@ -486,7 +499,7 @@ impl Config {
                 k.baud == crate::create2::STREAM_BAUD,
                 "create2.baud",
                 k.baud.into(),
-                "expected 115200: the sensor stream (35 bytes every 15 ms) does not fit a slower \
+                "expected 115200: the sensor stream (37 bytes every 15 ms) does not fit a slower \
                  line; a robot left at 19200 returns to 115200 when its battery is taken out",
             )?;
             check(
@@ -562,6 +575,17 @@ impl Config {
                 "expected a percentage of the battery's capacity in 0..=100 (0: never stop for \
                  the battery)",
             )?;
+            for (key, v) in [
+                ("create2.distance_scale", k.distance_scale),
+                ("create2.turn_scale", k.turn_scale),
+            ] {
+                check(
+                    SCALE_RANGE.contains(&v),
+                    key,
+                    v,
+                    "expected a calibration factor in 0.5..=2 (1: uncalibrated)",
+                )?;
+            }
         } else if self.backend == Backend::Create2 {
             return Err(ConfigError::Range {
                 path: path.to_owned(),

@@ -23,6 +23,9 @@ pub enum ErrorKind {
     Protocol,
     /// The device refused or stopped for safety (cliff, wheel drop, passive mode).
     Safety,
+    /// Someone at the device asked it to stop (a robot's stop button): as deliberate as a
+    /// stop signal, so nothing should start it again on its own.
+    Stopped,
     /// Anything else.
     Other,
 }

@@ -119,6 +119,9 @@ pub struct EpisodeReport {
     pub forward_collisions: u32,
     /// Start pose then the pose after every step, where the base knows it.
     pub poses: Vec<Pose>,
+    /// The loop's time cap ended the episode before its steps were done.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub time_capped: bool,
 }
 
 impl EpisodeReport {
@@ -169,6 +172,8 @@ pub struct ControlLoop<C: Camera, B: Base> {
     moved_at: Option<std::time::Instant>,
     /// Stop before a step when the battery is below this percentage (0: never).
     min_battery_percent: f64,
+    /// End an episode, cleanly, before a step that would start this long after it began.
+    time_cap: Option<std::time::Duration>,
     progress: Option<Progress>,
 }
 
@@ -190,6 +195,7 @@ impl<C: Camera, B: Base> ControlLoop<C, B> {
             wall_clock: false,
             moved_at: None,
             min_battery_percent: 0.0,
+            time_cap: None,
             progress: None,
         }
     }
@@ -200,6 +206,29 @@ impl<C: Camera, B: Base> ControlLoop<C, B> {
     pub fn with_low_battery_stop(mut self, min_percent: f64) -> Self {
         self.min_battery_percent = min_percent;
         self
+    }
+
+    /// Ends an episode before any step that would start `cap` (wall-clock) or more after the
+    /// episode began: the wheels stopped, the episode report marked
+    /// [`EpisodeReport::time_capped`], no error. A step under way is finished first.
+    pub fn with_time_cap(mut self, cap: std::time::Duration) -> Self {
+        self.time_cap = Some(cap);
+        self
+    }
+
+    /// Before a step of an episode that began at `started`: whether its time cap, if any, has
+    /// been reached (the wheels are then told to stop).
+    pub(crate) fn time_is_up(
+        &mut self,
+        started: std::time::Instant,
+    ) -> Result<bool, LoopError<C::Error, B::Error>> {
+        match self.time_cap {
+            Some(cap) if started.elapsed() >= cap => {
+                self.base.stop().map_err(LoopError::Base)?;
+                Ok(true)
+            }
+            _ => Ok(false),
+        }
     }
 
     /// Calls `progress` after every logged step.
@@ -373,6 +402,10 @@ impl<C: Camera, B: Base> ControlLoop<C, B> {
         *report = EpisodeReport::starting_at(self.base.pose(), steps);
         let started = std::time::Instant::now();
         for step in 0..steps {
+            if self.time_is_up(started)? {
+                report.time_capped = true;
+                break;
+            }
             self.check_battery()?;
             let before = self.telemetry();
             let tick = self.tick(agent)?;

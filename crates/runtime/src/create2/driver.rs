@@ -24,18 +24,22 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
-/// The packets the driver streams: bumps and drops, cliffs, charging state, voltage, current,
-/// charge, capacity, OI mode, encoders. 19 data bytes + 13 ids + 3 = 35 bytes a
+/// The packets the driver streams: bumps and drops, cliffs, buttons, charging state, voltage,
+/// current, charge, capacity, OI mode, encoders. 20 data bytes + 14 ids + 3 = 37 bytes a
 /// frame, far under the 172 a 15 ms frame allows at 115200 baud.
-pub const STREAM_IDS: [u8; 13] = [7, 9, 10, 11, 12, 21, 22, 23, 25, 26, 35, 43, 44];
+pub const STREAM_IDS: [u8; 14] = [7, 9, 10, 11, 12, 18, 21, 22, 23, 25, 26, 35, 43, 44];
 
 /// Actions in a row that may end on a cliff before the driver stops for good. A cliff makes
 /// every move a short back-off, and a robot that keeps sensing one (a stair edge all around,
 /// a dirty or failed sensor) would otherwise reverse blind for the whole run.
 pub const CLIFF_LIMIT: u32 = 3;
 
+/// How long, after a press of the Clean button, the driver waits for its release before the
+/// robot may be left in Passive (see `Create2::await_release`).
+pub const BUTTON_RELEASE_WAIT: Duration = Duration::from_secs(3);
+
 /// The only baud rate the driver streams at: a 15 ms period at 115200 8N1 carries 172 bytes,
-/// at 19200 only 28, fewer than the 35-byte frame of [`STREAM_IDS`].
+/// at 19200 only 28, fewer than the 37-byte frame of [`STREAM_IDS`].
 pub const STREAM_BAUD: u32 = 115_200;
 
 /// How the driver moves and when it gives up (from `[create2]` in the config).
@@ -149,6 +153,10 @@ pub struct Create2<C: Connector, K: Clock = SystemClock> {
     /// Actions in a row that ended on a cliff (see [`CLIFF_LIMIT`]).
     cliff_ticks: u32,
     interrupt: Arc<AtomicBool>,
+    /// The Clean button was seen pressed: every move from then on is refused (the robot's
+    /// own stop button, for whoever stands beside it). Never cleared: a new driver starts
+    /// afresh.
+    stop_pressed: bool,
     buf: [u8; 1024],
 }
 
@@ -216,6 +224,7 @@ impl<C: Connector, K: Clock> Create2<C, K> {
             events: Events::default(),
             cliff_ticks: 0,
             interrupt: Arc::new(AtomicBool::new(false)),
+            stop_pressed: false,
             buf: [0; 1024],
         })
     }
@@ -232,6 +241,12 @@ impl<C: Connector, K: Clock> Create2<C, K> {
             odometry_glitches: self.odometry.glitches(),
             ..self.stats
         }
+    }
+
+    /// Whether the robot's Clean button has been pressed since the driver connected (every
+    /// move since is refused with [`DriverError::StopButton`]).
+    pub fn stop_pressed(&self) -> bool {
+        self.stop_pressed
     }
 
     /// The newest value of every streamed packet.
@@ -403,11 +418,12 @@ impl<C: Connector, K: Clock> Create2<C, K> {
             Err(e) => return Err(io(e)),
         };
         let mut frames = 0;
-        let (parser, latest, odometry, events) = (
+        let (parser, latest, odometry, events, stop_pressed) = (
             &mut self.parser,
             &mut self.latest,
             &mut self.odometry,
             &mut self.events,
+            &mut self.stop_pressed,
         );
         let offset = self.mode_offset;
         parser.feed(&self.buf[..n], |values| {
@@ -419,6 +435,7 @@ impl<C: Connector, K: Clock> Create2<C, K> {
             events.bump |= values.bumped().unwrap_or(false);
             events.wheel_drop |= values.wheel_dropped().unwrap_or(false);
             events.cliff |= values.any_cliff().unwrap_or(false);
+            *stop_pressed |= values.clean_pressed().unwrap_or(false);
             if let Some(m) = values.get(35) {
                 events.passive |= OiMode::from_raw(m - offset) == Some(OiMode::Passive);
             }
@@ -450,6 +467,13 @@ impl<C: Connector, K: Clock> Create2<C, K> {
                 let _ = self.drive((0, 0));
                 return Err(DriverError::Interrupted);
             }
+            if self.stop_pressed {
+                let _ = self.drive((0, 0));
+                self.await_release();
+                return Err(DriverError::StopButton {
+                    port: self.port.clone(),
+                });
+            }
             let left = self.settings.frame_timeout.saturating_sub(self.frame_age());
             match self.pump(left.min(Duration::from_millis(20)), during) {
                 Ok(n) if n > 0 => return Ok(()),
@@ -470,6 +494,30 @@ impl<C: Connector, K: Clock> Create2<C, K> {
                     let _ = self.drive((0, 0));
                     self.recover()?;
                 }
+            }
+        }
+    }
+
+    /// After a press of the Clean button, wheels stopped: waits in Safe mode, up to
+    /// [`BUTTON_RELEASE_WAIT`], for the button to come up, so that it is not still held when
+    /// the robot is left in Passive, where Clean starts the robot's own cleaning. Best effort:
+    /// the stop has been made either way.
+    fn await_release(&mut self) {
+        let start = self.clock.now();
+        // Also bounded in reads, for a clock that does not move while the link is read.
+        let reads = BUTTON_RELEASE_WAIT.as_millis() / 10;
+        for _ in 0..reads {
+            if self.latest.clean_pressed() != Some(true)
+                || self.clock.now().saturating_sub(start) >= BUTTON_RELEASE_WAIT
+            {
+                return;
+            }
+            let wait = Duration::from_millis(20);
+            if self
+                .pump(wait, "waiting for the Clean button's release")
+                .is_err()
+            {
+                return;
             }
         }
     }
@@ -899,6 +947,6 @@ mod tests {
         // stream; keep a frame under 172 bytes.
         let body: usize = STREAM_IDS.iter().map(|&id| 1 + data_len(id).unwrap()).sum();
         assert!(body + 3 < 172, "{} bytes", body + 3);
-        assert_eq!(body + 3, 35);
+        assert_eq!(body + 3, 37);
     }
 }

@@ -17,7 +17,7 @@ pub enum DriverError {
         during: &'static str,
         source: std::io::Error,
     },
-    #[error("{port}: no valid sensor frame for {waited_ms} ms while {during} ({stats}); check the cable, the baud rate (115200) and that the robot is awake")]
+    #[error("{port}: no valid sensor frame for {waited_ms} ms while {during} ({stats}); check the cable, the baud rate (115200) and that the robot is awake (after five minutes in Passive it sleeps: press Clean once to wake it)")]
     NoFrames {
         port: String,
         during: &'static str,
@@ -55,6 +55,8 @@ pub enum DriverError {
     },
     #[error("interrupted; wheels stopped")]
     Interrupted,
+    #[error("{port}: the robot's Clean button was pressed; wheels stopped")]
+    StopButton { port: String },
     #[error("bad command: {0}")]
     Command(#[from] super::opcode::CommandError),
 }
@@ -77,6 +79,7 @@ impl crate::hal::Error for DriverError {
             DriverError::NotSafe { .. }
             | DriverError::WheelDrop { .. }
             | DriverError::Cliff { .. } => ErrorKind::Safety,
+            DriverError::StopButton { .. } => ErrorKind::Stopped,
             DriverError::ReconnectFailed { last, .. } => last.kind(),
             DriverError::Interrupted | DriverError::Command(_) => ErrorKind::Other,
         }

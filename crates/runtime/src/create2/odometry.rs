@@ -34,6 +34,21 @@ impl Default for Geometry {
     }
 }
 
+impl Geometry {
+    /// The nominal geometry corrected by calibration (`vmsr create2 calibrate`): distances by
+    /// `distance` (real wheel travel per count over the nominal: worn tyres, a soft floor),
+    /// headings by `turn` (real rotation over what the nominal wheel base makes of the same
+    /// counts: wheel slip on turns). Independent: the wheel base is scaled with `distance`
+    /// too, so correcting distances leaves headings as they were.
+    pub fn scaled(distance: f64, turn: f64) -> Geometry {
+        let g = Geometry::default();
+        Geometry {
+            mm_per_count: g.mm_per_count * distance,
+            wheel_base_mm: g.wheel_base_mm * distance / turn,
+        }
+    }
+}
+
 /// Dead-reckoned pose from successive encoder samples (double precision: small steps add up).
 #[derive(Clone, Debug)]
 pub struct Odometry {
@@ -150,6 +165,31 @@ impl Odometry {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn distance_and_turn_scales_correct_one_thing_each() {
+        let counts = 200i16;
+        let run = |g: Geometry, l: i16, r: i16| {
+            let mut o = Odometry::new(g, Pose::default());
+            o.update(0, 0);
+            // In small steps, as frames come.
+            for k in 1..=20 {
+                o.update(l / 20 * k, r / 20 * k);
+            }
+            (o.travel_mm(), o.heading_unwrapped())
+        };
+        let (plain, _) = run(Geometry::default(), counts, counts);
+        let (scaled, _) = run(Geometry::scaled(1.1, 0.9), counts, counts);
+        assert!((scaled.0 - 1.1 * plain.0).abs() < 1e-9);
+        let (_, spin) = run(Geometry::default(), -counts, counts);
+        let (_, spin_d) = run(Geometry::scaled(1.1, 1.0), -counts, counts);
+        let (_, spin_t) = run(Geometry::scaled(1.1, 0.9), -counts, counts);
+        assert!(
+            (spin_d - spin).abs() < 1e-9,
+            "a distance scale leaves turns"
+        );
+        assert!((spin_t - 0.9 * spin).abs() < 1e-9);
+    }
 
     #[test]
     fn wrap_forward_and_backward_is_a_small_step() {

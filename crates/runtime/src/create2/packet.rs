@@ -260,6 +260,11 @@ impl SensorValues {
     pub fn right_encoder(&self) -> Option<i16> {
         self.get(44).map(|v| v as i16)
     }
+    /// The Clean button held down (packet 18 bit 0). In Safe and Full mode the robot only
+    /// reports its buttons; in Passive, Clean starts a cleaning cycle.
+    pub fn clean_pressed(&self) -> Option<bool> {
+        self.flag(18, 0)
+    }
     /// Light bumper bits (packet 45): left, front-left, centre-left, centre-right,
     /// front-right, right.
     pub fn light_bumper(&self) -> Option<u8> {

@@ -7,8 +7,11 @@
 
 use super::robot::Hazards;
 use rand::Rng;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicU8, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};
+
+/// The Clean button's bit in packet 18 (and [`Faults::set_buttons`]).
+pub const CLEAN: u8 = 1;
 
 #[derive(Debug, Default)]
 struct Switches {
@@ -22,6 +25,7 @@ struct Switches {
     force_passive: AtomicBool,
     cliff: [AtomicBool; 4],
     wheel_drop: [AtomicBool; 2],
+    buttons: AtomicU8,
     mode_off_by_one: AtomicBool,
 }
 
@@ -96,6 +100,16 @@ impl Faults {
         self.s.wheel_drop[1].store(right, Ordering::Relaxed);
     }
 
+    /// The robot's buttons held down, packet 18's bits (bit 0 Clean, [`CLEAN`]); 0 releases
+    /// them all.
+    pub fn set_buttons(&self, buttons: u8) {
+        self.s.buttons.store(buttons, Ordering::Relaxed);
+    }
+
+    pub fn buttons(&self) -> u8 {
+        self.s.buttons.load(Ordering::Relaxed)
+    }
+
     /// Report OI mode one too high in packet 35, as some 600-series firmware does.
     pub fn set_mode_off_by_one(&self, on: bool) {
         self.s.mode_off_by_one.store(on, Ordering::Relaxed);
@@ -112,6 +126,7 @@ impl Faults {
         self.s.force_passive.store(false, Ordering::Relaxed);
         self.set_cliffs([false; 4]);
         self.set_wheel_drops(false, false);
+        self.set_buttons(0);
         self.set_mode_off_by_one(false);
     }
 

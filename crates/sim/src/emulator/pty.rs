@@ -405,6 +405,7 @@ impl Runner {
                 self.robot.force_passive();
             }
             self.robot.set_hazards(self.faults.hazards());
+            self.robot.set_buttons(self.faults.buttons());
             self.robot
                 .set_mode_off_by_one(self.faults.mode_off_by_one());
             self.faults.text_between_frames(&mut text);

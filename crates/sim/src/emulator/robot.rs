@@ -102,6 +102,9 @@ pub struct EmulatedRobot {
     bumps: u8,
     moved_forward: bool,
     hazards: Hazards,
+    /// Buttons held down (packet 18: bit 0 Clean, 1 Spot, 2 Dock, ...). Only reported: the
+    /// emulator has no cleaning behaviour for Clean to start in Passive.
+    buttons: u8,
     mode_off_by_one: bool,
     interframe_text: Vec<u8>,
     stream: heapless::Vec<u8, { vmsr_runtime::create2::opcode::MAX_IDS }>,
@@ -148,6 +151,7 @@ impl EmulatedRobot {
             bumps: 0,
             moved_forward: false,
             hazards: Hazards::default(),
+            buttons: 0,
             mode_off_by_one: false,
             interframe_text: Vec::new(),
             stream: heapless::Vec::new(),
@@ -216,6 +220,11 @@ impl EmulatedRobot {
     pub fn set_hazards(&mut self, hazards: Hazards) {
         self.hazards = hazards;
         self.apply_safety();
+    }
+
+    /// The buttons held down, as packet 18 reports them (bit 0 Clean).
+    pub fn set_buttons(&mut self, buttons: u8) {
+        self.buttons = buttons;
     }
 
     /// Reports OI mode one too high in packet 35, as some 600-series firmware does.
@@ -539,6 +548,7 @@ impl EmulatedRobot {
             // Cliff signals: bright floor, dark drop.
             v.set(28 + k as u8, if cliff { 40 } else { 2600 });
         }
+        v.set(18, i32::from(self.buttons));
         v.set(19, self.distance_mm.round().clamp(-32768.0, 32767.0) as i32);
         v.set(
             20,
