@@ -316,9 +316,9 @@ fn calibrate_turn_writes_the_turn_scale_and_refuses_wild_measurements() {
         "99\n",
     );
     assert_eq!(status.code(), Some(0), "{out}\n{err}");
-    // Each turn ends within the driver's 2 mm of wheel travel (about 1 degree) of 30.
+    // Each turn ends within a frame's wheel travel (well under a degree) of 30.
     let odometry = odometry_measured(&out);
-    assert!((86.0..=91.0).contains(&odometry), "{out}");
+    assert!((89.0..=91.0).contains(&odometry), "{out}");
     let scale = value_after(&out, "[create2] turn_scale = ");
     assert!((scale - 99.0 / odometry).abs() < 2e-4, "{out}");
     let after = std::fs::read_to_string(&config).unwrap();

@@ -1726,8 +1726,8 @@ fn check_writable(dir: &Path) -> Result<(), DatasetError> {
 }
 
 /// Refuses to start when the shards clearly will not fit (with 5 % to spare). The free space
-/// comes from `df`; where `df` is missing the check is skipped and a full disk is still
-/// reported by the write that fails (and the half shard is removed).
+/// comes from statvfs(3); where the system cannot say, the check is skipped and a full disk
+/// is still reported by the write that fails (and the half shard is removed).
 fn check_free_space(
     dir: &Path,
     episodes: impl Iterator<Item = usize>,
@@ -1747,25 +1747,33 @@ fn check_free_space(
     Ok(())
 }
 
-/// Bytes available to this user on the file system holding `dir` (POSIX `df -Pk`).
+/// Bytes available to this user on the file system holding `dir` (statvfs(3): blocks
+/// available to unprivileged users times the fragment size), if the system says.
 fn free_bytes(dir: &Path) -> Option<u64> {
-    let out = std::process::Command::new("df")
-        .arg("-Pk")
-        .arg(dir)
-        .output()
-        .ok()?;
-    if !out.status.success() {
-        return None;
-    }
-    let text = String::from_utf8_lossy(&out.stdout);
-    let line = text.lines().nth(1)?;
-    let available_kb: u64 = line.split_whitespace().nth(3)?.parse().ok()?;
-    Some(available_kb * 1024)
+    use std::os::unix::ffi::OsStrExt;
+    let path = std::ffi::CString::new(dir.as_os_str().as_bytes()).ok()?;
+    let mut st = std::mem::MaybeUninit::<libc::statvfs>::uninit();
+    // SAFETY: a NUL-terminated path and a buffer of the struct's size; read only on success.
+    let st = unsafe {
+        if libc::statvfs(path.as_ptr(), st.as_mut_ptr()) != 0 {
+            return None;
+        }
+        st.assume_init()
+    };
+    #[allow(clippy::unnecessary_cast)] // the field types differ between platforms
+    Some((st.f_bavail as u64).saturating_mul(st.f_frsize as u64))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn free_space_is_what_the_file_system_says() {
+        let free = free_bytes(&std::env::temp_dir()).expect("statvfs of the temporary folder");
+        assert!(free > 0);
+        assert_eq!(free_bytes(Path::new("/no/such/folder/vmsr")), None);
+    }
 
     #[test]
     fn shard_selection_parses_and_refuses_nonsense() {

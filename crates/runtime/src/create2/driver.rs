@@ -34,6 +34,11 @@ pub const STREAM_IDS: [u8; 14] = [7, 9, 10, 11, 12, 18, 21, 22, 23, 25, 26, 35, 
 /// a dirty or failed sensor) would otherwise reverse blind for the whole run.
 pub const CLIFF_LIMIT: u32 = 3;
 
+/// A move ends once it is this close to its target (wheel travel, mm): a little under one
+/// 15 ms frame at the ramps' end speed (40 mm/s: 0.6 mm), so it stops within a frame of the
+/// mark instead of a fixed margin short of it (2 mm made every 30 degree turn 1 degree short).
+pub const END_TOLERANCE_MM: f64 = 0.5;
+
 /// How long, after a press of the Clean button, the driver waits for its release before the
 /// robot may be left in Passive (see `Create2::await_release`).
 pub const BUTTON_RELEASE_WAIT: Duration = Duration::from_secs(3);
@@ -644,7 +649,7 @@ impl<C: Connector, K: Clock> Create2<C, K> {
                 return Ok(Outcome::Bumper);
             }
             let remaining = target - done;
-            if remaining <= 2.0 {
+            if remaining <= END_TOLERANCE_MM {
                 self.drive((0, 0))?;
                 return Ok(match mv {
                     Move::Turn(_) => Outcome::Turned,
