@@ -317,3 +317,97 @@ fn eval_goto_runs_on_the_fixtures_and_is_deterministic() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn goto_an_area_in_the_simulator_and_over_the_emulator_and_refused_elsewhere() {
+    let dir = scratch("area");
+    let area = root().join("models/areagoal");
+    let goto = |cfg: &Path, extra: &[&str]| {
+        vmsr()
+            .args([
+                "goto", "--area", "washroom", "--seed", "2", "--json", "--config",
+            ])
+            .arg(cfg)
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let sim = config(&dir, "sim.toml", &[]);
+    let out = goto(&sim, &[]);
+    let (stdout, stderr) = text(&out);
+    let code = out.status.code();
+    assert!(
+        code == Some(0) || code == Some(BUDGET_SPENT),
+        "{code:?}\n{stdout}\n{stderr}"
+    );
+    let summary: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+    assert_eq!(
+        (summary["area"].as_str(), summary["budget"].as_u64()),
+        (Some("washroom"), Some(100))
+    );
+    let steps = summary["steps"].as_u64().unwrap();
+    let left = summary["final_distance_m"].as_f64().unwrap();
+    // Success is being inside a washroom: no distance left; else the budget was spent.
+    if summary["success"] == true {
+        assert_eq!(left, 0.0, "{summary}");
+        assert!(steps <= 100);
+    } else {
+        assert!(left > 0.0 && steps == 100, "{summary}");
+    }
+    assert!(
+        summary.get("goal").is_none(),
+        "an area has no goal point: {summary}"
+    );
+    // The same seed drives the same way.
+    let again: serde_json::Value = serde_json::from_str(text(&goto(&sim, &[])).0.trim()).unwrap();
+    assert_eq!(
+        (&again["steps"], &again["end"]),
+        (&summary["steps"], &summary["end"])
+    );
+    // Over the emulator, a few steps.
+    let hil = config(
+        &dir,
+        "hil.toml",
+        &[("time_scale = 4.0", "time_scale = 20.0")],
+    );
+    let out = goto(&hil, &["--budget", "4"]);
+    let (stdout, stderr) = text(&out);
+    assert!(
+        matches!(out.status.code(), Some(0) | Some(3)),
+        "{stdout}\n{stderr}"
+    );
+    let summary: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+    assert_eq!(summary["backend"], "hil");
+    assert!(
+        (1..=4).contains(&summary["steps"].as_u64().unwrap()),
+        "{summary}"
+    );
+    // PointGoal models for an area, AreaGoal models for a point: refused by name.
+    let e = text(&goto(&sim, &["--models", "models/pointgoal"])).1;
+    assert!(e.contains("\"pointgoal\"") && e.contains("--area"), "{e}");
+    let out = vmsr()
+        .args(["goto", "--x", "1", "--models"])
+        .arg(&area)
+        .arg("--config")
+        .arg(&sim)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    assert!(text(&out).1.contains("\"areagoal\""), "{:?}", text(&out));
+    // --x and --area together, and neither: usage errors.
+    let both = vmsr()
+        .args(["goto", "--area", "washroom", "--x", "1"])
+        .output()
+        .unwrap();
+    assert_eq!(both.status.code(), Some(2));
+    let neither = vmsr().args(["goto"]).output().unwrap();
+    assert_eq!(neither.status.code(), Some(2));
+    // A real robot's world has no regions here.
+    let robot = config(&dir, "create2.toml", &[]);
+    let e = text(&goto(&robot, &[])).1;
+    assert!(
+        e.contains("an area goal needs a world") && e.contains("--map MAP"),
+        "{e}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -561,3 +561,94 @@ fn a_time_cap_ends_a_run_cleanly_and_says_so() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn goto_a_region_of_a_ros_map_on_a_robot_whose_odometry_starts_on_it() {
+    use vmsr_runtime::map::rosmap;
+    let dir = scratch("area-map");
+    // The robot's building as a ROS map, and the emulator driving in the same building.
+    let o = vmsr()
+        .args(["sim", "export-map", "--building", "test", "--out"])
+        .arg(dir.join("map"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let map_path = dir.join("map/test.yaml");
+    let map = rosmap::load(&map_path).unwrap();
+    let (sx, sy) = (9.625f32, 30.125f32);
+    let start = map.region_at_point(sx, sy).unwrap().id;
+    // A free point of another region of the map.
+    let (cell, g) = (map.grid.cell_m(), &map.grid);
+    let other = (0..g.height())
+        .flat_map(|j| (0..g.width()).map(move |i| (i, j)))
+        .map(|(i, j)| {
+            let (x, y) = (
+                g.origin().0 + (i as f32 + 0.5) * cell,
+                g.origin().1 + (j as f32 + 0.5) * cell,
+            );
+            (x, y)
+        })
+        .find(|&(x, y)| {
+            map.disc_is_free(x, y, 0.2) && map.region_at_point(x, y).is_some_and(|r| r.id != start)
+        })
+        .expect("a second region");
+    let (emulator, config) = emulated_robot(&dir, &["--start", "9.625,30.125,0"], 400, "");
+    let goto = |at: (f32, f32), budget: &str| {
+        let mut cmd = vmsr();
+        cmd.args(["goto", "--json", "--budget", budget, "--config"])
+            .arg(&config)
+            .arg("--models")
+            .arg(root().join("models/areagoal"))
+            .arg("--map")
+            .arg(&map_path)
+            .args([
+                "--start-x",
+                "9.625",
+                "--start-y",
+                "30.125",
+                "--start-heading",
+                "0",
+            ])
+            .arg("--area-at")
+            .arg(format!("{},{}", at.0, at.1))
+            .current_dir(&dir);
+        bounded(cmd, Duration::from_secs(120))
+    };
+    // Already inside: success with no step.
+    let o = goto((sx, sy), "3");
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o.stderr));
+    let s: serde_json::Value = serde_json::from_str(text(&o.stdout).trim()).unwrap();
+    assert_eq!(
+        (s["success"].as_bool(), s["steps"].as_u64()),
+        (Some(true), Some(0)),
+        "{s}"
+    );
+    assert_eq!(
+        (s["start"]["x"].as_f64(), s["start"]["y"].as_f64()),
+        (Some(9.625), Some(30.125))
+    );
+    // Another region: a few steps on odometry from the map pose, the budget spent (status 3).
+    let o = goto(other, "3");
+    assert_eq!(o.status.code(), Some(3), "{}", text(&o.stderr));
+    let s: serde_json::Value = serde_json::from_str(text(&o.stdout).trim()).unwrap();
+    assert_eq!(s["steps"], 3, "{s}");
+    assert!(s["final_distance_m"].as_f64().unwrap() > 0.0, "{s}");
+    assert_eq!(s["area_at"]["x"].as_f64(), Some(f64::from(other.0)), "{s}");
+    emulator.assert_stopped_and_passive();
+    drop(emulator);
+    // Without a map a real robot's world has no regions; a map's start must be free.
+    let o = bounded(
+        {
+            let mut cmd = vmsr();
+            cmd.args(["goto", "--area-at", "1,1", "--config"])
+                .arg(&config)
+                .arg("--models")
+                .arg(root().join("models/areagoal"));
+            cmd
+        },
+        Duration::from_secs(30),
+    );
+    assert_eq!(o.status.code(), Some(1));
+    assert!(text(&o.stderr).contains("--map MAP"), "{}", text(&o.stderr));
+    let _ = std::fs::remove_dir_all(&dir);
+}

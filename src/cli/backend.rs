@@ -34,7 +34,7 @@ use {
 
 /// The refusal of a laboratory back end by the robot build.
 #[cfg(not(feature = "lab"))]
-fn no_lab(config_path: &Path, what: &str) -> anyhow::Error {
+pub(crate) fn no_lab(config_path: &Path, what: &str) -> anyhow::Error {
     anyhow::anyhow!(
         "{}: {what} needs the simulator, which the robot build leaves out; \
          use the full build (`cargo build --release`, default features)",
@@ -73,12 +73,14 @@ pub(crate) fn label(config: &Config) -> &'static str {
 }
 
 /// Runs `job` on the config's backend. `start` places a simulated robot (simulator and
-/// emulator); a real one starts at the origin of its odometry, where it stands.
+/// emulator); a real one's odometry starts at `robot_start` (where it stands: the origin, or
+/// its pose on a map).
 pub(crate) fn run_on<J: Job>(
     config: &Config,
     config_path: &Path,
     seed: u64,
     start: impl Fn(&Building) -> anyhow::Result<Pose>,
+    robot_start: Pose,
     job: &mut J,
 ) -> anyhow::Result<(J::Output, Option<World>)> {
     match config.backend {
@@ -123,7 +125,7 @@ pub(crate) fn run_on<J: Job>(
                 }
                 let camera = robot_camera(config)?;
                 let port = SerialConnector::new(&k.port, k.baud);
-                let base = Create2::connect(port, settings, Pose::default()).map_err(|e| {
+                let base = Create2::connect(port, settings, robot_start).map_err(|e| {
                     connect_error(e, format!("connecting to the Create 2 on {}", k.port))
                 })?;
                 stop_on_signals(&base)?;
@@ -282,8 +284,8 @@ pub(crate) fn spawn_emulator(
     EmulatorHandle::spawn(Arc::clone(building), options).context("cannot start the emulator")
 }
 
-/// A ROS map_server map, with the file named in any error.
-#[cfg(feature = "lab")]
+/// A ROS map_server map, with the file named in any error (the runtime reads it: a robot's
+/// area goal is a region of its building's map).
 pub(crate) fn load_map(path: &Path) -> anyhow::Result<Building> {
     vmsr_runtime::map::rosmap::load(path)
         .with_context(|| format!("cannot load map {}", path.display()))

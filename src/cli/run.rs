@@ -94,7 +94,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let start = |b: &Building| Ok(vmsr_sim::eval::start_pose(b, config.robot.radius_m, seed)?);
     #[cfg(not(feature = "lab"))]
     let start = |_: &Building| Ok(vmsr_runtime::Pose::default());
-    let (ran, world) = backend::run_on(&config, &args.config, seed, start, &mut explore)?;
+    let (ran, world) = backend::run_on(
+        &config,
+        &args.config,
+        seed,
+        start,
+        vmsr_runtime::Pose::default(),
+        &mut explore,
+    )?;
     let Ran {
         report,
         end,

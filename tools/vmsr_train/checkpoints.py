@@ -1,15 +1,28 @@
-"""Checkpoints: a net's weights together with the ModelSpec and provenance that built it."""
+"""Checkpoints: a net's weights together with the ModelSpec and provenance that built it.
+
+    python -m vmsr_train.checkpoints --from-onnx ../models --out ../runs/ship/checkpoints
+
+rebuilds psi.pt, alpha.pt and pi.pt from exported models (the shipped `models/`, or any
+folder the runtime runs): the ONNX initialisers are the nets' state dicts under the same
+names, the spec is the models' metadata, and each rebuilt net is checked against onnxruntime
+on random inputs before it is written. The goal-task trainer (`train_hrl --checkpoints`) then
+starts from exactly the models the robot ships, where the training run's own folder is gone.
+"""
 
 from __future__ import annotations
 
+import argparse
 import os
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from .nets import AffordanceModel, InverseModel, ModelSpec, SubroutinePolicy
 
 CHECKPOINT_NAMES = {"psi": "psi.pt", "alpha": "alpha.pt", "pi": "pi.pt", "f": "f.pt"}
+# The runtime's file of each net (crates/runtime/src/nets).
+ONNX_NAMES = {"psi": "inverse.onnx", "alpha": "affordance.onnx", "pi": "subroutine.onnx"}
 
 
 def save_checkpoint(path: str | os.PathLike, net: torch.nn.Module, spec: ModelSpec, info: dict) -> None:
@@ -42,3 +55,104 @@ def load_trained(folder: str | os.PathLike):
     producer = "; ".join(str(i.get("producer", "")) for i in (info_psi, info_pi, info_alpha) if i.get("producer"))
     # ψ shares image size and normalisation with the others by construction (pipeline.py).
     return psi, alpha, pi, spec_pi, producer
+
+
+def _spec_from_onnx(meta: dict[str, str], state: dict[str, torch.Tensor]) -> ModelSpec:
+    mean = tuple(float(x) for x in meta["vmsr.pixel_mean"].split(","))
+    std = tuple(float(x) for x in meta["vmsr.pixel_std"].split(","))
+    return ModelSpec(
+        image_height=int(meta["vmsr.image_height"]),
+        image_width=int(meta["vmsr.image_width"]),
+        num_subroutines=int(meta["vmsr.num_subroutines"]),
+        hidden_size=int(meta.get("vmsr.hidden_size", ModelSpec.hidden_size)),
+        subroutine_length=int(meta["vmsr.subroutine_length"]),
+        backbone="small" if any(n.startswith("trunk.convs.") for n in state) else "resnet18",
+        feature_size=int(state["trunk.fc.weight"].shape[0]) if "trunk.fc.weight" in state else ModelSpec.feature_size,
+        pixel_mean=mean,
+        pixel_std=std,
+    )
+
+
+def net_from_onnx(path: Path, cls: type[torch.nn.Module], spec: ModelSpec | None = None):
+    """(net, spec, metadata) of an exported model: its initialisers loaded by name, strictly
+    (a missing weight is an error, naming it). `spec`: the one the set shares (ψ's metadata
+    has no K or T), checked against this model's image size and normalisation."""
+    import onnx
+    from onnx import numpy_helper
+
+    model = onnx.load(str(path))
+    meta = {p.key: p.value for p in model.metadata_props}
+    state = {t.name: torch.from_numpy(numpy_helper.to_array(t).copy()) for t in model.graph.initializer}
+    if spec is None:
+        spec = _spec_from_onnx(meta, state)
+    own = _spec_from_onnx({"vmsr.num_subroutines": "0", "vmsr.subroutine_length": "0", **meta}, state)
+    for key in ("image_height", "image_width", "pixel_mean", "pixel_std"):
+        if getattr(own, key) != getattr(spec, key):
+            raise SystemExit(f"{path}: {key} {getattr(own, key)}, the set's is {getattr(spec, key)}")
+    net = cls(spec)
+    wanted = net.state_dict()
+    missing = sorted(set(wanted) - set(state))
+    if missing:
+        raise SystemExit(f"{path}: no initialiser for {', '.join(missing)}: not a model of this tools/ version")
+    net.load_state_dict({k: state[k] for k in wanted}, strict=True)
+    return net.eval(), spec, meta
+
+
+@torch.no_grad()
+def _check_against_onnxruntime(path: Path, net: torch.nn.Module, role: str, spec: ModelSpec) -> float:
+    """Largest |torch - onnxruntime| over the outputs on random inputs of batch 2."""
+    import onnxruntime as ort
+
+    g = torch.Generator().manual_seed(0)
+    shape = (2, 3, spec.image_height, spec.image_width)
+    obs = torch.randn(shape, generator=g)
+    if role == "psi":
+        feeds = {"obs_t": obs, "obs_next": torch.randn(shape, generator=g)}
+        ours = [net(feeds["obs_t"], feeds["obs_next"])]
+    elif role == "alpha":
+        feeds = {"obs": obs}
+        ours = [net(obs)]
+    else:
+        z = torch.eye(spec.num_subroutines)[[0, 1]]
+        prev = torch.eye(4)[[0, 3]]
+        h = torch.randn(2, spec.hidden_size, generator=g) * 0.1
+        feeds = {"obs": obs, "z": z, "prev_action": prev, "h": h}
+        out = net(obs, z, prev, h)
+        ours = list(out) if isinstance(out, tuple) else [out]
+    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    inputs = {i.name for i in session.get_inputs()}
+    if set(feeds) != inputs:
+        raise SystemExit(f"{path}: inputs {sorted(inputs)}, expected {sorted(feeds)}")
+    theirs = session.run(None, {k: v.numpy() for k, v in feeds.items()})
+    return max(float(np.abs(a.numpy() - b).max()) for a, b in zip(ours, theirs))
+
+
+def checkpoints_from_onnx(models: Path, out: Path) -> dict[str, float]:
+    """psi.pt, alpha.pt, pi.pt in `out` from `models`/{inverse,affordance,subroutine}.onnx;
+    returns each net's largest difference from onnxruntime (refused above 1e-4)."""
+    classes = {"psi": InverseModel, "alpha": AffordanceModel, "pi": SubroutinePolicy}
+    _, pi_spec, _ = net_from_onnx(models / ONNX_NAMES["pi"], SubroutinePolicy)
+    diffs = {}
+    for role, cls in classes.items():
+        path = models / ONNX_NAMES[role]
+        net, spec, meta = net_from_onnx(path, cls, pi_spec)
+        diff = _check_against_onnxruntime(path, net, role, spec)
+        if diff > 1e-4:
+            raise SystemExit(f"{path}: rebuilt net differs from onnxruntime by {diff:.2e}")
+        producer = f"{meta.get('vmsr.producer', path)} | rebuilt from {path}"
+        save_checkpoint(out / CHECKPOINT_NAMES[role], net, spec, {"producer": producer})
+        diffs[role] = diff
+    return diffs
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--from-onnx", type=Path, required=True, help="folder of inverse/affordance/subroutine.onnx")
+    p.add_argument("--out", type=Path, required=True, help="checkpoint folder to write")
+    a = p.parse_args()
+    for role, diff in checkpoints_from_onnx(a.from_onnx, a.out).items():
+        print(f"{a.out / CHECKPOINT_NAMES[role]}: matches {a.from_onnx / ONNX_NAMES[role]} within {diff:.1e}")
+
+
+if __name__ == "__main__":
+    main()

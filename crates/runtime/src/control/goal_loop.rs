@@ -1,18 +1,33 @@
-//! Driving to a point: each tick the goal (fixed in the pose estimate's frame) is re-expressed
-//! as (distance, angle) from the base's current pose estimate, the goal agent steps on the
-//! frame and that vector, and the base moves, until the robot is within the radius of the
-//! goal (success) or the budget is spent. Generic over `Camera` and `Base` like the control
-//! loop it runs on; on any error the base is stopped before the error returns, and a base
-//! without a pose estimate is an error, not a guess.
+//! Driving to a goal: a point (PointGoal) or an area (AreaGoal), fixed in the pose estimate's
+//! frame. Each tick the goal gives μ its vector from the base's current pose estimate
+//! ((distance, angle) to a point; zeros for an area, as the AreaGoal policy was trained), the
+//! goal agent steps on the frame and that vector, and the base moves, until the pose estimate
+//! has reached the goal (success) or the budget is spent. Generic over `Camera` and `Base` like
+//! the control loop it runs on; on any error the base is stopped before the error returns, and
+//! a base without a pose estimate is an error, not a guess.
 
 use super::run_log::RunLog;
 use super::run_loop::EpisodeReport;
 use super::run_loop::{ControlLoop, LoopError};
 use crate::executor::GoalAgent;
 use crate::hal::{Base, Camera};
+use crate::map::GeodesicField;
 use crate::pose::Pose;
 use nalgebra::Point2;
 use std::io::Write;
+use std::sync::Arc;
+
+/// What a drive aims at, in the pose estimate's frame.
+pub trait Goal {
+    /// The goal vector μ sees from `pose`.
+    fn vector(&self, pose: &Pose) -> [f32; 2];
+    /// Metres from `pose` to the goal (straight to a point; along the floor to an area).
+    fn distance(&self, pose: &Pose) -> f32;
+    /// Whether `pose` has reached the goal.
+    fn reached(&self, pose: &Pose) -> bool;
+    /// Steps before giving up.
+    fn budget(&self) -> u32;
+}
 
 /// A point goal in the pose estimate's frame (metres) and when it counts as reached.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -48,10 +63,51 @@ impl PointGoal {
     }
 }
 
+impl Goal for PointGoal {
+    fn vector(&self, pose: &Pose) -> [f32; 2] {
+        PointGoal::vector(self, pose)
+    }
+    fn distance(&self, pose: &Pose) -> f32 {
+        PointGoal::distance(self, pose)
+    }
+    /// Within the radius.
+    fn reached(&self, pose: &Pose) -> bool {
+        PointGoal::distance(self, pose) <= self.radius_m
+    }
+    fn budget(&self) -> u32 {
+        self.budget
+    }
+}
+
+/// An area goal: the cells where `field` is 0 (every free cell of the regions of one kind:
+/// `Building::field_to`), reached once the pose estimate is on one of them.
+#[derive(Clone, Debug)]
+pub struct AreaGoal {
+    pub field: Arc<GeodesicField>,
+    pub budget: u32,
+}
+
+impl Goal for AreaGoal {
+    /// Zeros: the AreaGoal policy finds the area from what it sees (paper §5.2).
+    fn vector(&self, _pose: &Pose) -> [f32; 2] {
+        [0.0, 0.0]
+    }
+    fn distance(&self, pose: &Pose) -> f32 {
+        self.field.distance_at(pose.x, pose.y)
+    }
+    fn reached(&self, pose: &Pose) -> bool {
+        self.distance(pose) <= 0.0
+    }
+    fn budget(&self) -> u32 {
+        self.budget
+    }
+}
+
 /// How a drive to a goal ended.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct GoalReport {
-    /// Within the radius of the goal, by the pose estimate, within the budget.
+    /// The goal reached (within a point's radius, inside an area), by the pose estimate,
+    /// within the budget.
     pub success: bool,
     /// Distance left to the goal by the pose estimate at the end, metres.
     pub final_distance_m: f32,
@@ -64,10 +120,10 @@ pub struct GoalReport {
 impl<C: Camera, B: Base> ControlLoop<C, B> {
     /// Drives `agent` to `goal` from a fresh episode, logging every tick. A robot already
     /// within the radius succeeds with no step taken.
-    pub fn run_to_goal<W: Write>(
+    pub fn run_to_goal<G: Goal, W: Write>(
         &mut self,
         agent: &mut GoalAgent,
-        goal: &PointGoal,
+        goal: &G,
         log: &mut RunLog<W>,
     ) -> Result<GoalReport, LoopError<C::Error, B::Error>> {
         agent.reset();
@@ -75,15 +131,16 @@ impl<C: Camera, B: Base> ControlLoop<C, B> {
             let _ = self.stop();
             return Err(LoopError::NoPose);
         };
+        let budget = goal.budget();
         let mut report = GoalReport {
-            success: goal.distance(&start) <= goal.radius_m,
+            success: goal.reached(&start),
             final_distance_m: goal.distance(&start),
             start,
-            episode: EpisodeReport::starting_at(Some(start), goal.budget),
+            episode: EpisodeReport::starting_at(Some(start), budget),
         };
         let started = std::time::Instant::now();
         let mut pose = start;
-        while !report.success && report.episode.steps < goal.budget {
+        while !report.success && report.episode.steps < budget {
             if self.time_is_up(started)? {
                 report.episode.time_capped = true;
                 break;
@@ -106,10 +163,10 @@ impl<C: Camera, B: Base> ControlLoop<C, B> {
                 Some(vector),
             );
             self.annotate(&mut record, before);
-            self.log_step(log, &record, goal.budget)?;
+            self.log_step(log, &record, budget)?;
             report.episode.record(d.action, tick.outcome, Some(pose));
             report.final_distance_m = goal.distance(&pose);
-            report.success = report.final_distance_m <= goal.radius_m;
+            report.success = goal.reached(&pose);
         }
         // Done either way: the wheels stay still until someone asks again.
         if let Err(e) = self.stop() {

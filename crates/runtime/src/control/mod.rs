@@ -6,7 +6,7 @@ pub mod preprocess;
 pub mod run_log;
 pub mod run_loop;
 
-pub use goal_loop::{GoalReport, PointGoal};
+pub use goal_loop::{AreaGoal, Goal, GoalReport, PointGoal};
 pub use preprocess::{PreprocessError, Preprocessor};
 pub use run_log::{ReadLog, RunLog, StepEntry, StepRecord};
 pub use run_loop::{

@@ -117,6 +117,28 @@ impl Building {
             .collect()
     }
 
+    /// Geodesic distance from every cell to the nearest free cell of the regions of `kind`
+    /// (0 inside them): an area goal's field. `None` where the building has no such cell.
+    pub fn field_to(&self, kind: RegionKind) -> Option<super::GeodesicField> {
+        let ids: Vec<u16> = self.regions_of_kind(kind).iter().map(|r| r.id).collect();
+        self.field_to_regions(&ids)
+    }
+
+    /// As [`Building::field_to`], to the free cells of the regions `ids`.
+    pub fn field_to_regions(&self, ids: &[u16]) -> Option<super::GeodesicField> {
+        let g = &self.grid;
+        let w = g.width();
+        let sources: Vec<(i64, i64)> = g
+            .region_ids()
+            .iter()
+            .zip(g.occupied())
+            .enumerate()
+            .filter(|(_, (id, occupied))| !**occupied && ids.contains(id))
+            .map(|(k, _)| ((k % w) as i64, (k / w) as i64))
+            .collect();
+        (!sources.is_empty()).then(|| super::GeodesicField::from_sources(g, &sources))
+    }
+
     /// Width and height of the grid, metres.
     pub fn size_m(&self) -> (f32, f32) {
         let c = self.grid.cell_m();

@@ -1,5 +1,5 @@
-//! PointGoal success rate of the goal executor over episodes sampled as the Python trainer
-//! samples them: one [`VecEnv`] of `min(episodes, envs)` environments seeded `seed + i`,
+//! Goal-task (PointGoal, AreaGoal) success rate of the goal executor over episodes sampled
+//! as the Python trainer samples them: one [`VecEnv`] of `min(episodes, envs)` environments seeded `seed + i`,
 //! stepped in lockstep, every environment with its own episode state and one shared policy
 //! (and RNG); finished episodes are collected in the order they end (environment index
 //! order within a step) and the first `episodes` kept, as `train_hrl.evaluate` does. The
@@ -36,7 +36,7 @@ pub struct GotoEvalSettings {
     /// and `episodes`.
     pub envs: usize,
     pub seed: u64,
-    /// Steps per episode; `None` for PointGoal's 50.
+    /// Steps per episode; `None` for the task's (PointGoal 50, AreaGoal 100).
     pub budget: Option<u32>,
 }
 
@@ -52,18 +52,19 @@ pub struct GotoSummary {
     pub collisions: u64,
 }
 
-/// Runs `policy` (μ and π at batch 1) with `rng` on PointGoal episodes in `building`;
+/// Runs `policy` (μ and π at batch 1) with `rng` on `task`'s episodes in `building`;
 /// returns the finished episodes in the order described above.
-pub fn run_pointgoal(
+pub fn run_goal_task(
     policy: &mut Executor<MetaChooser>,
     rng: &mut ChaCha8Rng,
     building: Arc<Building>,
+    task: Task,
     settings: &GotoEvalSettings,
 ) -> Result<Vec<EpisodeInfo>, GotoEvalError> {
     if settings.episodes == 0 {
         return Err(GotoEvalError::NoEpisodes);
     }
-    let mut config = GoalEnvConfig::new(Task::PointGoal);
+    let mut config = GoalEnvConfig::new(task);
     config.budget = settings.budget;
     let n = settings.envs.clamp(1, settings.episodes);
     let (h, w) = (config.camera.height, config.camera.width);

@@ -135,28 +135,13 @@ pub struct GoalSampler {
 /// Distance from every cell to the nearest cell of the regions of `kind`: the AreaGoal field,
 /// to compute once per building and share.
 pub fn area_field(building: &Building, kind: RegionKind) -> Result<Arc<GeodesicField>, TaskError> {
-    let g = &building.grid;
-    let ids: Vec<u16> = building
-        .regions_of_kind(kind)
-        .iter()
-        .map(|r| r.id)
-        .collect();
-    let w = g.width();
-    let sources: Vec<(i64, i64)> = g
-        .region_ids()
-        .iter()
-        .zip(g.occupied())
-        .enumerate()
-        .filter(|(_, (id, occupied))| !**occupied && ids.contains(id))
-        .map(|(k, _)| ((k % w) as i64, (k / w) as i64))
-        .collect();
-    if sources.is_empty() {
-        return Err(TaskError::NoRegion {
+    building
+        .field_to(kind)
+        .map(Arc::new)
+        .ok_or_else(|| TaskError::NoRegion {
             building: building.name.clone(),
             kind: format!("{kind:?}").to_lowercase(),
-        });
-    }
-    Ok(Arc::new(GeodesicField::from_sources(g, &sources)))
+        })
 }
 
 impl GoalSampler {
