@@ -26,10 +26,12 @@ enum Command {
     Explore(cli::explore::Args),
     /// Run the control loop on the config's backend: a Create 2, the emulator, the simulator.
     Run(cli::run::Args),
-    /// Drive to a point (x ahead, y left of the start) with a PointGoal meta-controller.
+    /// Drive to a point (x ahead, y left of the start) or into an area with a goal policy.
     Goto(cli::goto::Args),
     /// Draw a run folder's picture (track, subroutines, affordances, battery) from its log.
     Report(cli::report::Args),
+    /// Feed a run's recorded frames through other models: where their decisions differ.
+    Replay(cli::replay::Args),
     #[cfg(feature = "lab")]
     /// Pseudo-label a video or a walks dataset with the inverse model.
     Label(cli::label::Args),
@@ -97,6 +99,7 @@ fn main() -> ExitCode {
         Command::Run(args) => done(cli::run::run(args)),
         Command::Goto(args) => cli::goto::run(args),
         Command::Report(args) => done(cli::report::run(args)),
+        Command::Replay(args) => done(cli::replay::run(args)),
         #[cfg(feature = "lab")]
         Command::Label(args) => done(cli::label::run(args)),
         Command::CheckModels(args) => done(cli::check_models::run(args)),

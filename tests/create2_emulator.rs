@@ -216,7 +216,11 @@ fn driving_into_a_wall_stops_short_and_bumps() {
     wait_until("the wall", || emu.stats().robot.blocked_steps > 0);
     std::thread::sleep(Duration::from_millis(50));
     let x = read_pose(&emu.pose_handle()).x;
-    assert!(x < 4.1 - 0.17 && x > 4.1 - 0.17 - 0.01, "stopped at {x}");
+    // At most touching the wall (in f32, exactly touching is 3.9299998), at most 1 cm short.
+    assert!(
+        x <= 4.1 - 0.17 + 1e-5 && x > 4.1 - 0.17 - 0.01,
+        "stopped at {x}"
+    );
     assert_eq!(
         c.sensor(7) & 0b11,
         0b11,

@@ -256,13 +256,14 @@ fn bad_images_are_refused_with_file_and_byte_offset() {
         e.contains("map.pgm") && e.contains("byte 100") && e.contains("ends early"),
         "{e}"
     );
+    // Header errors are the image crate's PNM decoder's words.
     let e = error_of(&dir, &y, b"P5\n30 x\n255\n");
     assert!(
-        e.contains("map.pgm") && e.contains("byte 6") && e.contains("height"),
+        e.contains("map.pgm") && e.contains("not a PGM") && e.contains("preamble"),
         "{e}"
     );
     let e = error_of(&dir, &y, b"P5\n30 24\n0\n");
-    assert!(e.contains("maximum grey value 0"), "{e}");
+    assert!(e.contains("map.pgm") && e.contains("MAXVAL"), "{e}");
     let e = error_of(&dir, &y, b"GIF89a not a map");
     assert!(e.contains("map.pgm") && e.contains("not a PGM"), "{e}");
     let e = error_of(&dir, &y.replace("map.pgm", "missing.pgm"), b"");

@@ -101,7 +101,7 @@ fn read_run(dir: &Path) -> anyhow::Result<Run> {
 }
 
 /// Reads the complete lines of `dir/run.jsonl`, which must be there.
-fn read_log(dir: &Path) -> anyhow::Result<ReadLog> {
+pub(crate) fn read_log(dir: &Path) -> anyhow::Result<ReadLog> {
     let log_path = dir.join("run.jsonl");
     if std::fs::symlink_metadata(&log_path).is_err() {
         bail!(
@@ -539,7 +539,7 @@ fn text_width(s: &str) -> i64 {
 }
 
 /// Writes `s` with its top-left corner at (x, y); letters are drawn as capitals.
-fn text(img: &mut RgbImage, x: i64, y: i64, s: &str, colour: Rgb<u8>) {
+pub(crate) fn text(img: &mut RgbImage, x: i64, y: i64, s: &str, colour: Rgb<u8>) {
     for (k, c) in s.chars().enumerate() {
         let rows = glyph(c.to_ascii_uppercase());
         for (r, bits) in rows.iter().enumerate() {

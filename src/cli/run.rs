@@ -15,6 +15,7 @@
 use super::backend::{self, load_agent, Job};
 use super::exit::{self, Cut, Ended};
 use super::output;
+use anyhow::Context;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use vmsr_runtime::config::Config;
@@ -47,6 +48,10 @@ pub struct Args {
     /// minutes or more after the first; a step under way is finished.
     #[arg(long, value_name = "MIN", value_parser = super::arg::minutes, allow_negative_numbers = true)]
     pub max_minutes: Option<f64>,
+    /// Keep the frame each step's decision was made on, as captured, in OUT/frames/
+    /// (000000.png, ...), for `vmsr replay OUT --models DIR`.
+    #[arg(long)]
+    pub record_frames: bool,
     /// No progress line on standard error.
     #[arg(long, short)]
     pub quiet: bool,
@@ -58,6 +63,8 @@ const OUTPUTS: &[&str] = &[
     "summary.json",
     "trajectory.png",
     super::report::REPORT_PNG,
+    // An earlier replay of the folder's earlier run.
+    super::replay::REPLAY_PNG,
 ];
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -80,6 +87,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let _folder = output::Outputs::new(inputs)
         .folder("--out", &out, OUTPUTS)?
         .create()?;
+    // An earlier run's frames go whether this run records or not: frames beside a log they
+    // do not belong to would replay as if they did.
+    super::replay::clear_frames(&out, &config)?;
+    if args.record_frames {
+        let frames = out.join(super::replay::FRAMES);
+        std::fs::create_dir_all(&frames)
+            .with_context(|| format!("cannot create {}", frames.display()))?;
+    }
     let started = Instant::now();
     let mut explore = Explore {
         agent,
@@ -88,6 +103,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         out: &out,
         min_battery_percent: min_battery_percent(&config),
         max_minutes: args.max_minutes,
+        record_frames: args.record_frames,
         quiet: args.quiet,
     };
     #[cfg(feature = "lab")]
@@ -124,7 +140,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "software": format!("vmsr {}", env!("CARGO_PKG_VERSION")),
         "ended": "done",
         "exit_status": exit::SUCCESS,
+        // What `vmsr replay` needs to decide as this run did.
+        "agent": { "z": config.agent.z, "action": config.agent.action },
     });
+    if args.record_frames {
+        summary["frames"] = super::replay::FRAMES.into();
+    }
     if report.time_capped {
         summary["ended"] = "time cap".into();
     }
@@ -260,6 +281,8 @@ struct Explore<'a> {
     min_battery_percent: f64,
     /// `--max-minutes`.
     max_minutes: Option<f64>,
+    /// `--record-frames`: each step's frame into `out/frames/`.
+    record_frames: bool,
     quiet: bool,
 }
 
@@ -291,6 +314,9 @@ impl Job for Explore<'_> {
         }
         if let Some(progress) = super::progress::callback(self.quiet, |_| None) {
             control = control.with_progress(progress);
+        }
+        if self.record_frames {
+            control = control.with_frame_sink(super::replay::frame_sink(self.out));
         }
         let first = control.telemetry();
         let mut report = EpisodeReport::default();

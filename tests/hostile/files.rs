@@ -450,7 +450,7 @@ fn pgm_headers_are_honoured_or_refused() {
     refused(&pgm(2, 1, 65535, &[1, 2, 3]), "ends early");
     refused(b"P2\n2 1\n255\n1 2 3\n", "unexpected data after");
     refused(b"P2\n2 1\n255\n1 256\n", "above the maximum");
-    refused(&pgm(2, 1, 65536, &[0; 4]), "maximum grey value 65536");
+    refused(&pgm(2, 1, 65536, &[0; 4]), "MAXVAL exceeds 65535: 65536");
     refused(b"P55 1 1 255\n\0", "white space after the PGM magic");
 }
 

@@ -10,5 +10,6 @@ pub use goal_loop::{AreaGoal, Goal, GoalReport, PointGoal};
 pub use preprocess::{PreprocessError, Preprocessor};
 pub use run_log::{ReadLog, RunLog, StepEntry, StepRecord};
 pub use run_loop::{
-    ControlLoop, EpisodeReport, LoopError, Progress, Tick, CAPTURE_RETRIES, NOMINAL_TICK_S,
+    ControlLoop, EpisodeReport, FrameSink, LoopError, Progress, Tick, CAPTURE_RETRIES,
+    NOMINAL_TICK_S,
 };

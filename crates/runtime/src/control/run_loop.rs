@@ -39,6 +39,9 @@ pub enum LoopError<CE: std::error::Error + 'static, BE: std::error::Error + 'sta
     /// A goal is re-expressed from the pose estimate every tick: no estimate, no goal.
     #[error("base: no pose estimate, and a goal task needs one (wheels stopped)")]
     NoPose,
+    /// A frame could not be kept ([`ControlLoop::with_frame_sink`]).
+    #[error("recorded frames: {0}")]
+    Frames(#[source] std::io::Error),
     /// The battery fell below the loop's minimum ([`ControlLoop::with_low_battery_stop`]).
     #[error(
         "battery at {percent} % ({} of {} mAh), below the {min_percent} % minimum (wheels stopped)",
@@ -104,6 +107,10 @@ impl Tick {
 /// Called with every step's log line once it is written, and the steps the run plans (a
 /// progress line on a terminal or a journal).
 pub type Progress = Box<dyn FnMut(&StepRecord<'_>, u32)>;
+
+/// Called with every step's number and the camera frame its decision was made on, as
+/// captured (before preprocessing): `vmsr run --record-frames` keeps them for `vmsr replay`.
+pub type FrameSink = Box<dyn FnMut(u32, &RgbImage) -> std::io::Result<()>>;
 
 /// Counts and the pose track of one episode: the one episode accounting of every loop (the
 /// control loop, the goal loop, the batched evaluations).
@@ -175,6 +182,7 @@ pub struct ControlLoop<C: Camera, B: Base> {
     /// End an episode, cleanly, before a step that would start this long after it began.
     time_cap: Option<std::time::Duration>,
     progress: Option<Progress>,
+    frames: Option<FrameSink>,
 }
 
 impl<C: Camera, B: Base> ControlLoop<C, B> {
@@ -197,6 +205,7 @@ impl<C: Camera, B: Base> ControlLoop<C, B> {
             min_battery_percent: 0.0,
             time_cap: None,
             progress: None,
+            frames: None,
         }
     }
 
@@ -229,6 +238,13 @@ impl<C: Camera, B: Base> ControlLoop<C, B> {
             }
             _ => Ok(false),
         }
+    }
+
+    /// Hands every step's frame to `sink` before the step is logged; a frame that cannot be
+    /// kept stops the wheels and ends the run.
+    pub fn with_frame_sink(mut self, sink: FrameSink) -> Self {
+        self.frames = Some(sink);
+        self
     }
 
     /// Calls `progress` after every logged step.
@@ -409,6 +425,12 @@ impl<C: Camera, B: Base> ControlLoop<C, B> {
             self.check_battery()?;
             let before = self.telemetry();
             let tick = self.tick(agent)?;
+            if let Some(sink) = self.frames.as_mut() {
+                if let Err(e) = sink(step, &self.frame) {
+                    let _ = self.base.stop();
+                    return Err(LoopError::Frames(e));
+                }
+            }
             let d = tick.decision;
             let mut record = tick.record(
                 step,

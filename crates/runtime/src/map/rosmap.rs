@@ -520,7 +520,7 @@ fn strip_comment(line: &str) -> &str {
     line
 }
 
-/// Reads a PGM (P5 binary or P2 text, 8 or 16 bit) or, through the image crate, a PNG or JPEG.
+/// Reads a PGM (P5 binary or P2 text, 8 or 16 bit), a PNG or a JPEG, all through the image crate.
 pub fn read_image(path: &Path) -> Result<MapPixels, MapError> {
     let bytes = crate::input::read_bounded(path, crate::input::IMAGE_LIMIT, "a map image")?;
     decode_image(&bytes, path)
@@ -531,7 +531,7 @@ pub fn read_image(path: &Path) -> Result<MapPixels, MapError> {
 pub fn image_dimensions(bytes: &[u8], path: &Path) -> Result<(usize, usize), MapError> {
     if bytes.starts_with(b"P5") || bytes.starts_with(b"P2") {
         let h = pgm_header(bytes, path)?;
-        return Ok((h.width, h.height));
+        return Ok((h.width as usize, h.height as usize));
     }
     let (w, h) = image_crate_dimensions(bytes, path)?;
     Ok((w as usize, h as usize))
@@ -629,110 +629,65 @@ fn check_pixels(width: u64, height: u64) -> Result<(), String> {
     Ok(())
 }
 
-/// The fields of a PGM header, checked; `pos` is the byte after the maximum grey value.
+/// A PGM header as the image crate's PNM decoder reads it, checked: `pos` is where the
+/// raster starts.
 struct PgmHeader {
     plain: bool,
-    width: usize,
-    height: usize,
-    maxval: u64,
+    width: u32,
+    height: u32,
+    maxval: u32,
     pos: usize,
 }
 
-/// Reads and checks a PGM header (P5 or P2): the size within [`MAX_SIDE_PIXELS`] and
-/// [`MAX_PIXELS`], the maximum grey value 1..=65535. Nothing is allocated for the raster.
+/// Reads a PGM header (P5 or P2) with the image crate's PNM decoder and checks it: a grey
+/// map, the size within [`MAX_SIDE_PIXELS`] and [`MAX_PIXELS`]. Nothing is allocated for the
+/// raster.
 fn pgm_header(bytes: &[u8], path: &Path) -> Result<PgmHeader, MapError> {
+    use image::codecs::pnm::{PnmDecoder, PnmSubtype, SampleEncoding};
     let error = |offset: usize, message: String| MapError::MapImage {
         path: path.to_owned(),
         offset,
         message,
     };
-    let plain = bytes.starts_with(b"P2");
-    if !(plain || bytes.starts_with(b"P5")) {
-        return Err(error(0, "expected the PGM magic `P5` or `P2`".into()));
-    }
+    // The decoder would read `P55` as the magic and a width of 5.
     if !bytes
         .get(2)
         .is_some_and(|b| b.is_ascii_whitespace() || *b == b'#')
     {
         return Err(error(2, "expected white space after the PGM magic".into()));
     }
-    let mut pos = 2;
-    let width = pgm_token(bytes, &mut pos, path, &|| "the width".into())?;
-    let height = pgm_token(bytes, &mut pos, path, &|| "the height".into())?;
-    let maxval_at = pos;
-    let maxval = pgm_token(bytes, &mut pos, path, &|| "the maximum grey value".into())?;
-    check_pixels(width, height).map_err(|m| error(3, m))?;
-    if maxval == 0 || maxval > 65_535 {
-        return Err(error(
-            maxval_at,
-            format!("maximum grey value {maxval}; expected 1..=65535"),
-        ));
-    }
-    // Both within MAX_SIDE_PIXELS: the product fits any usize of 64 bits, and MAX_PIXELS
-    // fits 32.
+    let decoder = PnmDecoder::new(std::io::Cursor::new(bytes))
+        .map_err(|e| error(0, format!("not a PGM the image crate reads: {e}")))?;
+    let (cursor, header) = decoder.into_inner();
+    let plain = match header.subtype() {
+        PnmSubtype::Graymap(SampleEncoding::Binary) => false,
+        PnmSubtype::Graymap(SampleEncoding::Ascii) => true,
+        other => {
+            return Err(error(
+                0,
+                format!("a {other:?} image, not a grey map (P5 or P2)"),
+            ))
+        }
+    };
+    let (width, height) = (header.width(), header.height());
+    check_pixels(u64::from(width), u64::from(height)).map_err(|m| error(3, m))?;
     Ok(PgmHeader {
         plain,
-        width: width as usize,
-        height: height as usize,
-        maxval,
-        pos,
+        width,
+        height,
+        maxval: header.maximal_sample(),
+        pos: cursor.position() as usize,
     })
 }
 
-/// Skips white space and `#` comments (to the end of the line) between PGM tokens.
-fn pgm_skip(bytes: &[u8], pos: &mut usize) {
-    loop {
-        match bytes.get(*pos) {
-            Some(b) if b.is_ascii_whitespace() => *pos += 1,
-            Some(b'#') => {
-                while bytes.get(*pos).is_some_and(|b| *b != b'\n') {
-                    *pos += 1;
-                }
-            }
-            _ => break,
-        }
-    }
-}
-
-/// The next decimal number of a PGM, after white space and comments; `what` names it.
-fn pgm_token(
-    bytes: &[u8],
-    pos: &mut usize,
-    path: &Path,
-    what: &dyn Fn() -> String,
-) -> Result<u64, MapError> {
-    let error = |offset: usize, message: String| MapError::MapImage {
-        path: path.to_owned(),
-        offset,
-        message,
-    };
-    pgm_skip(bytes, pos);
-    let start = *pos;
-    while bytes.get(*pos).is_some_and(u8::is_ascii_digit) {
-        *pos += 1;
-    }
-    if start == *pos {
-        let found = bytes
-            .get(start)
-            .map_or("end of file".to_string(), |b| format!("byte 0x{b:02x}"));
-        return Err(error(
-            start,
-            format!("expected {} (a decimal number), found {found}", what()),
-        ));
-    }
-    std::str::from_utf8(&bytes[start..*pos])
-        .ok()
-        .and_then(|s| s.parse::<u64>().ok())
-        .ok_or_else(|| error(start, format!("{} is too large", what())))
-}
-
-/// Parses a binary (P5) or plain (P2) PGM; errors name the byte offset where it went wrong.
-///
-/// Every header field is honoured: the size (checked against the bytes actually present
-/// before anything is allocated), a maximum grey value of 1..=65535 (samples scaled from it to
-/// 0..=255; above 255 they are two bytes, big-endian), and a sample above the maximum, a short
-/// raster or bytes after it are refused.
+/// Decodes a binary (P5) or plain (P2) PGM, 8 or 16 bit, with the image crate's PNM decoder
+/// (samples scaled from the maximum grey value to 0..=255). Around it, what that decoder
+/// lets through is refused, by byte offset, before anything is allocated: a raster the bytes
+/// cannot hold (the decoder's memory limit is then the raster's own size, so a header cannot
+/// ask for more than the file fills), bytes after the raster, a sample above the maximum.
 pub fn parse_pgm(bytes: &[u8], path: &Path) -> Result<MapPixels, MapError> {
+    use image::codecs::pnm::PnmDecoder;
+    use image::ImageDecoder;
     let error = |offset: usize, message: String| MapError::MapImage {
         path: path.to_owned(),
         offset,
@@ -743,59 +698,54 @@ pub fn parse_pgm(bytes: &[u8], path: &Path) -> Result<MapPixels, MapError> {
         width,
         height,
         maxval,
-        mut pos,
+        pos,
     } = pgm_header(bytes, path)?;
-    let token = |pos: &mut usize, what: &dyn Fn() -> String| pgm_token(bytes, pos, path, what);
-    let skip = |pos: &mut usize| pgm_skip(bytes, pos);
-    let n = width * height;
-    let scale = |v: u64| ((v * 255 + maxval / 2) / maxval) as u8;
+    let n = width as usize * height as usize;
+    let depth = if maxval > 255 { 2 } else { 1 };
+    let data = &bytes[pos.min(bytes.len())..];
     let above = |k: usize, v: u64, at: usize| {
         error(
             at,
             format!("pixel {k} is {v}, above the maximum grey value {maxval}"),
         )
     };
-    let value = if plain {
-        // Each sample takes a digit and a separator: refuse a claim the bytes cannot hold
-        // before allocating for it.
-        let room = (bytes.len() - pos).div_ceil(2);
+    if plain {
+        // Each sample takes a digit and a separator.
+        let room = data.len().div_ceil(2);
         if n > room {
             return Err(error(
                 bytes.len(),
                 format!(
                     "raster ends early: {width} x {height} pixels need {n} numbers after the header (byte {pos}), the {} bytes left hold at most {room}",
-                    bytes.len() - pos
+                    data.len()
                 ),
             ));
         }
-        let mut value = Vec::with_capacity(n);
-        for k in 0..n {
-            let v = token(&mut pos, &|| format!("pixel {k} of {n}"))?;
-            if v > maxval {
-                return Err(above(k, v, pos));
+        // The samples, each checked against the maximum, and nothing after them.
+        let (mut k, mut offset) = (0, 0);
+        for token in data.split(u8::is_ascii_whitespace) {
+            let at = pos + offset;
+            offset += token.len() + 1;
+            if token.is_empty() {
+                continue;
             }
-            value.push(scale(v));
+            if k >= n {
+                return Err(error(
+                    at,
+                    format!("unexpected data after the {n} pixels of a {width} x {height} image"),
+                ));
+            }
+            let v = std::str::from_utf8(token)
+                .ok()
+                .and_then(|t| t.parse::<u64>().ok())
+                .ok_or_else(|| error(at, format!("pixel {k} of {n} is not a decimal number")))?;
+            if v > u64::from(maxval) {
+                return Err(above(k, v, at));
+            }
+            k += 1;
         }
-        skip(&mut pos);
-        if pos < bytes.len() {
-            return Err(error(
-                pos,
-                format!("unexpected data after the {n} pixels of a {width} x {height} image"),
-            ));
-        }
-        value
     } else {
-        // Exactly one whitespace byte separates the header from the raster.
-        if !bytes.get(pos).is_some_and(u8::is_ascii_whitespace) {
-            return Err(error(
-                pos,
-                "expected one whitespace byte after the header".into(),
-            ));
-        }
-        pos += 1;
-        let depth = if maxval > 255 { 2 } else { 1 };
         let needed = n * depth;
-        let data = &bytes[pos.min(bytes.len())..];
         if data.len() < needed {
             return Err(error(
                 bytes.len(),
@@ -814,27 +764,31 @@ pub fn parse_pgm(bytes: &[u8], path: &Path) -> Result<MapPixels, MapError> {
                 ),
             ));
         }
-        let mut value = Vec::with_capacity(n);
-        let samples: Box<dyn Iterator<Item = u64>> = if depth == 2 {
-            Box::new(
-                data.chunks_exact(2)
-                    .map(|s| u64::from(u16::from_be_bytes([s[0], s[1]]))),
-            )
-        } else {
-            Box::new(data.iter().map(|&v| u64::from(v)))
+        let sample = |k: usize| match depth {
+            2 => u64::from(u16::from_be_bytes([data[2 * k], data[2 * k + 1]])),
+            _ => u64::from(data[k]),
         };
-        for (k, v) in samples.enumerate() {
-            if v > maxval {
-                return Err(above(k, v, pos + k * depth));
-            }
-            value.push(scale(v));
+        if let Some(k) = (0..n).find(|&k| sample(k) > u64::from(maxval)) {
+            return Err(above(k, sample(k), pos + k * depth));
         }
-        value
-    };
+    }
+    let not_decoded =
+        |e: &dyn std::fmt::Display| error(pos, format!("cannot decode the raster: {e}"));
+    let mut decoder = PnmDecoder::new(std::io::Cursor::new(bytes)).map_err(|e| not_decoded(&e))?;
+    let mut limits = image::Limits::default();
+    limits.max_image_width = Some(width);
+    limits.max_image_height = Some(height);
+    // The raster as decoded (2 bytes a sample at most), and its 8-bit copy.
+    limits.max_alloc = Some(3 * n as u64 + 4096);
+    decoder.set_limits(limits).map_err(|e| not_decoded(&e))?;
+    // A decoder's panic on hostile bytes is a refused image, not a crash.
+    let image = crate::nets::model::guarded(|| image::DynamicImage::from_decoder(decoder))
+        .map_err(|m| not_decoded(&m))?
+        .map_err(|e| not_decoded(&e))?;
     Ok(MapPixels {
-        width,
-        height,
-        value,
+        width: width as usize,
+        height: height as usize,
+        value: image.into_luma8().into_raw(),
         alpha: vec![255; n],
     })
 }
