@@ -34,7 +34,7 @@ const REFERENCE_PNG: &[u8] = include_bytes!("../../models/reference-view.png");
 /// the lines drawn on both pictures are where this camera puts the horizon and the centre.
 const TRAINED_HEIGHT_M: f64 = 1.2;
 const TRAINED_PITCH_DEG: f64 = -15.0;
-const TRAINED_HFOV_DEG: f64 = 60.0;
+pub(crate) const TRAINED_HFOV_DEG: f64 = 60.0;
 
 /// Enlargement of the pictures in compare.png and snap-x4.png (nearest neighbour).
 const SCALE: u32 = 4;

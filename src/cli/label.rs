@@ -1,5 +1,8 @@
 //! `vmsr label INPUT --out FILE.npy [--probs FILE.npy]`: pseudo-label a video with the inverse
-//! model ψ. INPUT is a folder of images (sorted by name), an `.npy` u8 [N,H,W,3] video, or a
+//! model ψ. INPUT is a folder of images (sorted by name), an `.npy` u8 [N,H,W,3] video, a video
+//! file (mp4, mov, mkv, webm: decoded by ffmpeg, cropped to the trained field of view and
+//! aspect, scaled to ψ's size, frames picked by `--fps` or `--every`; the picked frames are
+//! written as u8 [N,H,W,3] to `--frames`, so training reads exactly what was labelled), or a
 //! walks dataset folder (has `manifest.json`). The output is u8 pseudo-actions: [N-1] for a
 //! video, [episodes, L] for a dataset (episodes in manifest shard order); `--probs` writes
 //! ψ's softmax as f32 with a trailing axis of 4. Frame pairs go through ψ `--batch` at a time.
@@ -33,7 +36,8 @@ const MAX_VIDEO_SIDE: usize = 8192;
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// A folder of images, an .npy u8 [N,H,W,3] video, or a walks dataset folder.
+    /// A folder of images, an .npy u8 [N,H,W,3] video, a video file (mp4, mov, mkv, webm),
+    /// or a walks dataset folder.
     pub input: PathBuf,
     /// Where to write the u8 pseudo-actions (.npy); not one of the inputs.
     #[arg(long)]
@@ -48,6 +52,41 @@ pub struct Args {
     /// a time (measured: 1330 pairs/s at 1, 1070 at 4, 800 at 64, 80x60, one thread), hence 1.
     #[arg(long, default_value_t = 1, value_parser = count::<usize>(MAX_BATCH))]
     pub batch: usize,
+    /// A video file: frames picked a second of video (default 3: a person walking covers
+    /// about one 0.4 m robot step in a third of a second).
+    #[arg(long, value_parser = fps, conflicts_with = "every")]
+    pub fps: Option<f64>,
+    /// A video file: every N-th frame instead (a 30 fps video: 10 is 3 a second).
+    #[arg(long, value_parser = count::<u32>(10_000))]
+    pub every: Option<u32>,
+    /// A video file: its camera's horizontal field of view, degrees (a phone's main camera
+    /// filming 16:9 is about 70; check yours). It is cropped to the trained 60.
+    #[arg(long, default_value_t = 70.0, value_parser = super::arg::hfov)]
+    pub hfov: f32,
+    /// A video file: where the picked frames go (u8 [N,H,W,3] at ψ's size); default: --out
+    /// with `-frames` before `.npy`.
+    #[arg(long)]
+    pub frames: Option<PathBuf>,
+}
+
+/// `--fps`: above 0, at most 240.
+fn fps(s: &str) -> Result<f64, String> {
+    let v: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{s}` is not a number"))?;
+    if !(v > 0.0 && v <= 240.0) {
+        return Err(format!("{s}: expected frames a second in (0, 240]"));
+    }
+    Ok(v)
+}
+
+/// Where a video's picked frames go by default: beside `out`, `-frames` before `.npy`.
+fn frames_beside(out: &Path) -> PathBuf {
+    let stem = out
+        .file_stem()
+        .map_or_else(|| "labels".into(), |s| s.to_string_lossy().into_owned());
+    out.with_file_name(format!("{stem}-frames.npy"))
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -58,18 +97,102 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     );
     let input = Input::resolve(&args.input)?;
     let model_path = args.models.join(nets::INVERSE_FILE);
-    check_outputs(&input, &args.models, &args.out, args.probs.as_deref())?;
+    let is_media = matches!(input, Input::Media { .. });
+    ensure!(
+        is_media || (args.fps.is_none() && args.every.is_none() && args.frames.is_none()),
+        "--fps, --every and --frames are for a video file; {} is not one",
+        args.input.display()
+    );
+    let frames_out = is_media.then(|| {
+        args.frames
+            .clone()
+            .unwrap_or_else(|| frames_beside(&args.out))
+    });
+    check_outputs(
+        &input,
+        &args.models,
+        &args.out,
+        args.probs.as_deref(),
+        frames_out.as_deref(),
+    )?;
     let inverse = Inverse::load(&model_path, args.batch)?;
     let mut labeler = Labeler::new(inverse);
     let started = Instant::now();
+    let mut picked = None;
     let shape = match &input {
         Input::Dataset { dir, manifest } => label_dataset(dir, manifest, &mut labeler)?,
         Input::Images { paths } => label_images(paths, &mut labeler)?,
         Input::Video { path } => label_npy_video(path, &mut labeler)?,
+        Input::Media { path } => {
+            let pick = match (args.fps, args.every) {
+                (_, Some(n)) => super::video::Pick::Every(n),
+                (Some(f), None) => super::video::Pick::Fps(f),
+                (None, None) => super::video::Pick::Fps(3.0),
+            };
+            let (w, h) = labeler.size();
+            let frames = super::video::decode(
+                path,
+                pick,
+                f64::from(args.hfov),
+                super::camera::TRAINED_HFOV_DEG,
+                (w, h),
+            )?;
+            ensure!(
+                frames.count >= 2,
+                "{}: {} frame(s) picked; a pair needs two (a longer video, a higher --fps or a \
+                 lower --every)",
+                path.display(),
+                frames.count
+            );
+            let len = 3 * w as usize * h as usize;
+            for k in 1..frames.count {
+                let (a, b) = (
+                    &frames.data[(k - 1) * len..k * len],
+                    &frames.data[k * len..(k + 1) * len],
+                );
+                labeler.push(a, b, w, h)?;
+            }
+            let shape = vec![frames.count as u64 - 1];
+            picked = Some(frames);
+            shape
+        }
     };
     let (actions, probs) = labeler.finish()?;
     let seconds = started.elapsed().as_secs_f64();
     let mut outputs = vec![Staged::write(&args.out, &shape, actions.iter().copied())?];
+    if let (Some(frames), Some(path)) = (&picked, &frames_out) {
+        let shape = [
+            frames.count as u64,
+            u64::from(frames.height),
+            u64::from(frames.width),
+            3,
+        ];
+        outputs.push(Staged::write(path, &shape, frames.data.iter().copied())?);
+        outln!(
+            "{}: {} frames picked from {}x{}, cropped to {}x{} about the centre ({:.1}° of its \
+             {}° across), scaled to {}x{} -> {}",
+            args.input.display(),
+            frames.count,
+            frames.source.0,
+            frames.source.1,
+            frames.crop.0,
+            frames.crop.1,
+            frames.shown_hfov,
+            args.hfov,
+            frames.width,
+            frames.height,
+            path.display()
+        )?;
+        let trained = super::camera::TRAINED_HFOV_DEG;
+        if frames.shown_hfov < trained - 0.5 {
+            eprintln!(
+                "warning: the frames show {:.1}° across, not the trained {trained}°: the \
+                 video's view is narrower (or, at the models' 4:3, shorter) than the trained \
+                 camera's, so things look larger to ψ than they would to the robot",
+                frames.shown_hfov
+            );
+        }
+    }
     if let Some(p) = &args.probs {
         let mut prob_shape = shape.clone();
         prob_shape.push(Action::COUNT as u64);
@@ -90,9 +213,20 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
 /// What INPUT is, with the files labelling will read.
 enum Input {
-    Dataset { dir: PathBuf, manifest: Manifest },
-    Images { paths: Vec<PathBuf> },
-    Video { path: PathBuf },
+    Dataset {
+        dir: PathBuf,
+        manifest: Manifest,
+    },
+    Images {
+        paths: Vec<PathBuf>,
+    },
+    Video {
+        path: PathBuf,
+    },
+    /// A video file, decoded by ffmpeg.
+    Media {
+        path: PathBuf,
+    },
 }
 
 impl Input {
@@ -124,9 +258,16 @@ impl Input {
                 path: path.to_owned(),
             });
         }
+        if super::video::is_video(path) {
+            return Ok(Input::Media {
+                path: path.to_owned(),
+            });
+        }
         bail!(
-            "{}: expected a folder of images, an .npy video or a dataset folder",
-            path.display()
+            "{}: expected a folder of images, an .npy video, a video file ({}) or a dataset \
+             folder",
+            path.display(),
+            super::video::EXTENSIONS.join(", ")
         )
     }
 
@@ -142,7 +283,7 @@ impl Input {
             Ok(false)
         };
         match self {
-            Input::Video { path } => same_place(out, path),
+            Input::Video { path } | Input::Media { path } => same_place(out, path),
             Input::Images { paths } => any_of(&mut paths.iter().cloned()),
             Input::Dataset { dir, manifest } => {
                 let read = std::iter::once(dir.join("manifest.json")).chain(
@@ -182,13 +323,17 @@ fn check_outputs(
     models: &Path,
     out: &Path,
     probs: Option<&Path>,
+    frames: Option<&Path>,
 ) -> anyhow::Result<()> {
     let mut outputs = output::Outputs::new(
         output::Inputs::new()
             .file(&models.join(nets::INVERSE_FILE))
             .folder(models),
     );
-    for (flag, path) in std::iter::once(("--out", out)).chain(probs.map(|p| ("--probs", p))) {
+    let named = std::iter::once(("--out", out))
+        .chain(probs.map(|p| ("--probs", p)))
+        .chain(frames.map(|p| ("--frames", p)));
+    for (flag, path) in named {
         if path.is_dir() {
             bail!(
                 "{flag} {}: is a folder, expected a file name",
@@ -229,6 +374,12 @@ impl Labeler {
             actions: Vec::new(),
             probs: Vec::new(),
         }
+    }
+
+    /// ψ's input size (width, height).
+    fn size(&self) -> (u32, u32) {
+        let spec = self.inverse.model().contract().input;
+        (spec.width as u32, spec.height as u32)
     }
 
     /// Queues the pair (a → b) of raw RGB frames; runs ψ when the batch is full.

@@ -56,3 +56,5 @@ pub mod explore;
 pub mod label;
 #[cfg(feature = "lab")]
 pub mod sim;
+#[cfg(feature = "lab")]
+pub mod video;
