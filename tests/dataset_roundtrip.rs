@@ -43,6 +43,7 @@ fn spec(kind: DatasetKind, episodes: usize, steps: usize) -> DatasetSpec {
         hfov_deg: 60.0,
         per_shard: 2,
         approach_rate: 0.0,
+        recovery_rate: 0.0,
     }
 }
 
@@ -185,6 +186,7 @@ fn walks_round_trip_keeps_the_expert_moves_apart() {
     let s = DatasetSpec {
         per_shard: 3,
         approach_rate: 0.0,
+        recovery_rate: 0.0,
         ..spec(DatasetKind::Walks, 3, 8)
     };
     make(&dir, &s, &options(ShardSelection::ALL, 1)).unwrap();
@@ -306,6 +308,7 @@ fn bad_input_is_refused_and_nothing_half_written_looks_complete() {
 fn approaching_walkers_are_seeded_recorded_and_refused_for_interaction() {
     let approach = DatasetSpec {
         approach_rate: 0.2,
+        recovery_rate: 0.0,
         ..spec(DatasetKind::Walks, 4, 30)
     };
     let (a, b, plain) = (
@@ -327,10 +330,28 @@ fn approaching_walkers_are_seeded_recorded_and_refused_for_interaction() {
     assert!(!text.contains("approach"), "{text}");
     let bad = DatasetSpec {
         approach_rate: 0.2,
+        recovery_rate: 0.0,
         ..spec(DatasetKind::Interact, 2, 5)
     };
     let err = make(&temp_dir("approach-interact"), &bad, &all).unwrap_err();
     assert!(err.to_string().contains("approach-rate"), "{err}");
+    // Walks that start facing an obstacle: recorded, seeded, other walks, refused likewise.
+    let recovery = DatasetSpec {
+        recovery_rate: 0.5,
+        ..spec(DatasetKind::Walks, 4, 30)
+    };
+    let r = temp_dir("recovery");
+    make(&r, &recovery, &all).unwrap();
+    assert_eq!(read_manifest(&r).unwrap().settings["recovery_rate"], 0.5);
+    assert_ne!(moves(&r), moves(&plain), "recoveries change the walks");
+    assert!(!text.contains("recovery"), "{text}");
+    let bad = DatasetSpec {
+        recovery_rate: 0.5,
+        ..spec(DatasetKind::Interact, 2, 5)
+    };
+    let err = make(&temp_dir("recovery-interact"), &bad, &all).unwrap_err();
+    assert!(err.to_string().contains("recovery-rate"), "{err}");
+    std::fs::remove_dir_all(r).unwrap();
     for d in [a, b, plain] {
         std::fs::remove_dir_all(d).unwrap();
     }

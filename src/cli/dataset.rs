@@ -57,6 +57,10 @@ pub struct WalksArgs {
     /// closer than a robot's step, then turns away (0: it always keeps its clearance).
     #[arg(long, default_value_t = 0.0, value_parser = arg::chance)]
     pub approach_rate: f32,
+    /// Chance per clip, 0..=1, that the walker starts facing an obstacle a step ahead, so
+    /// that the clip opens with the turns that recover (0: starts anywhere, facing its path).
+    #[arg(long, default_value_t = 0.0, value_parser = arg::chance)]
+    pub recovery_rate: f32,
     #[command(flatten)]
     pub common: CommonArgs,
 }
@@ -101,14 +105,14 @@ pub fn run(cmd: Command) -> anyhow::Result<()> {
             DatasetKind::Interact,
             a.split,
             (a.starts, a.steps),
-            0.0,
+            (0.0, 0.0),
             a.common,
         ),
         Command::Walks(a) => make(
             DatasetKind::Walks,
             a.split,
             (a.clips, a.len),
-            a.approach_rate,
+            (a.approach_rate, a.recovery_rate),
             a.common,
         ),
         Command::Index { dir } => {
@@ -131,7 +135,7 @@ fn make(
     kind: DatasetKind,
     split: String,
     (episodes, steps): (usize, usize),
-    approach_rate: f32,
+    (approach_rate, recovery_rate): (f32, f32),
     c: CommonArgs,
 ) -> anyhow::Result<()> {
     let spec = DatasetSpec {
@@ -145,6 +149,7 @@ fn make(
         hfov_deg: c.hfov,
         per_shard: c.per_shard,
         approach_rate,
+        recovery_rate,
     };
     let options = RunOptions {
         shards: c.shard,

@@ -61,6 +61,7 @@ class Settings:
     walk_clips: int = 5000
     walk_len: int = 40
     walk_approach: float = 0.0  # chance per move that a walker walks up to what is ahead, then turns away
+    walk_recovery: float = 0.0  # chance per training walk that it starts facing an obstacle and turns away
     data_jobs: int = 2
     # ψ
     inverse_steps: int = 4000
@@ -271,11 +272,13 @@ def run_pipeline(out: Path, s: Settings, vmsr: Path | None, nproc: int, force: s
 
     walks = out / "walks"
     approach = ["--approach-rate", s.walk_approach] if s.walk_approach else []
+    # Training walks only: the held-out walks stay the plain walker's, so α's figure is comparable.
+    recovery = ["--recovery-rate", s.walk_recovery] if s.walk_recovery else []
     cfg = {"clips": s.walk_clips, "len": s.walk_len, "seed": s.seed + 2, "w": s.width, "h": s.height,
-           "approach": s.walk_approach}
+           "approach": s.walk_approach, **({"recovery": s.walk_recovery} if s.walk_recovery else {})}
     run.stage("walks", cfg, ["build"], [walks], [], lambda: (fresh_dir(walks), run.sh([
         vmsr, "dataset", "walks", "--split", "train-video", "--clips", s.walk_clips, "--len", s.walk_len,
-        "--out", walks, "--seed", s.seed + 2, "--jobs", s.data_jobs, *approach, *image])))
+        "--out", walks, "--seed", s.seed + 2, "--jobs", s.data_jobs, *approach, *recovery, *image])))
     stages.update(1)
 
     labels, probs, psi_models = out / "labels.npy", out / "label-probs.npy", out / "psi-model"

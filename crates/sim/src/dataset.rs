@@ -205,6 +205,9 @@ pub struct DatasetSpec {
     /// so datasets made before it existed read (and index) as they were.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub approach_rate: f32,
+    /// Walks only: the walker's [`ExpertSettings::recovery_rate`]; left out at 0 likewise.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub recovery_rate: f32,
 }
 
 fn is_zero(v: &f32) -> bool {
@@ -268,6 +271,13 @@ impl DatasetSpec {
             "approach-rate",
             self.approach_rate.to_string(),
             "expected a chance per move, 0 to 1, and only for walks",
+        )?;
+        check(
+            (0.0..=1.0).contains(&self.recovery_rate)
+                && (self.recovery_rate == 0.0 || self.kind == DatasetKind::Walks),
+            "recovery-rate",
+            self.recovery_rate.to_string(),
+            "expected a chance per walk, 0 to 1, and only for walks",
         )?;
         check(
             self.shard_count() <= MAX_SHARDS,
@@ -347,6 +357,12 @@ impl DatasetSpec {
                 a.insert(
                     "approach_rate".into(),
                     serde_json::json!(tidy(self.approach_rate)),
+                );
+            }
+            if self.recovery_rate > 0.0 {
+                a.insert(
+                    "recovery_rate".into(),
+                    serde_json::json!(tidy(self.recovery_rate)),
                 );
             }
         }
@@ -1217,6 +1233,7 @@ fn write_shard(
                         let mut rng = ChaCha8Rng::seed_from_u64(mix(seed ^ mix(0xB11D ^ b as u64)));
                         let mut settings = ExpertSettings::sample_video(ROBOT_RADIUS_M, &mut rng);
                         settings.approach_rate = spec.approach_rate;
+                        settings.recovery_rate = spec.recovery_rate;
                         let planner =
                             ExpertPlanner::new(&lb.building, &settings).map_err(|source| {
                                 DatasetError::Episode {
@@ -1798,6 +1815,7 @@ mod tests {
             hfov_deg: 60.0,
             per_shard: 100,
             approach_rate: 0.0,
+            recovery_rate: 0.0,
         };
         assert_eq!(spec.shard_count(), 3);
         let sizes: Vec<_> = (0..3).map(|k| spec.shard_episodes(k)).collect();

@@ -49,6 +49,10 @@ pub struct ExpertSettings {
     /// turns away to a new goal, as a person walks to a wall, a desk or a corridor's end. 0 never: a planner that keeps its clearance never shows a camera
     /// the views that come just before a bump, nor what a walker does there.
     pub approach_rate: f32,
+    /// Chance per walk that it starts facing an obstacle a step ahead, as if the walker had
+    /// strayed there, so that its first moves are the turns that recover: views of what is
+    /// close ahead, labelled with what a person does there, without walking at it. 0 never.
+    pub recovery_rate: f32,
 }
 
 impl ExpertSettings {
@@ -61,6 +65,7 @@ impl ExpertSettings {
             min_goal_m: 8.0,
             straight_runs: true,
             approach_rate: 0.0,
+            recovery_rate: 0.0,
         }
     }
 
@@ -113,6 +118,12 @@ impl ExpertSettings {
             "expert.min_goal_m",
             self.min_goal_m,
             "expected 0 <= distance <= 500 m",
+        )?;
+        check(
+            (0.0..=1.0).contains(&self.recovery_rate),
+            "expert.recovery_rate",
+            self.recovery_rate,
+            "expected a chance per walk, 0 to 1",
         )?;
         check(
             (0.0..=1.0).contains(&self.approach_rate),
@@ -204,6 +215,9 @@ const STEP_SAFETY_M: f32 = 0.03;
 /// approach starts where the robot's would bump. (Walking on to 0.05-0.4 m before turning
 /// measured worse: more forward moves at walls the robot cannot tell apart from far ones.)
 const APPROACH_STOP_M: f32 = 0.45;
+/// Random starts tried for one that faces an obstacle ([`ExpertSettings::recovery_rate`]).
+const RECOVERY_TRIES: usize = 400;
+
 /// The shortest forward move an approach takes.
 const APPROACH_MIN_STEP_M: f32 = 0.05;
 /// Moves an approach may take before the walker gives up on reaching anything.
@@ -310,11 +324,39 @@ impl<'a> ExpertPlanner<'a> {
     /// half a turn): a person filming starts off walking, and no picture predicts how a random
     /// start heading would be turned in place to meet the path.
     pub fn walk(&self, len: usize, rng: &mut ChaCha8Rng) -> Result<ExpertWalk, SimError> {
+        // Drawn only where recoveries are on, so walks without them keep their bytes.
+        if self.settings.recovery_rate > 0.0 && rng.random_bool(self.settings.recovery_rate as f64)
+        {
+            if let Some(start) = self.start_facing_an_obstacle(rng) {
+                return self.walk_from(start, len, rng);
+            }
+        }
         let start = self.random_start(rng);
         let route = self.new_route(start, rng);
         let half = self.settings.turn_deg.to_radians() / 2.0;
         let heading = self.heading_along(&route, start) + rng.random_range(-half..half);
         self.walk_route(Pose::new(start.x, start.y, heading), route, len, rng)
+    }
+
+    /// A random start (as [`ExpertPlanner::random_start`]) turned to face something that a
+    /// step ahead would come too close to; `None` if no such pose turns up in a few hundred
+    /// tries (a building of open halls).
+    fn start_facing_an_obstacle(&self, rng: &mut ChaCha8Rng) -> Option<Pose> {
+        let turn = self.settings.turn_deg.to_radians();
+        let headings = (std::f32::consts::TAU / turn).round().max(1.0) as usize;
+        for _ in 0..RECOVERY_TRIES {
+            let p = self.random_start(rng);
+            let offset = rng.random_range(-turn / 2.0..turn / 2.0);
+            let blocked: Vec<f32> = (0..headings)
+                .map(|k| wrap_angle(k as f32 * turn + offset))
+                .filter(|&h| !self.forward_is_free(Pose::new(p.x, p.y, h), h))
+                .collect();
+            if !blocked.is_empty() {
+                let h = blocked[rng.random_range(0..blocked.len())];
+                return Some(Pose::new(p.x, p.y, h));
+            }
+        }
+        None
     }
 
     /// A walk of exactly `len` moves from `start` (which should have room for the expert).
@@ -890,6 +932,34 @@ mod tests {
             "{straight:?} vs {zigzag:?}"
         );
         assert!(straight.turn_back_fraction < zigzag.turn_back_fraction);
+    }
+
+    #[test]
+    fn recovery_walks_start_facing_an_obstacle_and_turn_away_without_colliding() {
+        let building = crate::splits::building("val").unwrap();
+        let mut rng = <ChaCha8Rng as rand::SeedableRng>::seed_from_u64(11);
+        let (mut opened_with_turns, mut facing) = (0, 0);
+        for _ in 0..20 {
+            let mut settings = ExpertSettings::sample_video(0.18, &mut rng);
+            settings.recovery_rate = 1.0;
+            let planner = ExpertPlanner::new(&building, &settings).unwrap();
+            let w = planner.walk(20, &mut rng).unwrap();
+            let first = &w.steps[0];
+            // The start faces what a step ahead would come too close to, so it turns first.
+            facing +=
+                usize::from(!planner.forward_is_free(first.pose_before, first.pose_before.heading));
+            opened_with_turns += usize::from(first.turn_rad != 0.0 && first.forward_m == 0.0);
+            for s in &w.steps {
+                if s.forward_m > 0.0 {
+                    let (from, to) = (
+                        (s.pose_before.x, s.pose_before.y),
+                        (s.pose_after.x, s.pose_after.y),
+                    );
+                    assert!(building.segment_is_free(from, to, 0.18), "{s:?}");
+                }
+            }
+        }
+        assert_eq!((facing, opened_with_turns), (20, 20));
     }
 
     #[test]
