@@ -4,7 +4,8 @@
 
 A tick is what the robot does every step: preprocess an 80x60 u8 camera frame (resize if the
 model's size differs, normalise, NCHW), run the affordance model, run the subroutine policy
-with h fed back. onnxruntime runs with one intra-op and one inter-op thread, sequentially.
+with h fed back. Then the executor's real schedule: α only every T steps (when a subroutine
+starts), π every step, as a mean cost per step (`step_mean_ms`). onnxruntime runs with one intra-op and one inter-op thread, sequentially.
 With `--vmsr`, the Rust benchmark runs first in the same invocation so both figures come from
 one run on one machine, and the two are printed side by side.
 """
@@ -81,6 +82,24 @@ def bench_ort(models: Path, ticks: int, warmup: int, width: int, height: int) ->
             aff_ms.append((t2 - t1) * 1e3)
             sub_ms.append((t3 - t2) * 1e3)
 
+    # The executor's schedule: α when a subroutine starts (every T steps), π every step.
+    period = max(1, int(meta["vmsr.subroutine_length"]))
+    step_ms = []
+    h = np.zeros((1, hd), np.float32)
+    for i in range(warmup + ticks):
+        t0 = time.perf_counter()
+        f = resize(frame)
+        np.multiply(f.transpose(2, 0, 1), scale, out=obs[0])
+        obs[0] += offset
+        if i % period == 0:
+            logits = alpha.run(["subroutine_logits"], {"obs": obs})[0]
+            z[:] = 0.0
+            z[0, int(np.argmax(logits[0]))] = 1.0
+            h = np.zeros((1, hd), np.float32)
+        _, h = pi.run(["action_logits", "h_next"], {"obs": obs, "z": z, "prev_action": prev, "h": h})
+        if i >= warmup:
+            step_ms.append((time.perf_counter() - t0) * 1e3)
+
     def pct(v: list[float], q: float) -> float:
         s = sorted(v)
         return s[round((len(s) - 1) * q)]
@@ -96,6 +115,8 @@ def bench_ort(models: Path, ticks: int, warmup: int, width: int, height: int) ->
         "preprocess_p50_ms": pct(pre_ms, 0.5),
         "affordance_p50_ms": pct(aff_ms, 0.5),
         "subroutine_p50_ms": pct(sub_ms, 0.5),
+        "subroutine_length": period,
+        "step_mean_ms": float(np.mean(step_ms)),
     }
 
 
@@ -122,9 +143,14 @@ def main() -> None:
     for r in results:
         print(f"{r['runtime']:>22}: tick p50 {r['tick_p50_ms']:.3f} ms  p99 {r['tick_p99_ms']:.3f} ms  "
               f"(pre {r['preprocess_p50_ms']:.3f}, α {r['affordance_p50_ms']:.3f}, π {r['subroutine_p50_ms']:.3f})")
+    for r in results:
+        print(f"{r['runtime']:>22}: executor's schedule (α every {r['subroutine_length']} steps) "
+              f"{r['step_mean_ms']:.3f} ms a step on average")
     if len(results) == 2:
         ratio = results[0]["tick_p50_ms"] / results[1]["tick_p50_ms"]
         print(f"tract / onnxruntime tick p50 = {ratio:.2f}")
+        step = results[0]["step_mean_ms"] / results[1]["step_mean_ms"]
+        print(f"tract / onnxruntime mean step on the executor's schedule = {step:.2f}")
 
 
 if __name__ == "__main__":

@@ -1,6 +1,8 @@
 //! `vmsr bench tick [--json]`: per-tick latency on one thread of what the robot does every
-//! tick — preprocess a camera frame, run α, run π with h fed back — on the shipped models.
-//! `tools/bench_ort.py` times the same work under onnxruntime for comparison.
+//! tick — preprocess a camera frame, run α, run π with h fed back — on the shipped models;
+//! then the executor's real schedule, α only every T steps (when a subroutine starts) and π
+//! every step, as a mean cost per step. `tools/bench_ort.py` times the same work under
+//! onnxruntime for comparison.
 
 use crate::cli::arg::{count, count_from};
 use std::path::PathBuf;
@@ -88,6 +90,33 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             times[3].push(ms(t2, t3));
         }
     }
+    // The executor's schedule: α when a subroutine starts (every T steps), π every step.
+    let period = subroutine
+        .model()
+        .contract()
+        .subroutine_length
+        .unwrap_or(1)
+        .max(1);
+    let mut steps = Vec::with_capacity(total);
+    let mut z = 0;
+    h.fill(0.0);
+    for step in 0..total {
+        let t0 = Instant::now();
+        preprocessor.write(&frame, subroutine.obs_mut()?)?;
+        if step % period == 0 {
+            affordance.obs_mut()?.copy_from_slice(subroutine.obs_mut()?);
+            z = vmsr_runtime::executor::argmax(affordance.run()?);
+            h.fill(0.0);
+        }
+        subroutine.set_z_and_prev_action(z, vmsr_runtime::Action::Forward)?;
+        subroutine.h_mut()?.copy_from_slice(&h);
+        let (_, h_next) = subroutine.run()?;
+        h.copy_from_slice(h_next);
+        if step >= args.warmup {
+            steps.push(t0.elapsed().as_secs_f64() * 1e3);
+        }
+    }
+    let step_mean = steps.iter().sum::<f64>() / steps.len().max(1) as f64;
     for t in times.iter_mut() {
         t.sort_by(f64::total_cmp);
     }
@@ -109,6 +138,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "preprocess_p50_ms": pct(pre, 0.5),
             "affordance_p50_ms": pct(aff, 0.5),
             "subroutine_p50_ms": pct(sub, 0.5),
+            "subroutine_length": period,
+            "step_mean_ms": step_mean,
         });
         outln!("{out}")?;
     } else {
@@ -131,6 +162,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             pct(pre, 0.5),
             pct(aff, 0.5),
             pct(sub, 0.5)
+        )?;
+        outln!(
+            "executor's schedule (α every {period} steps, π every step): {step_mean:.3} ms a step on average"
         )?;
     }
     Ok(())
