@@ -489,8 +489,9 @@ fn the_emulator_refuses_a_battery_that_is_not_a_percentage() {
 #[test]
 fn the_clean_button_over_hil_stops_the_run_with_status_6_and_a_summary() {
     let dir = scratch("hil-clean");
-    // At 4x, 6 emulated seconds is a few steps in.
-    let (emulator, config) = emulated_robot(&dir, &["--press-clean-at", "6"], 400, "");
+    // 20 emulated seconds (5 s at 4x) is a dozen steps in, well after the driver has
+    // connected even on a busy machine (a press before it streams would go unseen).
+    let (emulator, config) = emulated_robot(&dir, &["--press-clean-at", "20"], 400, "");
     let out = dir.join("out");
     let o = robot_run(&dir, &config, &out, Duration::from_secs(120));
     let stderr = text(&o.stderr);
