@@ -1,17 +1,17 @@
 //! `vmsr bench tick --json`: the per-tick figures and the executor's schedule (α every T
 //! steps, π every step), on the small fixture models so the test stays quick.
 
-use std::path::Path;
-use std::process::Command;
+#[path = "support/hil.rs"]
+mod hil;
+use hil::{root, vmsr};
 
 #[test]
 fn bench_tick_reports_the_tick_and_the_executor_s_mean_step() {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let out = Command::new(env!("CARGO_BIN_EXE_vmsr"))
+    let out = vmsr()
         .args([
             "bench", "tick", "--json", "--ticks", "60", "--warmup", "5", "--models",
         ])
-        .arg(root.join("tests/fixtures/tiny"))
+        .arg(root().join("tests/fixtures/tiny"))
         .output()
         .unwrap();
     assert!(

@@ -34,6 +34,18 @@ fn text(out: &Output) -> (String, String) {
     )
 }
 
+/// The `--json` summary of a drive that ended by reaching its goal or spending its budget
+/// (status 0 or 3; anything else fails the test).
+fn finished(out: &Output) -> serde_json::Value {
+    let (stdout, stderr) = text(out);
+    let code = out.status.code();
+    assert!(
+        code == Some(0) || code == Some(BUDGET_SPENT),
+        "{code:?}\n{stdout}\n{stderr}"
+    );
+    serde_json::from_str(stdout.trim()).unwrap()
+}
+
 /// A config file from a shipped one, with the camera at the fixtures' 32x24.
 fn config(dir: &Path, shipped: &str, edits: &[(&str, &str)]) -> PathBuf {
     let mut t = std::fs::read_to_string(root().join("firmware_config").join(shipped))
@@ -164,13 +176,7 @@ fn goto_on_the_emulator_with_the_real_driver() {
         .arg(&cfg)
         .output()
         .unwrap();
-    let (stdout, stderr) = text(&out);
-    let code = out.status.code();
-    assert!(
-        code == Some(0) || code == Some(BUDGET_SPENT),
-        "{code:?}\n{stdout}\n{stderr}"
-    );
-    let summary: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+    let summary = finished(&out);
     assert_eq!(summary["backend"], "hil");
     let steps = summary["steps"].as_u64().unwrap();
     assert!((1..=10).contains(&steps), "{summary}");
@@ -334,13 +340,7 @@ fn goto_an_area_in_the_simulator_and_over_the_emulator_and_refused_elsewhere() {
     };
     let sim = config(&dir, "sim.toml", &[]);
     let out = goto(&sim, &[]);
-    let (stdout, stderr) = text(&out);
-    let code = out.status.code();
-    assert!(
-        code == Some(0) || code == Some(BUDGET_SPENT),
-        "{code:?}\n{stdout}\n{stderr}"
-    );
-    let summary: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+    let summary = finished(&out);
     assert_eq!(
         (summary["area"].as_str(), summary["budget"].as_u64()),
         (Some("washroom"), Some(100))
@@ -371,12 +371,7 @@ fn goto_an_area_in_the_simulator_and_over_the_emulator_and_refused_elsewhere() {
         &[("time_scale = 4.0", "time_scale = 20.0")],
     );
     let out = goto(&hil, &["--budget", "4"]);
-    let (stdout, stderr) = text(&out);
-    assert!(
-        matches!(out.status.code(), Some(0) | Some(3)),
-        "{stdout}\n{stderr}"
-    );
-    let summary: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+    let summary = finished(&out);
     assert_eq!(summary["backend"], "hil");
     assert!(
         (1..=4).contains(&summary["steps"].as_u64().unwrap()),

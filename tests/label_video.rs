@@ -7,16 +7,9 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-fn root() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn vmsr() -> Command {
-    let mut cmd = Command::new(env!("CARGO_BIN_EXE_vmsr"));
-    cmd.env("RAYON_NUM_THREADS", "2")
-        .env_remove("RUST_BACKTRACE");
-    cmd
-}
+#[path = "support/hil.rs"]
+mod hil;
+use hil::{root, vmsr};
 
 fn scratch(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("vmsr-label-video-{}-{name}", std::process::id()));

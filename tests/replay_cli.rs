@@ -3,18 +3,11 @@
 //! models reports where and how much they differ, and what is not a recorded run is refused.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
-fn root() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn vmsr() -> Command {
-    let mut cmd = Command::new(env!("CARGO_BIN_EXE_vmsr"));
-    cmd.env("RAYON_NUM_THREADS", "2")
-        .env_remove("RUST_BACKTRACE");
-    cmd
-}
+#[path = "support/hil.rs"]
+mod hil;
+use hil::{root, vmsr};
 
 fn scratch(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("vmsr-replay-{}-{name}", std::process::id()));

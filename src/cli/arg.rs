@@ -126,6 +126,16 @@ pub fn seconds(max: f64) -> impl Fn(&str) -> Result<f64, String> + Clone + Send 
     }
 }
 
+/// Frames a second picked from a video (`label --fps`): above 0, at most 240.
+#[cfg(feature = "lab")]
+pub fn fps(s: &str) -> Result<f64, String> {
+    let v = f64::from(finite(s)?);
+    if !(v > 0.0 && v <= 240.0) {
+        return Err(format!("{s}: expected frames a second in (0, 240]"));
+    }
+    Ok(v)
+}
+
 /// The longest time cap a drive takes: a week, far past any battery.
 pub const MAX_MINUTES: f64 = 7.0 * 24.0 * 60.0;
 

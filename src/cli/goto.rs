@@ -140,10 +140,15 @@ impl From<ActionArg> for ActionMode {
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let config = Config::load(&args.config)?;
+    let task = if task_is_area(&args) {
+        GoalTask::AreaGoal
+    } else {
+        GoalTask::PointGoal
+    };
     let models = args.models.clone().unwrap_or_else(|| {
-        PathBuf::from(match task_is_area(&args) {
-            true => "models/areagoal",
-            false => "models/pointgoal",
+        PathBuf::from(match task {
+            GoalTask::AreaGoal => "models/areagoal",
+            GoalTask::PointGoal => "models/pointgoal",
         })
     });
     let (ahead, left) = (args.x.unwrap_or(0.0), args.y);
@@ -154,11 +159,6 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             .folder(&models);
         super::output::Outputs::new(inputs).file("--log", log)?;
     }
-    let task = if args.area.is_some() || args.area_at.is_some() {
-        GoalTask::AreaGoal
-    } else {
-        GoalTask::PointGoal
-    };
     let budget = args.budget.unwrap_or(task.default_budget());
     let radius = args.radius.unwrap_or(config.robot.step_m);
     anyhow::ensure!(
@@ -201,7 +201,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             Pose::default()
         }
     };
-    let area = if task_is_area(&args) {
+    let area = if task == GoalTask::AreaGoal {
         Some(area_field(
             &config,
             &args.config,

@@ -54,7 +54,7 @@ pub struct Args {
     pub batch: usize,
     /// A video file: frames picked a second of video (default 3: a person walking covers
     /// about one 0.4 m robot step in a third of a second).
-    #[arg(long, value_parser = fps, conflicts_with = "every")]
+    #[arg(long, value_parser = super::arg::fps, conflicts_with = "every")]
     pub fps: Option<f64>,
     /// A video file: every N-th frame instead (a 30 fps video: 10 is 3 a second).
     #[arg(long, value_parser = count::<u32>(10_000))]
@@ -67,18 +67,6 @@ pub struct Args {
     /// with `-frames` before `.npy`.
     #[arg(long)]
     pub frames: Option<PathBuf>,
-}
-
-/// `--fps`: above 0, at most 240.
-fn fps(s: &str) -> Result<f64, String> {
-    let v: f64 = s
-        .trim()
-        .parse()
-        .map_err(|_| format!("`{s}` is not a number"))?;
-    if !(v > 0.0 && v <= 240.0) {
-        return Err(format!("{s}: expected frames a second in (0, 240]"));
-    }
-    Ok(v)
 }
 
 /// Where a video's picked frames go by default: beside `out`, `-frames` before `.npy`.

@@ -11,6 +11,7 @@
 //! runs may part ways for good; the first differing step is reported apart.
 
 use super::output;
+use super::report::{text, BACKGROUND, INK, LABEL_H};
 use anyhow::{bail, Context};
 use image::{Rgb, RgbImage};
 use std::path::{Path, PathBuf};
@@ -68,11 +69,7 @@ pub(crate) fn clear_frames(out: &Path, config: &Config) -> anyhow::Result<()> {
         );
     }
     if let vmsr_runtime::camera::CameraSource::Folder { path, .. } = &config.camera.source {
-        let same = |a: &Path, b: &Path| match (a.canonicalize(), b.canonicalize()) {
-            (Ok(a), Ok(b)) => a == b,
-            _ => false,
-        };
-        if same(path, &dir) {
+        if output::same_place(path, &dir)? {
             bail!(
                 "{}: is the camera's folder in the config; a run here would remove the frames \
                  it replays (choose another --out)",
@@ -338,19 +335,15 @@ fn report(args: &Args, t: &Totals, n: usize) -> anyhow::Result<()> {
 
 const WIDTH: i64 = 960;
 const MARGIN: i64 = 16;
-const LABEL_H: i64 = 22;
 const BAND: i64 = 28;
 const MOVED_H: i64 = 80;
-const BACKGROUND: Rgb<u8> = Rgb([246, 246, 242]);
 const DIFFERS: Rgb<u8> = INK;
 const SAME: Rgb<u8> = Rgb([210, 210, 204]);
-const INK: Rgb<u8> = Rgb([30, 30, 36]);
 
 /// Four labelled bands over the steps, top to bottom: the run's z and the replay's z (in the
 /// run report's colours), the action (grey: the same, black: it differs), and how far π's
 /// probabilities moved (bars, full height = 1).
 fn draw(c: &[Compared]) -> RgbImage {
-    use super::report::text;
     let n = c.len();
     let inner = WIDTH - 2 * MARGIN;
     let height = MARGIN * 2 + 4 * LABEL_H + 3 * (BAND + 8) + MOVED_H;

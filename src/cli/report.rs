@@ -135,12 +135,12 @@ const TIMELINE_H: i64 = 36;
 const AFFORDANCE_H: i64 = 120;
 const BATTERY_H: i64 = 80;
 /// Space for a panel's label above it.
-const LABEL_H: i64 = 22;
+pub(crate) const LABEL_H: i64 = 22;
 const GAP: i64 = 14;
 
 const WHITE: Rgb<u8> = Rgb([255, 255, 255]);
-const BACKGROUND: Rgb<u8> = Rgb([246, 246, 242]);
-const INK: Rgb<u8> = Rgb([30, 30, 36]);
+pub(crate) const BACKGROUND: Rgb<u8> = Rgb([246, 246, 242]);
+pub(crate) const INK: Rgb<u8> = Rgb([30, 30, 36]);
 const GRID: Rgb<u8> = Rgb([222, 222, 216]);
 const COLLISION: Rgb<u8> = Rgb([200, 30, 30]);
 const EVENT: Rgb<u8> = Rgb([240, 140, 0]);

@@ -15,14 +15,17 @@ import argparse
 import os
 from pathlib import Path
 
-import numpy as np
 import torch
 
 from .nets import AffordanceModel, InverseModel, ModelSpec, SubroutinePolicy
 
 CHECKPOINT_NAMES = {"psi": "psi.pt", "alpha": "alpha.pt", "pi": "pi.pt", "f": "f.pt"}
-# The runtime's file of each net (crates/runtime/src/nets).
-ONNX_NAMES = {"psi": "inverse.onnx", "alpha": "affordance.onnx", "pi": "subroutine.onnx"}
+# Each checkpoint's contract role (export.FILE_NAMES names its file) and net.
+ROLES = {
+    "psi": ("inverse", InverseModel),
+    "alpha": ("affordance", AffordanceModel),
+    "pi": ("subroutine", SubroutinePolicy),
+}
 
 
 def save_checkpoint(path: str | os.PathLike, net: torch.nn.Module, spec: ModelSpec, info: dict) -> None:
@@ -57,12 +60,18 @@ def load_trained(folder: str | os.PathLike):
     return psi, alpha, pi, spec_pi, producer
 
 
+def _image(meta: dict[str, str]) -> tuple[int, int, tuple[float, ...], tuple[float, ...]]:
+    """Image height, width, pixel mean and std from a model's metadata."""
+    floats = lambda key: tuple(float(x) for x in meta[key].split(","))  # noqa: E731
+    return (int(meta["vmsr.image_height"]), int(meta["vmsr.image_width"]),
+            floats("vmsr.pixel_mean"), floats("vmsr.pixel_std"))
+
+
 def _spec_from_onnx(meta: dict[str, str], state: dict[str, torch.Tensor]) -> ModelSpec:
-    mean = tuple(float(x) for x in meta["vmsr.pixel_mean"].split(","))
-    std = tuple(float(x) for x in meta["vmsr.pixel_std"].split(","))
+    h, w, mean, std = _image(meta)
     return ModelSpec(
-        image_height=int(meta["vmsr.image_height"]),
-        image_width=int(meta["vmsr.image_width"]),
+        image_height=h,
+        image_width=w,
         num_subroutines=int(meta["vmsr.num_subroutines"]),
         hidden_size=int(meta.get("vmsr.hidden_size", ModelSpec.hidden_size)),
         subroutine_length=int(meta["vmsr.subroutine_length"]),
@@ -80,15 +89,16 @@ def net_from_onnx(path: Path, cls: type[torch.nn.Module], spec: ModelSpec | None
     import onnx
     from onnx import numpy_helper
 
-    model = onnx.load(str(path))
-    meta = {p.key: p.value for p in model.metadata_props}
-    state = {t.name: torch.from_numpy(numpy_helper.to_array(t).copy()) for t in model.graph.initializer}
+    from .export import read_metadata
+
+    meta = read_metadata(path)
+    state = {t.name: torch.from_numpy(numpy_helper.to_array(t).copy()) for t in onnx.load(str(path)).graph.initializer}
     if spec is None:
         spec = _spec_from_onnx(meta, state)
-    own = _spec_from_onnx({"vmsr.num_subroutines": "0", "vmsr.subroutine_length": "0", **meta}, state)
-    for key in ("image_height", "image_width", "pixel_mean", "pixel_std"):
-        if getattr(own, key) != getattr(spec, key):
-            raise SystemExit(f"{path}: {key} {getattr(own, key)}, the set's is {getattr(spec, key)}")
+    own = _image(meta)
+    for key, value in zip(("image_height", "image_width", "pixel_mean", "pixel_std"), own):
+        if value != getattr(spec, key):
+            raise SystemExit(f"{path}: {key} {value}, the set's is {getattr(spec, key)}")
     net = cls(spec)
     wanted = net.state_dict()
     missing = sorted(set(wanted) - set(state))
@@ -98,50 +108,23 @@ def net_from_onnx(path: Path, cls: type[torch.nn.Module], spec: ModelSpec | None
     return net.eval(), spec, meta
 
 
-@torch.no_grad()
-def _check_against_onnxruntime(path: Path, net: torch.nn.Module, role: str, spec: ModelSpec) -> float:
-    """Largest |torch - onnxruntime| over the outputs on random inputs of batch 2."""
-    import onnxruntime as ort
-
-    g = torch.Generator().manual_seed(0)
-    shape = (2, 3, spec.image_height, spec.image_width)
-    obs = torch.randn(shape, generator=g)
-    if role == "psi":
-        feeds = {"obs_t": obs, "obs_next": torch.randn(shape, generator=g)}
-        ours = [net(feeds["obs_t"], feeds["obs_next"])]
-    elif role == "alpha":
-        feeds = {"obs": obs}
-        ours = [net(obs)]
-    else:
-        z = torch.eye(spec.num_subroutines)[[0, 1]]
-        prev = torch.eye(4)[[0, 3]]
-        h = torch.randn(2, spec.hidden_size, generator=g) * 0.1
-        feeds = {"obs": obs, "z": z, "prev_action": prev, "h": h}
-        out = net(obs, z, prev, h)
-        ours = list(out) if isinstance(out, tuple) else [out]
-    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
-    inputs = {i.name for i in session.get_inputs()}
-    if set(feeds) != inputs:
-        raise SystemExit(f"{path}: inputs {sorted(inputs)}, expected {sorted(feeds)}")
-    theirs = session.run(None, {k: v.numpy() for k, v in feeds.items()})
-    return max(float(np.abs(a.numpy() - b).max()) for a, b in zip(ours, theirs))
-
-
 def checkpoints_from_onnx(models: Path, out: Path) -> dict[str, float]:
     """psi.pt, alpha.pt, pi.pt in `out` from `models`/{inverse,affordance,subroutine}.onnx;
-    returns each net's largest difference from onnxruntime (refused above 1e-4)."""
-    classes = {"psi": InverseModel, "alpha": AffordanceModel, "pi": SubroutinePolicy}
-    _, pi_spec, _ = net_from_onnx(models / ONNX_NAMES["pi"], SubroutinePolicy)
+    returns each net's largest difference from onnxruntime (export.parity_error; refused above
+    1e-4)."""
+    from .export import FILE_NAMES, parity_error
+
+    _, pi_spec, _ = net_from_onnx(models / FILE_NAMES["subroutine"], SubroutinePolicy)
     diffs = {}
-    for role, cls in classes.items():
-        path = models / ONNX_NAMES[role]
+    for name, (role, cls) in ROLES.items():
+        path = models / FILE_NAMES[role]
         net, spec, meta = net_from_onnx(path, cls, pi_spec)
-        diff = _check_against_onnxruntime(path, net, role, spec)
+        diff = parity_error(net, role, spec, path)
         if diff > 1e-4:
             raise SystemExit(f"{path}: rebuilt net differs from onnxruntime by {diff:.2e}")
         producer = f"{meta.get('vmsr.producer', path)} | rebuilt from {path}"
-        save_checkpoint(out / CHECKPOINT_NAMES[role], net, spec, {"producer": producer})
-        diffs[role] = diff
+        save_checkpoint(out / CHECKPOINT_NAMES[name], net, spec, {"producer": producer})
+        diffs[name] = diff
     return diffs
 
 
@@ -150,8 +133,11 @@ def main() -> None:
     p.add_argument("--from-onnx", type=Path, required=True, help="folder of inverse/affordance/subroutine.onnx")
     p.add_argument("--out", type=Path, required=True, help="checkpoint folder to write")
     a = p.parse_args()
+    from .export import FILE_NAMES
+
     for role, diff in checkpoints_from_onnx(a.from_onnx, a.out).items():
-        print(f"{a.out / CHECKPOINT_NAMES[role]}: matches {a.from_onnx / ONNX_NAMES[role]} within {diff:.1e}")
+        onnx_file = a.from_onnx / FILE_NAMES[ROLES[role][0]]
+        print(f"{a.out / CHECKPOINT_NAMES[role]}: matches {onnx_file} within {diff:.1e}")
 
 
 if __name__ == "__main__":

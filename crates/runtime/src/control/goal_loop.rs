@@ -141,11 +141,10 @@ impl<C: Camera, B: Base> ControlLoop<C, B> {
         let started = std::time::Instant::now();
         let mut pose = start;
         while !report.success && report.episode.steps < budget {
-            if self.time_is_up(started)? {
+            if !self.may_step(started)? {
                 report.episode.time_capped = true;
                 break;
             }
-            self.check_battery()?;
             let before = self.telemetry();
             let vector = goal.vector(&pose);
             agent.set_goal(vector);

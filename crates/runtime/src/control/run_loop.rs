@@ -225,19 +225,19 @@ impl<C: Camera, B: Base> ControlLoop<C, B> {
         self
     }
 
-    /// Before a step of an episode that began at `started`: whether its time cap, if any, has
-    /// been reached (the wheels are then told to stop).
-    pub(crate) fn time_is_up(
+    /// Before a step of an episode that began at `started`, the loop's rules for going on:
+    /// the time cap reached is `Ok(false)`, a clean end; a battery below the minimum is an
+    /// error. Either way the wheels are told to stop.
+    pub(crate) fn may_step(
         &mut self,
         started: std::time::Instant,
     ) -> Result<bool, LoopError<C::Error, B::Error>> {
-        match self.time_cap {
-            Some(cap) if started.elapsed() >= cap => {
-                self.base.stop().map_err(LoopError::Base)?;
-                Ok(true)
-            }
-            _ => Ok(false),
+        if self.time_cap.is_some_and(|cap| started.elapsed() >= cap) {
+            self.base.stop().map_err(LoopError::Base)?;
+            return Ok(false);
         }
+        self.check_battery()?;
+        Ok(true)
     }
 
     /// Hands every step's frame to `sink` before the step is logged; a frame that cannot be
@@ -259,7 +259,7 @@ impl<C: Camera, B: Base> ControlLoop<C, B> {
     }
 
     /// Before a step: a battery below the minimum stops the wheels and ends the run.
-    pub(crate) fn check_battery(&mut self) -> Result<(), LoopError<C::Error, B::Error>> {
+    fn check_battery(&mut self) -> Result<(), LoopError<C::Error, B::Error>> {
         if self.min_battery_percent <= 0.0 {
             return Ok(());
         }
@@ -418,11 +418,10 @@ impl<C: Camera, B: Base> ControlLoop<C, B> {
         *report = EpisodeReport::starting_at(self.base.pose(), steps);
         let started = std::time::Instant::now();
         for step in 0..steps {
-            if self.time_is_up(started)? {
+            if !self.may_step(started)? {
                 report.time_capped = true;
                 break;
             }
-            self.check_battery()?;
             let before = self.telemetry();
             let tick = self.tick(agent)?;
             if let Some(sink) = self.frames.as_mut() {
