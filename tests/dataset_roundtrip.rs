@@ -16,7 +16,7 @@ fn make(dir: &Path, spec: &DatasetSpec, options: &RunOptions) -> Result<RunRepor
     static WALKS: OnceLock<SplitBuildings> = OnceLock::new();
     let buildings = match spec.kind {
         DatasetKind::Interact => &INTERACT,
-        DatasetKind::Walks => &WALKS,
+        DatasetKind::Walks | DatasetKind::Videos => &WALKS,
     }
     .get_or_init(|| SplitBuildings::new(&spec.split).unwrap());
     generate_with(dir, spec, options, buildings)
@@ -33,7 +33,7 @@ fn spec(kind: DatasetKind, episodes: usize, steps: usize) -> DatasetSpec {
         kind,
         split: match kind {
             DatasetKind::Interact => "train-inverse".into(),
-            DatasetKind::Walks => "train-video".into(),
+            DatasetKind::Walks | DatasetKind::Videos => "train-video".into(),
         },
         seed: 11,
         episodes,
@@ -351,6 +351,14 @@ fn approaching_walkers_are_seeded_recorded_and_refused_for_interaction() {
     };
     let err = make(&temp_dir("recovery-interact"), &bad, &all).unwrap_err();
     assert!(err.to_string().contains("recovery-rate"), "{err}");
+    // Videos datasets come from video files (`vmsr label FOLDER`), never from a spec.
+    let err = make(
+        &temp_dir("videos-spec"),
+        &spec(DatasetKind::Videos, 2, 5),
+        &all,
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("vmsr label FOLDER"), "{err}");
     std::fs::remove_dir_all(r).unwrap();
     for d in [a, b, plain] {
         std::fs::remove_dir_all(d).unwrap();

@@ -3,9 +3,13 @@
 //! file (mp4, mov, mkv, webm: decoded by ffmpeg, cropped to the trained field of view and
 //! aspect, scaled to ψ's size, frames picked by `--fps` or `--every`; the picked frames are
 //! written as u8 [N,H,W,3] to `--frames`, so training reads exactly what was labelled), or a
-//! walks dataset folder (has `manifest.json`). The output is u8 pseudo-actions: [N-1] for a
-//! video, [episodes, L] for a dataset (episodes in manifest shard order); `--probs` writes
-//! ψ's softmax as f32 with a trailing axis of 4. Frame pairs go through ψ `--batch` at a time.
+//! walks dataset folder (has `manifest.json`), or a folder of video files: each is decoded as
+//! one video file is and cut into episodes of `--steps` moves, and the picked frames are
+//! written to `--frames` as a `videos` dataset (manifest and shards, one per video), which
+//! training reads as it reads walks. The output is u8 pseudo-actions: [N-1] for a video,
+//! [episodes, L] for a dataset or a folder of videos (episodes in shard order); `--probs`
+//! writes ψ's softmax as f32 with a trailing axis of 4. Frame pairs go through ψ `--batch` at a
+//! time.
 //!
 //! Inputs are checked before the model runs: an output that is one of the files read (or a
 //! file of the dataset being read), or `--out` and `--probs` on one path, is refused. Both
@@ -25,7 +29,7 @@ use vmsr_runtime::executor::{argmax, softmax};
 use vmsr_runtime::input::{self, IMAGE_LIMIT};
 use vmsr_runtime::nets::{self, Inverse};
 use vmsr_runtime::Action;
-use vmsr_sim::dataset::{self, Manifest};
+use vmsr_sim::dataset::{self, Manifest, VideoDataset};
 use vmsr_sim::npy::{NpyFile, U8Data};
 
 /// Most frame pairs per ψ call: ψ's input tensors are made at this batch size before the
@@ -37,7 +41,7 @@ const MAX_VIDEO_SIDE: usize = 8192;
 #[derive(clap::Args)]
 pub struct Args {
     /// A folder of images, an .npy u8 [N,H,W,3] video, a video file (mp4, mov, mkv, webm),
-    /// or a walks dataset folder.
+    /// a folder of video files, or a dataset folder.
     pub input: PathBuf,
     /// Where to write the u8 pseudo-actions (.npy); not one of the inputs.
     #[arg(long)]
@@ -64,17 +68,26 @@ pub struct Args {
     #[arg(long, default_value_t = 70.0, value_parser = super::arg::hfov)]
     pub hfov: f32,
     /// A video file: where the picked frames go (u8 [N,H,W,3] at ψ's size); default: --out
-    /// with `-frames` before `.npy`.
+    /// with `-frames` before `.npy`. A folder of videos: the folder the `videos` dataset goes
+    /// to (new, or one an earlier run wrote); default: --out's name with `-frames`.
     #[arg(long)]
     pub frames: Option<PathBuf>,
+    /// A folder of videos: moves per episode (the walks' 40 by default); the moves left at
+    /// the end of each video are dropped.
+    #[arg(long, value_parser = count::<usize>(100_000))]
+    pub steps: Option<usize>,
 }
 
+/// Moves per episode of a folder of videos, as the simulated walks have.
+const VIDEO_EPISODE_STEPS: usize = 40;
+
 /// Where a video's picked frames go by default: beside `out`, `-frames` before `.npy`.
-fn frames_beside(out: &Path) -> PathBuf {
+fn frames_beside(out: &Path, folder: bool) -> PathBuf {
     let stem = out
         .file_stem()
         .map_or_else(|| "labels".into(), |s| s.to_string_lossy().into_owned());
-    out.with_file_name(format!("{stem}-frames.npy"))
+    let ext = if folder { "" } else { ".npy" };
+    out.with_file_name(format!("{stem}-frames{ext}"))
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -86,37 +99,68 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let input = Input::resolve(&args.input)?;
     let model_path = args.models.join(nets::INVERSE_FILE);
     let is_media = matches!(input, Input::Media { .. });
+    let is_folder = matches!(input, Input::Videos { .. });
     ensure!(
-        is_media || (args.fps.is_none() && args.every.is_none() && args.frames.is_none()),
-        "--fps, --every and --frames are for a video file; {} is not one",
+        is_media
+            || is_folder
+            || (args.fps.is_none() && args.every.is_none() && args.frames.is_none()),
+        "--fps, --every and --frames are for video files; {} is neither one nor a folder of them",
         args.input.display()
     );
-    let frames_out = is_media.then(|| {
+    ensure!(
+        is_folder || args.steps.is_none(),
+        "--steps is for a folder of videos; {} is not one",
+        args.input.display()
+    );
+    let frames_out = (is_media || is_folder).then(|| {
         args.frames
             .clone()
-            .unwrap_or_else(|| frames_beside(&args.out))
+            .unwrap_or_else(|| frames_beside(&args.out, is_folder))
     });
     check_outputs(
         &input,
         &args.models,
         &args.out,
         args.probs.as_deref(),
-        frames_out.as_deref(),
+        frames_out.as_deref().filter(|_| is_media),
     )?;
+    if let (true, Some(folder)) = (is_folder, frames_out.as_deref()) {
+        for (flag, path) in std::iter::once(("--out", args.out.as_path()))
+            .chain(args.probs.as_deref().map(|p| ("--probs", p)))
+        {
+            let parent = path.parent().filter(|p| !p.as_os_str().is_empty());
+            if same_place(parent.unwrap_or(Path::new(".")), folder)? {
+                bail!(
+                    "{flag} {}: inside the --frames folder {}, which is replaced as a whole \
+                     (choose another path)",
+                    path.display(),
+                    folder.display()
+                );
+            }
+        }
+    }
+    let pick = match (args.fps, args.every) {
+        (_, Some(n)) => super::video::Pick::Every(n),
+        (Some(f), None) => super::video::Pick::Fps(f),
+        (None, None) => super::video::Pick::Fps(3.0),
+    };
     let inverse = Inverse::load(&model_path, args.batch)?;
     let mut labeler = Labeler::new(inverse);
     let started = Instant::now();
     let mut picked = None;
+    let mut videos_dataset = None;
     let shape = match &input {
         Input::Dataset { dir, manifest } => label_dataset(dir, manifest, &mut labeler)?,
         Input::Images { paths } => label_images(paths, &mut labeler)?,
         Input::Video { path } => label_npy_video(path, &mut labeler)?,
+        Input::Videos { paths, .. } => {
+            let folder = frames_out.as_deref().context("the --frames folder")?;
+            let steps = args.steps.unwrap_or(VIDEO_EPISODE_STEPS);
+            let (ds, shape) = label_videos(paths, folder, steps, pick, args.hfov, &mut labeler)?;
+            videos_dataset = Some(ds);
+            shape
+        }
         Input::Media { path } => {
-            let pick = match (args.fps, args.every) {
-                (_, Some(n)) => super::video::Pick::Every(n),
-                (Some(f), None) => super::video::Pick::Fps(f),
-                (None, None) => super::video::Pick::Fps(3.0),
-            };
             let (w, h) = labeler.size();
             let frames = super::video::decode(
                 path,
@@ -186,7 +230,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         prob_shape.push(Action::COUNT as u64);
         outputs.push(Staged::write(p, &prob_shape, probs.iter().copied())?);
     }
-    // Both are complete: only now does either replace what was there.
+    // All are complete: only now does any replace what was there.
+    if let Some((ds, settings)) = videos_dataset {
+        let manifest = ds.finish(settings)?;
+        outln!(
+            "{} video(s) -> {} episodes of {} moves in {}",
+            manifest.buildings.len(),
+            manifest.episodes,
+            manifest.steps,
+            frames_out.as_deref().unwrap_or(Path::new("?")).display()
+        )?;
+    }
     for staged in outputs {
         staged.commit()?;
     }
@@ -215,6 +269,10 @@ enum Input {
     Media {
         path: PathBuf,
     },
+    /// A folder of video files, sorted by name.
+    Videos {
+        paths: Vec<PathBuf>,
+    },
 }
 
 impl Input {
@@ -236,6 +294,15 @@ impl Input {
                     path.display(),
                     path.display()
                 );
+            }
+            let videos = listed(path, super::video::is_video)?;
+            if !videos.is_empty() {
+                ensure!(
+                    listed(path, is_image)?.is_empty(),
+                    "{}: holds both images and videos; label them from separate folders",
+                    path.display()
+                );
+                return Ok(Input::Videos { paths: videos });
             }
             return Ok(Input::Images {
                 paths: image_paths(path)?,
@@ -272,7 +339,7 @@ impl Input {
         };
         match self {
             Input::Video { path } | Input::Media { path } => same_place(out, path),
-            Input::Images { paths } => any_of(&mut paths.iter().cloned()),
+            Input::Images { paths } | Input::Videos { paths } => any_of(&mut paths.iter().cloned()),
             Input::Dataset { dir, manifest } => {
                 let read = std::iter::once(dir.join("manifest.json")).chain(
                     manifest
@@ -481,18 +548,100 @@ fn label_npy_video(path: &Path, labeler: &mut Labeler) -> anyhow::Result<Vec<u64
     Ok(vec![n as u64 - 1])
 }
 
-/// The images of a folder, sorted by name.
-fn image_paths(dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
+/// The files of a folder that `keep` picks (by name), sorted by name.
+fn listed(dir: &Path, keep: fn(&Path) -> bool) -> anyhow::Result<Vec<PathBuf>> {
     let mut paths: Vec<PathBuf> = std::fs::read_dir(dir)
         .with_context(|| format!("cannot list {}", dir.display()))?
         .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| {
-            p.extension()
-                .and_then(|e| e.to_str())
-                .is_some_and(|e| matches!(e.to_ascii_lowercase().as_str(), "png" | "jpg" | "jpeg"))
-        })
+        .filter(|p| keep(p))
         .collect();
     paths.sort();
+    Ok(paths)
+}
+
+/// An image file by its extension (png, jpg, jpeg).
+fn is_image(p: &Path) -> bool {
+    p.extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| matches!(e.to_ascii_lowercase().as_str(), "png" | "jpg" | "jpeg"))
+}
+
+/// Labels each video of a folder in episodes of `steps` moves, its picked frames added to a
+/// `videos` dataset at `folder` (finished by the caller, once the labels are staged); the
+/// dataset, how its frames were picked, and the labels' shape [episodes, steps].
+fn label_videos(
+    paths: &[PathBuf],
+    folder: &Path,
+    steps: usize,
+    pick: super::video::Pick,
+    hfov: f32,
+    labeler: &mut Labeler,
+) -> anyhow::Result<((VideoDataset, serde_json::Value), Vec<u64>)> {
+    let (w, h) = labeler.size();
+    let mut ds = VideoDataset::create(folder, w, h, steps)?;
+    let trained = super::camera::TRAINED_HFOV_DEG;
+    let mut shown = Vec::new();
+    for path in paths {
+        let frames = super::video::decode(path, pick, f64::from(hfov), trained, (w, h))?;
+        let len = 3 * w as usize * h as usize;
+        let episodes = ds.episodes_in(frames.count);
+        for e in 0..episodes {
+            for k in e * steps + 1..=(e + 1) * steps {
+                let (a, b) = (
+                    &frames.data[(k - 1) * len..k * len],
+                    &frames.data[k * len..(k + 1) * len],
+                );
+                labeler.push(a, b, w, h)?;
+            }
+        }
+        let name = path.file_name().map_or_else(
+            || path.display().to_string(),
+            |n| n.to_string_lossy().into_owned(),
+        );
+        ds.add_video(&name, &frames.data, frames.count)?;
+        if episodes == 0 {
+            eprintln!(
+                "warning: {}: {} frames picked, fewer than one episode of {steps} moves needs; \
+                 left out",
+                path.display(),
+                frames.count
+            );
+        } else {
+            outln!(
+                "{}: {} frames picked from {}x{} ({:.1}° across) -> {episodes} episode(s), {} \
+                 move(s) left over",
+                path.display(),
+                frames.count,
+                frames.source.0,
+                frames.source.1,
+                frames.shown_hfov,
+                (frames.count - 1) - episodes * steps
+            )?;
+        }
+        shown.push(frames.shown_hfov);
+    }
+    let pick_text = match pick {
+        super::video::Pick::Fps(f) => format!("{f} frames a second"),
+        super::video::Pick::Every(n) => format!("every {n}th decoded frame"),
+    };
+    let settings = serde_json::json!({
+        "source": "video files, labelled by `vmsr label FOLDER`",
+        "pick": pick_text,
+        "video_hfov_deg": hfov,
+        "trained_hfov_deg": trained,
+        "shown_hfov_deg": shown,
+        "crop": "about the centre, at the models' aspect, then scaled (never stretched)",
+        "episodes": "consecutive runs of `steps` moves of one video, sharing their boundary frame; \
+                     the moves left at a video's end are dropped",
+        "origin": "per episode: the video's index in `buildings`, its first picked frame",
+    });
+    let shape = vec![ds.episodes() as u64, steps as u64];
+    Ok(((ds, settings), shape))
+}
+
+/// The images of a folder, sorted by name.
+fn image_paths(dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
+    let paths = listed(dir, is_image)?;
     ensure!(
         paths.len() >= 2,
         "{}: found {} images (png/jpg), need at least 2",

@@ -1,5 +1,6 @@
 //! `vmsr sim view` (what the robot sees, and the floor plan, as PNGs, in a named building or a
-//! ROS map) and `vmsr sim list`.
+//! ROS map), `vmsr sim list`, `vmsr sim export-map` and `vmsr sim video` (an expert walk filmed
+//! as a video file, with its true moves).
 
 use anyhow::{bail, Context};
 use rand::{Rng, SeedableRng};
@@ -8,6 +9,9 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use vmsr_runtime::config::Config;
 use vmsr_runtime::pose::Pose;
+use vmsr_runtime::Action;
+use vmsr_sim::dataset::ROBOT_RADIUS_M;
+use vmsr_sim::expert::{ExpertPlanner, ExpertSettings, ExpertStep};
 use vmsr_sim::render::{CameraModel, Renderer};
 use vmsr_sim::robot::random_free_pose;
 use vmsr_sim::{splits, topdown, RegionKind};
@@ -20,6 +24,51 @@ pub enum Command {
     List,
     /// Write a named building as a ROS map_server map (YAML + PGM), for `--map`, nav2 or Stage.
     ExportMap(ExportArgs),
+    /// Film an expert walk as a video file (continuous motion between its moves), with its
+    /// true moves beside it: a stand-in for a person's phone video, to check `vmsr label`.
+    Video(VideoArgs),
+}
+
+#[derive(clap::Args)]
+pub struct VideoArgs {
+    /// A named building (see `vmsr sim list`).
+    #[arg(long, default_value = "val")]
+    pub building: String,
+    /// Seed of the walk (start, goals, the walker's step and turn).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Moves the walker makes.
+    #[arg(long, default_value_t = 60, value_parser = super::arg::count::<usize>(100_000))]
+    pub moves: usize,
+    /// The video file (mp4, mov, mkv: H.264; webm: VP9).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Where the walker's true moves go: u8 [moves] .npy of action indices as in the nets'
+    /// logits (left 1, right 2, forward 3); default: --out's name with `-moves.npy`.
+    #[arg(long)]
+    pub truth: Option<PathBuf>,
+    /// Frames a second.
+    #[arg(long, default_value_t = 30, value_parser = super::arg::count::<u32>(240))]
+    pub fps: u32,
+    /// Frames each move takes: a person covers a 0.3-0.9 m step or a 20-40° turn in about a
+    /// third of a second, 10 frames at 30 fps (`vmsr label --every 10` then picks one frame
+    /// per move).
+    #[arg(long, default_value_t = 10, value_parser = super::arg::count::<u32>(1000))]
+    pub frames_per_move: u32,
+    /// Frame width and height, pixels (even).
+    #[arg(long, default_value_t = 640, value_parser = super::arg::count::<u32>(super::arg::MAX_SIDE))]
+    pub width: u32,
+    #[arg(long, default_value_t = 360, value_parser = super::arg::count::<u32>(super::arg::MAX_SIDE))]
+    pub height: u32,
+    /// Horizontal field of view, degrees (a phone's main camera filming 16:9: about 70).
+    #[arg(long, default_value_t = 70.0, value_parser = super::arg::hfov)]
+    pub hfov: f32,
+    /// Camera height above the floor, metres (a phone held at chest height).
+    #[arg(long, default_value_t = 1.5, value_parser = super::arg::positive_metres)]
+    pub camera_height: f32,
+    /// Camera pitch, degrees (negative looks down).
+    #[arg(long, default_value_t = -15.0, allow_hyphen_values = true, value_parser = super::arg::degrees)]
+    pub pitch: f32,
 }
 
 #[derive(clap::Args)]
@@ -78,6 +127,7 @@ pub fn run(cmd: Command) -> anyhow::Result<()> {
         Command::View(args) => view(args),
         Command::List => list(),
         Command::ExportMap(args) => export_map(args),
+        Command::Video(args) => video(args),
     }
 }
 
@@ -165,6 +215,97 @@ fn view(args: ViewArgs) -> anyhow::Result<()> {
         outln!("wrote {}", p.display())?;
     }
     Ok(())
+}
+
+/// The pose `f` (0..1) of the way through an expert move: along the step, or round the turn.
+fn part_way(step: &ExpertStep, f: f32) -> Pose {
+    let (a, b) = (step.pose_before, step.pose_after);
+    Pose::new(
+        a.x + (b.x - a.x) * f,
+        a.y + (b.y - a.y) * f,
+        a.heading + step.turn_rad * f,
+    )
+}
+
+fn video(args: VideoArgs) -> anyhow::Result<()> {
+    let truth = args.truth.clone().unwrap_or_else(|| {
+        let stem = args
+            .out
+            .file_stem()
+            .map_or_else(|| "video".into(), |s| s.to_string_lossy().into_owned());
+        args.out.with_file_name(format!("{stem}-moves.npy"))
+    });
+    let mut outputs = super::output::Outputs::new(super::output::Inputs::new());
+    outputs.file("--out", &args.out)?;
+    outputs.file("--truth", &truth)?;
+    if truth.extension().is_none_or(|e| e != "npy") {
+        bail!("--truth {}: expected a .npy file name", truth.display());
+    }
+    let building = Arc::new(
+        splits::building(&args.building)
+            .with_context(|| format!("cannot make building `{}`", args.building))?,
+    );
+    let mut rng = ChaCha8Rng::seed_from_u64(args.seed);
+    let settings = ExpertSettings::sample_video(ROBOT_RADIUS_M, &mut rng);
+    let walk = ExpertPlanner::new(&building, &settings)?.walk(args.moves, &mut rng)?;
+    let camera = CameraModel {
+        height_m: args.camera_height,
+        pitch_deg: args.pitch,
+        hfov_deg: args.hfov,
+        width: args.width,
+        height: args.height,
+    };
+    let renderer = Renderer::new(Arc::clone(&building), camera)?;
+    let mut encoder = super::video::Encoder::create(&args.out, args.width, args.height, args.fps)?;
+    let mut frame = image::RgbImage::new(args.width, args.height);
+    let per = args.frames_per_move;
+    for step in &walk.steps {
+        for j in 0..per {
+            renderer.render(&part_way(step, j as f32 / per as f32), &mut frame);
+            encoder.push(frame.as_raw())?;
+        }
+    }
+    if let Some(last) = walk.steps.last() {
+        renderer.render(&last.pose_after, &mut frame);
+        encoder.push(frame.as_raw())?;
+    }
+    let moves: Vec<u8> = walk
+        .steps
+        .iter()
+        .map(|s| s.robot_action().index() as u8)
+        .collect();
+    let frames = encoder.finish()?;
+    let mut npy = Vec::new();
+    {
+        use npyz::WriterBuilder;
+        let mut w = npyz::WriteOptions::<u8>::new()
+            .default_dtype()
+            .shape(&[moves.len() as u64])
+            .writer(&mut npy)
+            .begin_nd()?;
+        w.extend(moves.iter().copied())?;
+        w.finish()?;
+    }
+    super::output::write_whole(&truth, &npy)?;
+    let count = |a: Action| moves.iter().filter(|&&m| m == a.index() as u8).count();
+    outln!(
+        "building `{}`: {} moves (step {} m, turn {}°; left {}, right {}, forward {}), {frames} \
+         frames of {}x{} at {} fps, {per} a move, camera {} m high, pitch {}°, {}° across",
+        building.name,
+        moves.len(),
+        settings.step_m,
+        settings.turn_deg,
+        count(Action::Left),
+        count(Action::Right),
+        count(Action::Forward),
+        args.width,
+        args.height,
+        args.fps,
+        args.camera_height,
+        args.pitch,
+        args.hfov
+    )?;
+    outln!("wrote {} and {}", args.out.display(), truth.display())
 }
 
 /// Pixel values map_server reads back as they were: occupied 0, free 254 (`negate: 0`,

@@ -3,7 +3,7 @@
 //! models were trained on, then scaled to the models' size, never stretched; frames picked
 //! by rate (`fps`) or by count (`every`), so that one frame follows the last by about one
 //! robot step. `ffprobe` reads the size, `ffmpeg` decodes (`-vf fps,crop,scale`, raw RGB on
-//! its standard output).
+//! its standard output). Videos out too (`vmsr sim video`): raw RGB into ffmpeg, H.264 or VP9.
 
 use anyhow::{bail, Context};
 use std::io::Read;
@@ -126,7 +126,11 @@ pub fn decode(
     let (w, h) = size;
     let mut filters = Vec::new();
     if let Pick::Fps(fps) = pick {
-        filters.push(format!("fps={fps}"));
+        // The frame on screen at each pick time k/fps (rounding up maps the frames up to that
+        // time onto pick k, and the last of them is kept; ffmpeg's default, rounding to the
+        // nearest, keeps the frame half a pick later), and the last frame too when the video
+        // ends on a pick.
+        filters.push(format!("fps={fps}:round=up:eof_action=pass"));
     }
     filters.push(format!(
         "crop={}:{}:(iw-{})/2:(ih-{})/2",
@@ -206,6 +210,146 @@ pub fn decode(
         crop,
         shown_hfov,
     })
+}
+
+/// The muxer and encoder ffmpeg writes a video file with, by its extension: H.264 in
+/// mp4, mov and mkv (what phones record), VP9 in webm.
+fn muxer(path: &Path) -> anyhow::Result<(&'static str, &'static [&'static str])> {
+    const H264: &[&str] = &["-c:v", "libx264", "-preset", "veryfast", "-crf", "18"];
+    const VP9: &[&str] = &[
+        "-c:v",
+        "libvpx-vp9",
+        "-deadline",
+        "realtime",
+        "-cpu-used",
+        "8",
+    ];
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
+    Ok(match ext.as_deref() {
+        Some("mp4") => ("mp4", H264),
+        Some("mov") => ("mov", H264),
+        Some("mkv") => ("matroska", H264),
+        Some("webm") => ("webm", VP9),
+        _ => bail!(
+            "{}: expected a video file name ending in {}",
+            path.display(),
+            EXTENSIONS.join(", ")
+        ),
+    })
+}
+
+/// A video being written by ffmpeg from raw RGB frames on its standard input, under a
+/// temporary name beside the destination: [`Encoder::finish`] renames it into place once
+/// ffmpeg has written the whole file, and dropping an unfinished encoder removes it.
+pub struct Encoder {
+    child: std::process::Child,
+    stdin: Option<std::process::ChildStdin>,
+    errors: Option<std::thread::JoinHandle<String>>,
+    temp: std::path::PathBuf,
+    dest: std::path::PathBuf,
+    frame_len: usize,
+    frames: u64,
+}
+
+impl Encoder {
+    /// Starts ffmpeg on `dest` (its extension picks the format) for `width` x `height`
+    /// frames at `fps` (even sizes: the 4:2:0 pixel format players expect needs them).
+    pub fn create(dest: &Path, width: u32, height: u32, fps: u32) -> anyhow::Result<Encoder> {
+        let (format, codec) = muxer(dest)?;
+        if !width.is_multiple_of(2) || !height.is_multiple_of(2) {
+            bail!("{width}x{height}: a video's width and height must be even");
+        }
+        let temp = super::output::temp_beside(dest)?;
+        let mut child = Command::new("ffmpeg")
+            .args(["-nostdin", "-v", "error", "-y", "-f", "rawvideo"])
+            .args(["-pix_fmt", "rgb24", "-s", &format!("{width}x{height}")])
+            .args(["-r", &fps.to_string(), "-i", "-", "-an"])
+            .args(codec)
+            .args(["-pix_fmt", "yuv420p", "-f", format])
+            .arg(&temp)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .map_err(|e| spawn_error("ffmpeg", e))?;
+        let mut stderr = child.stderr.take().context("ffmpeg's standard error")?;
+        let errors = std::thread::spawn(move || {
+            let mut text = String::new();
+            let _ = stderr.read_to_string(&mut text);
+            text
+        });
+        Ok(Encoder {
+            stdin: child.stdin.take(),
+            child,
+            errors: Some(errors),
+            temp,
+            dest: dest.to_owned(),
+            frame_len: 3 * width as usize * height as usize,
+            frames: 0,
+        })
+    }
+
+    /// Appends one row-major RGB frame.
+    pub fn push(&mut self, rgb: &[u8]) -> anyhow::Result<()> {
+        use std::io::Write;
+        if rgb.len() != self.frame_len {
+            bail!(
+                "a frame of {} bytes, expected {}",
+                rgb.len(),
+                self.frame_len
+            );
+        }
+        let stdin = self
+            .stdin
+            .as_mut()
+            .context("ffmpeg's standard input is closed")?;
+        if let Err(e) = stdin.write_all(rgb) {
+            let says = self.stop();
+            bail!("ffmpeg stopped reading frames ({e}): {}", says.trim());
+        }
+        self.frames += 1;
+        Ok(())
+    }
+
+    /// Ends the stream, waits for ffmpeg and moves the video into place; the frame count.
+    pub fn finish(mut self) -> anyhow::Result<u64> {
+        drop(self.stdin.take());
+        let status = self.child.wait().context("waiting for ffmpeg")?;
+        let says = self.errors.take().map(|e| e.join().unwrap_or_default());
+        if !status.success() {
+            bail!(
+                "{}: ffmpeg failed ({status}): {}",
+                self.dest.display(),
+                says.unwrap_or_default().trim()
+            );
+        }
+        super::output::commit(&self.temp, &self.dest)?;
+        Ok(self.frames)
+    }
+
+    /// Stops ffmpeg and returns what it said.
+    fn stop(&mut self) -> String {
+        drop(self.stdin.take());
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+        self.errors
+            .take()
+            .map(|e| e.join().unwrap_or_default())
+            .unwrap_or_default()
+    }
+}
+
+impl Drop for Encoder {
+    fn drop(&mut self) {
+        if self.errors.is_some() {
+            self.stop();
+        }
+        // Finished: renamed away already; otherwise half a video.
+        let _ = std::fs::remove_file(&self.temp);
+    }
 }
 
 /// One whole frame into `buf`; `false` at a clean end of the stream.

@@ -113,3 +113,59 @@ def test_shipping_keeps_the_hand_written_ablations_section(tmp_path):
     (ship / "README.md").write_text("old\n")
     ship_models(models, ship)
     assert (ship / "README.md").read_text() == "# Shipped models\n\nnew note\n"
+
+
+def test_the_pipeline_trains_on_recorded_interaction_and_a_folder_of_videos(tmp_path, vmsr_binary):
+    """`--interact DIR` and `--videos DIR` in place of the simulator's data: ψ on the recorded
+    interaction, the walks the frames `vmsr label` picked from real video files (here filmed
+    by `vmsr sim video`), and the labels judged on the simulated `val` walks."""
+    rec, videos = tmp_path / "rec", tmp_path / "videos"
+    videos.mkdir()
+    subprocess.run([str(vmsr_binary), "dataset", "interact", "--split", "train-inverse", "--starts", "6",
+                    "--steps", "10", "--out", str(rec), "--quiet"], check=True, capture_output=True)
+    for seed, moves in ((0, 45), (1, 25)):
+        subprocess.run([str(vmsr_binary), "sim", "video", "--seed", str(seed), "--moves", str(moves),
+                        "--width", "160", "--height", "90", "--out", str(videos / f"walk{seed}.mp4"),
+                        "--truth", str(tmp_path / f"walk{seed}-moves.npy")], check=True, capture_output=True)
+    out = tmp_path / "run"
+    log = _pipeline(out, vmsr_binary, "--interact", str(rec), "--videos", str(videos), "--video-every", "10")
+    assert not (out / "interact").exists(), "the recorded interaction is read in place"
+    manifest = json.loads((out / "walks" / "manifest.json").read_text())
+    # Toy episodes are 20 moves: 45 moves make 2 episodes, 25 make 1.
+    assert manifest["kind"] == "videos" and manifest["episodes"] == 3 and manifest["steps"] == 20
+    assert manifest["buildings"] == ["walk0.mp4", "walk1.mp4"]
+    assert np.load(out / "labels.npy").shape == (3, 20)
+    psi = json.loads((out / "checkpoints" / "psi.json").read_text())
+    assert psi["train_samples"] == 60
+    report = json.loads((out / "report.json").read_text())
+    assert report["pseudo_labels"]["judged_on"] == "walks-val"
+    assert report["sources"] == {"interact": str(rec), "videos": str(videos)}
+    note = (out / "models" / "README.md").read_text()
+    assert f"recorded, `{rec}`" in note and f"frames of videos (`{videos}`)" in note
+    # A new video re-runs everything from the labels on; nothing upstream of them.
+    subprocess.run([str(vmsr_binary), "sim", "video", "--seed", "2", "--moves", "21", "--width", "160",
+                    "--height", "90", "--out", str(videos / "walk2.mp4"), "--truth", str(tmp_path / "m2.npy")],
+                   check=True, capture_output=True)
+    log = _pipeline(out, vmsr_binary, "--interact", str(rec), "--videos", str(videos), "--video-every", "10")
+    for stage in ("interact", "interact-val", "inverse"):
+        assert f"== {stage}: up to date, skipped" in log, log
+    for stage in ("walks", "label", *DOWNSTREAM):
+        assert f"== {stage}: done" in log, log
+    assert json.loads((out / "walks" / "manifest.json").read_text())["episodes"] == 4
+
+
+def test_recorded_sources_that_cannot_train_are_refused_up_front(tmp_path, vmsr_binary):
+    env = dict(os.environ, PYTHONPATH=str(TOOLS))
+
+    def run(*extra):
+        cmd = [sys.executable, "-m", "vmsr_train.pipeline", "--preset", "toy", "--out", str(tmp_path / "run"),
+               "--vmsr", str(vmsr_binary), *extra]
+        return subprocess.run(cmd, cwd=TOOLS, env=env, capture_output=True, text=True, timeout=300)
+
+    (tmp_path / "empty").mkdir()
+    r = run("--videos", str(tmp_path / "empty"))
+    assert r.returncode != 0 and "no video files" in r.stderr, r.stderr[-2000:]
+    r = run("--interact", str(tmp_path / "empty"))
+    assert r.returncode != 0 and "--interact" in r.stderr and "manifest.json" in r.stderr, r.stderr[-2000:]
+    r = run("--video-every", "10")
+    assert r.returncode != 0 and "no --videos was given" in r.stderr, r.stderr[-2000:]

@@ -7,6 +7,8 @@ A dataset folder (written by `vmsr dataset interact|walks`, contract in the proj
     <shard>-camera.npy   f32 [n, 2]
     interact: <shard>-actions.npy u8 [n, L], <shard>-collided.npy u8 [n, L]
     walks:    <shard>-expert.npy  u8 [n, L], <shard>-moves.npy f32 [n, L, 2]
+    videos (`vmsr label FOLDER`): frames and <shard>-origin.npy u32 [n, 2] only (no poses,
+    camera or moves: nothing is known of a real video but its frames)
 
 `open_dataset` checks every file's header against the manifest (shape, dtype, and that the
 file is as long as its header says) before returning, so a missing, short or mismatched shard
@@ -32,6 +34,11 @@ class DatasetError(ValueError):
 
 
 def _arrays_for(kind: str, n: int, steps: int, h: int, w: int) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
+    if kind == "videos":
+        return {
+            "frames": ((n, steps + 1, h, w, 3), np.dtype(np.uint8)),
+            "origin": ((n, 2), np.dtype("<u4")),
+        }
     arrays = {
         "frames": ((n, steps + 1, h, w, 3), np.dtype(np.uint8)),
         "poses": ((n, steps + 1, 3), np.dtype(np.float32)),
@@ -121,14 +128,19 @@ def _field(manifest: dict, key: str, typ, where: Path):
     return value
 
 
+KINDS = ("interact", "walks", "videos")
+# What trains f + π and α: simulated walks, or frames picked from real videos.
+CLIP_KINDS = ("walks", "videos")
+
+
 def open_dataset(
     root: str | os.PathLike,
-    kind: str | None = None,
+    kind: str | tuple[str, ...] | None = None,
     image_size: tuple[int, int] | None = None,
 ) -> Dataset:
     """Open and fully check a dataset folder.
 
-    kind: "interact" or "walks" if the caller needs one; image_size: (H, W) of the model the
+    kind: "interact", "walks" or "videos" (or a tuple of them) if the caller needs one; image_size: (H, W) of the model the
     data will train, so a size mismatch is refused here rather than deep inside a conv.
     """
     root = Path(root)
@@ -146,10 +158,11 @@ def open_dataset(
     if manifest.get("version") != VERSION:
         raise DatasetError(f"{mpath}: version {manifest.get('version')!r}, expected {VERSION}")
     found_kind = _field(manifest, "kind", str, mpath)
-    if found_kind not in ("interact", "walks"):
-        raise DatasetError(f"{mpath}: kind {found_kind!r}, expected 'interact' or 'walks'")
-    if kind is not None and found_kind != kind:
-        raise DatasetError(f"{mpath}: kind {found_kind!r}, expected {kind!r}")
+    if found_kind not in KINDS:
+        raise DatasetError(f"{mpath}: kind {found_kind!r}, expected one of {KINDS}")
+    wanted = (kind,) if isinstance(kind, str) else kind
+    if wanted is not None and found_kind not in wanted:
+        raise DatasetError(f"{mpath}: kind {found_kind!r}, expected {' or '.join(map(repr, wanted))}")
     steps = _field(manifest, "steps", int, mpath)
     if steps < 1:
         raise DatasetError(f"{mpath}: steps {steps}, expected >= 1")
@@ -191,6 +204,8 @@ def open_dataset(
 
 def _check_action_values(ds: Dataset) -> None:
     """Action arrays must hold robot action indices (<= 3); cheap, they are tiny."""
+    if ds.kind == "videos":
+        return
     key = "actions" if ds.kind == "interact" else "expert"
     for s in ds.shards:
         a = np.asarray(s[key])

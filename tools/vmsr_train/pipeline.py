@@ -5,6 +5,13 @@
     cd tools && python -m vmsr_train.pipeline --preset fast --out ../runs/fast --z-prior alpha  # ~3.5 min ablation
     cd tools && python -m vmsr_train.pipeline --preset paper --nproc 4 --out ../runs/paper  # GPU, torchrun DDP
     add --ship ../models to copy the verified models and their note into the repository
+    cd tools && python -m vmsr_train.pipeline --interact REC --videos VIDS --out ../runs/mine  # your own data
+
+`--interact DIR` trains ψ on recorded interaction (a `vmsr dataset interact` or `vmsr record
+interact` folder) instead of simulated; `--videos DIR` takes the walks from a folder of video
+files (`vmsr label DIR --frames RUN/walks`, picked with `--video-every` or `--video-fps`,
+cropped from `--video-hfov`) instead of the simulator's walker. The `val` building's simulated
+interaction and walks still measure ψ, the labels and α.
 
 Stages, in order (each writes RUN/stamps/<stage>.json):
     build        cargo build --release (cargo itself decides whether anything changed)
@@ -224,8 +231,46 @@ def fresh_dir(path: Path) -> None:
         shutil.rmtree(path)
 
 
+@dataclass(frozen=True)
+class Sources:
+    """Recorded data in place of the simulator's (None: simulate)."""
+
+    interact: Path | None = None
+    videos: Path | None = None
+    video_every: int | None = None
+    video_fps: float | None = None
+    video_hfov: float = 70.0
+
+    def pick(self) -> list:
+        """`vmsr label`'s frame-picking flags."""
+        if self.video_every is not None:
+            return ["--every", self.video_every]
+        return ["--fps", self.video_fps if self.video_fps is not None else 3.0]
+
+
+def _recorded(path: Path, kind: str, s: Settings) -> dict:
+    """A recorded dataset checked now (shape, size, kind), and what identifies it for stamps."""
+    from .data import DatasetError, dataset_fingerprint, open_dataset
+
+    try:
+        return dataset_fingerprint(open_dataset(path, kind=kind, image_size=(s.height, s.width)))
+    except DatasetError as e:
+        raise StageFailed(f"--interact {path}: {e}") from e
+
+
+def _videos_in(path: Path) -> dict:
+    """The video files of a folder with their sizes and mtimes (what `vmsr label` reads)."""
+    if not path.is_dir():
+        raise StageFailed(f"--videos {path}: not a folder")
+    found = {q.name: [q.stat().st_size, q.stat().st_mtime_ns] for q in sorted(path.iterdir())
+             if q.suffix.lower() in (".mp4", ".mov", ".mkv", ".webm") and q.is_file()}
+    if not found:
+        raise StageFailed(f"--videos {path}: no video files (mp4, mov, mkv, webm) in it")
+    return found
+
+
 def run_pipeline(out: Path, s: Settings, vmsr: Path | None, nproc: int, force: set[str], ship: Path | None,
-                 command_line: str) -> dict:
+                 command_line: str, sources: Sources = Sources()) -> dict:
     if s.alpha_init == "joint" and s.z_prior != "alpha":
         raise StageFailed("--alpha-init joint starts α from the prior trained with --z-prior alpha; "
                           f"this run has --z-prior {s.z_prior}")
@@ -250,10 +295,15 @@ def run_pipeline(out: Path, s: Settings, vmsr: Path | None, nproc: int, force: s
     stages.update(1)
 
     interact, interact_val = out / "interact", out / "interact-val"
-    cfg = {"starts": s.interact_starts, "steps": s.interact_steps, "seed": s.seed, "w": s.width, "h": s.height}
-    run.stage("interact", cfg, ["build"], [interact], [], lambda: (fresh_dir(interact), run.sh([
-        vmsr, "dataset", "interact", "--split", "train-inverse", "--starts", s.interact_starts,
-        "--steps", s.interact_steps, "--out", interact, "--seed", s.seed, "--jobs", s.data_jobs, *image])))
+    if sources.interact is not None:
+        interact = sources.interact.resolve()
+        cfg = {"recorded": str(interact), "data": _recorded(interact, "interact", s)}
+        run.stage("interact", cfg, [], [], [], lambda: None)
+    else:
+        cfg = {"starts": s.interact_starts, "steps": s.interact_steps, "seed": s.seed, "w": s.width, "h": s.height}
+        run.stage("interact", cfg, ["build"], [interact], [], lambda: (fresh_dir(interact), run.sh([
+            vmsr, "dataset", "interact", "--split", "train-inverse", "--starts", s.interact_starts,
+            "--steps", s.interact_steps, "--out", interact, "--seed", s.seed, "--jobs", s.data_jobs, *image])))
     stages.update(1)
     cfg = {"starts": s.val_starts, "steps": s.interact_steps, "seed": s.seed + 1, "w": s.width, "h": s.height}
     run.stage("interact-val", cfg, ["build"], [interact_val], [], lambda: (fresh_dir(interact_val), run.sh([
@@ -276,9 +326,15 @@ def run_pipeline(out: Path, s: Settings, vmsr: Path | None, nproc: int, force: s
     recovery = ["--recovery-rate", s.walk_recovery] if s.walk_recovery else []
     cfg = {"clips": s.walk_clips, "len": s.walk_len, "seed": s.seed + 2, "w": s.width, "h": s.height,
            "approach": s.walk_approach, **({"recovery": s.walk_recovery} if s.walk_recovery else {})}
-    run.stage("walks", cfg, ["build"], [walks], [], lambda: (fresh_dir(walks), run.sh([
-        vmsr, "dataset", "walks", "--split", "train-video", "--clips", s.walk_clips, "--len", s.walk_len,
-        "--out", walks, "--seed", s.seed + 2, "--jobs", s.data_jobs, *approach, *recovery, *image])))
+    if sources.videos is not None:
+        # The frames are picked when they are labelled (they need ψ): here only what is read.
+        cfg = {"videos": str(sources.videos.resolve()), "files": _videos_in(sources.videos),
+               "pick": [str(v) for v in sources.pick()], "hfov": sources.video_hfov, "len": s.walk_len}
+        run.stage("walks", cfg, [], [], [], lambda: None)
+    else:
+        run.stage("walks", cfg, ["build"], [walks], [], lambda: (fresh_dir(walks), run.sh([
+            vmsr, "dataset", "walks", "--split", "train-video", "--clips", s.walk_clips, "--len", s.walk_len,
+            "--out", walks, "--seed", s.seed + 2, "--jobs", s.data_jobs, *approach, *recovery, *image])))
     stages.update(1)
 
     labels, probs, psi_models = out / "labels.npy", out / "label-probs.npy", out / "psi-model"
@@ -290,9 +346,14 @@ def run_pipeline(out: Path, s: Settings, vmsr: Path | None, nproc: int, force: s
 
         net, spec, info = load_checkpoint(psi, InverseModel)
         export_role(net, "inverse", spec, psi_models / "inverse.onnx", info.get("producer"))
-        run.sh([vmsr, "label", walks, "--out", labels, "--probs", probs, "--models", psi_models])
+        if sources.videos is None:
+            run.sh([vmsr, "label", walks, "--out", labels, "--probs", probs, "--models", psi_models])
+        else:
+            fresh_dir(walks)
+            run.sh([vmsr, "label", sources.videos, "--out", labels, "--probs", probs, "--models", psi_models,
+                    "--frames", walks, "--steps", s.walk_len, "--hfov", sources.video_hfov, *sources.pick()])
 
-    run.stage("label", {}, ["inverse", "walks"], [labels, probs], ["export"], label)
+    run.stage("label", {}, ["inverse", "walks"], [labels, probs, walks], ["export"], label)
     stages.update(1)
 
     f_ck, pi_ck, joint_ck = ck / "f.pt", ck / "pi.pt", ck / "alpha-joint.pt"
@@ -366,7 +427,8 @@ def run_pipeline(out: Path, s: Settings, vmsr: Path | None, nproc: int, force: s
     def report() -> None:
         from .report import write_report
 
-        write_report(out, s, command_line, run.timings, vmsr)
+        write_report(out, s, command_line, run.timings, vmsr,
+                     {"interact": str(sources.interact or ""), "videos": str(sources.videos or "")})
 
     run.stage("report", asdict(s), ["export", "label", "interact-val", "heldout"], [report_path], ["report"], report)
     stages.update(1)
@@ -405,6 +467,12 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--nproc", type=int, default=1, help="training processes per stage (torchrun DDP)")
     p.add_argument("--force", default="", help="comma-separated stages to re-run even if up to date")
     p.add_argument("--ship", type=Path, help="copy the verified models and their note here (e.g. ../models)")
+    p.add_argument("--interact", type=Path, help="recorded interaction (a dataset folder) to train ψ on")
+    p.add_argument("--videos", type=Path, help="a folder of video files to take the walks from")
+    pick = p.add_mutually_exclusive_group()
+    pick.add_argument("--video-every", type=int, help="with --videos: every N-th frame (30 fps: 10 is 3 a second)")
+    pick.add_argument("--video-fps", type=float, help="with --videos: frames a second (default 3)")
+    p.add_argument("--video-hfov", type=float, default=70.0, help="with --videos: their horizontal field of view, degrees")
     hints = typing.get_type_hints(Settings)
     for name, value in asdict(Settings()).items():
         choices = typing.get_args(hints[name]) if typing.get_origin(hints[name]) is Literal else None
@@ -416,7 +484,10 @@ def main(argv: list[str] | None = None) -> None:
     command_line = "python -m vmsr_train.pipeline " + " ".join(sys.argv[1:] if argv is None else argv)
     force = {x for x in a.force.split(",") if x}
     try:
-        r = run_pipeline(a.out, s, a.vmsr, a.nproc, force, a.ship, command_line)
+        if a.videos is None and (a.video_every is not None or a.video_fps is not None):
+            raise StageFailed("--video-every and --video-fps pick frames of --videos; no --videos was given")
+        sources = Sources(a.interact, a.videos, a.video_every, a.video_fps, a.video_hfov)
+        r = run_pipeline(a.out, s, a.vmsr, a.nproc, force, a.ship, command_line, sources)
     except StageFailed as e:
         sys.exit(f"pipeline: {e}")
     print(json.dumps(r["summary"], indent=1))

@@ -103,16 +103,20 @@ def plot_curves(out_png: Path, psi: dict, pi: dict, alpha: dict) -> None:
     plt.close(fig)
 
 
-def write_report(run: Path, settings, command_line: str, timings: dict, vmsr: Path) -> dict:
+def write_report(run: Path, settings, command_line: str, timings: dict, vmsr: Path, sources: dict | None = None) -> dict:
     ck = run / "checkpoints"
     psi = json.loads((ck / "psi.json").read_text())
     pi = json.loads((ck / "pi.json").read_text())
     alpha = json.loads((ck / "alpha.json").read_text())
     heldout_path = run / "heldout.json"
     heldout = json.loads(heldout_path.read_text()) if heldout_path.is_file() else {}
-    walks = open_dataset(run / "walks", kind="walks")
+    walks = open_dataset(run / "walks", kind=("walks", "videos"))
     labels = np.load(run / "labels.npy")
-    quality = label_quality(labels, walks.concat("expert"))
+    # Real videos come without true moves: the labels are then judged on the `val` walks.
+    judged = "walks" if walks.kind == "walks" else "walks-val"
+    truth = walks if walks.kind == "walks" else open_dataset(run / "walks-val", kind="walks")
+    quality = label_quality(labels if judged == "walks" else np.load(run / "labels-val.npy"), truth.concat("expert"))
+    quality["judged_on"] = judged
 
     # The runtime labelled the walks; PyTorch ψ on the same pairs says whether the two agree.
     net, spec, _ = load_checkpoint(ck / "psi.pt", InverseModel)
@@ -154,6 +158,7 @@ def write_report(run: Path, settings, command_line: str, timings: dict, vmsr: Pa
         "data": {
             "interact_samples": psi["train_samples"],
             "walk_episodes": walks.episodes,
+            "walk_source": walks.kind,
             "walk_steps": walks.steps,
             "clips_train": pi["clips_train"],
             "clips_val": pi["clips_val"],
@@ -162,7 +167,7 @@ def write_report(run: Path, settings, command_line: str, timings: dict, vmsr: Pa
     report = {"command": command_line, "settings": asdict(settings), "summary": summary,
               "pseudo_labels": quality, "inverse": psi.get("val"), "subroutines": pi.get("val"),
               "affordance": alpha.get("val"), "heldout": heldout, "z_diagnostics": pi.get("train_z", {}).get("diagnostics"),
-              "vmsr": str(vmsr)}
+              "vmsr": str(vmsr), "sources": sources or {}}
     models = run / "models"
     plot_curves(models / "curves.png", psi, pi, alpha)
     (models / "README.md").write_text(model_note(report))
@@ -189,6 +194,12 @@ def model_note(r: dict) -> str:
         f"z {d['z']}: {d['clips']} clips, forward {_pct(d['forward_fraction'])}, "
         f"net turn {'n/a' if d['mean_net_turn_deg'] is None else format(d['mean_net_turn_deg'], '+.0f') + '°'}"
         for d in per_z) or "n/a"
+    recorded = r.get("sources") or {}
+    sources = {
+        "interact": f"recorded, `{recorded['interact']}`" if recorded.get("interact")
+        else f"train-inverse, {s['interact_starts']} starts x {s['interact_steps']} steps",
+        "walks": f"frames of videos (`{recorded['videos']}`)" if recorded.get("videos") else "walks (train-video)",
+    }
     return f"""# Shipped models
 
 `inverse.onnx` (ψ), `affordance.onnx` (α), `subroutine.onnx` (π), written by the training
@@ -203,9 +214,9 @@ Seed {s['seed']}; images {s['height']}x{s['width']} (HxW); backbone `{s['backbon
 
 | data | size |
 |---|---|
-| interaction (train-inverse) | {s['interact_starts']} starts x {s['interact_steps']} steps = {m['data']['interact_samples']} samples |
+| interaction ({sources['interact']}) | {m['data']['interact_samples']} samples |
 | interaction (val building) | {s['val_starts']} starts x {s['interact_steps']} steps |
-| walks (train-video) | {m['data']['walk_episodes']} walks x {m['data']['walk_steps']} steps; {m['data']['clips_train']} train / {m['data']['clips_val']} held-out clips (T {s['clip_length']}, stride {s['clip_stride']}) |
+| {sources['walks']} | {m['data']['walk_episodes']} walks x {m['data']['walk_steps']} steps; {m['data']['clips_train']} train / {m['data']['clips_val']} held-out clips (T {s['clip_length']}, stride {s['clip_stride']}) |
 
 Training: ψ {s['inverse_steps']} steps x batch {s['inverse_batch']}; f + π {s['subroutine_steps']} x {s['subroutine_batch']} clips
 (hard Gumbel-softmax τ = 1, {prior}; f `{s['encoder']}` on `{s['f_input']}`; π's previous action at a clip start:
@@ -218,7 +229,7 @@ Adam lr {s['lr']}.
 | measure | value |
 |---|---|
 | ψ accuracy, val building, robot's own settings | {_pct(m['inverse_val_accuracy'])} ({pc(m['inverse_val_per_class'])}) |
-| pseudo-labels (`vmsr label`) vs expert's true moves | {_pct(m['pseudo_label_accuracy_vs_expert'])} ({pc(m['pseudo_label_per_class_vs_expert'])}) |
+| pseudo-labels (`vmsr label`) vs expert's true moves{'' if r['pseudo_labels'].get('judged_on', 'walks') == 'walks' else ', `val` walks'} | {_pct(m['pseudo_label_accuracy_vs_expert'])} ({pc(m['pseudo_label_per_class_vs_expert'])}) |
 | `vmsr label` vs PyTorch ψ on the same pairs | {_pct(m['runtime_vs_pytorch_label_agreement'])} agreement |
 | π action accuracy, held-out walks, z = argmax f | {_pct(m['subroutine_action_accuracy'])} ({pc(m['subroutine_per_class'])}) |
 | same with a random z (how much z matters) | {_pct(m['subroutine_action_accuracy_random_z'])} |

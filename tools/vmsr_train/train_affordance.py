@@ -32,7 +32,7 @@ from tqdm import tqdm
 
 from . import cliargs, distributed
 from .checkpoints import load_checkpoint, save_checkpoint
-from .data import DatasetError, EpisodeFrames, open_dataset, slice_clips
+from .data import CLIP_KINDS, DatasetError, EpisodeFrames, open_dataset, slice_clips
 from .nets import AffordanceModel, SubroutinePolicy, TrajectoryEncoder, normalise
 from .train_subroutines import encoder_input, load_labels, load_probs, split_clips, usage_entropy
 
@@ -142,7 +142,7 @@ def train(args: AffordanceArgs) -> dict:
     proc = distributed.setup(args.threads, args.seed, args.device)
     f, spec, f_info = load_checkpoint(args.f, TrajectoryEncoder)
     f_args = f_info.get("result", {}).get("args", {})
-    walks = open_dataset(args.walks, kind="walks", image_size=(spec.image_height, spec.image_width))
+    walks = open_dataset(args.walks, kind=CLIP_KINDS, image_size=(spec.image_height, spec.image_width))
     labels = load_labels(args.labels, walks.episodes, walks.steps)
     # f's targets must come from the input f was trained on
     probs = (load_probs(args.probs or f_args.get("probs", ""), walks.episodes, walks.steps)

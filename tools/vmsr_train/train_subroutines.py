@@ -38,7 +38,7 @@ from tqdm import tqdm
 
 from . import cliargs, distributed
 from .checkpoints import load_checkpoint, save_checkpoint
-from .data import Clips, DatasetError, EpisodeFrames, open_dataset, slice_clips
+from .data import CLIP_KINDS, Clips, DatasetError, EpisodeFrames, open_dataset, slice_clips
 from .nets import (
     NUM_ACTIONS,
     STAY,
@@ -270,7 +270,7 @@ def train(args: SubroutineArgs) -> dict:
         backbone=psi_spec.backbone, feature_size=psi_spec.feature_size,
         pixel_mean=psi_spec.pixel_mean, pixel_std=psi_spec.pixel_std,
     )
-    walks = open_dataset(args.walks, kind="walks", image_size=(spec.image_height, spec.image_width))
+    walks = open_dataset(args.walks, kind=CLIP_KINDS, image_size=(spec.image_height, spec.image_width))
     labels = load_labels(args.labels, walks.episodes, walks.steps)
     probs = load_probs(args.probs, walks.episodes, walks.steps) if args.f_input == "probs" else None
     clips = slice_clips(labels, args.clip_length, args.clip_stride)

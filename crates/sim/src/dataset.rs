@@ -81,6 +81,9 @@ pub const MAX_STEPS: usize = 100_000;
 /// long is stale (a writer appends every few seconds).
 const STALE_PARTIAL: std::time::Duration = std::time::Duration::from_secs(600);
 
+mod videos;
+pub use videos::VideoDataset;
+
 const MANIFEST: &str = "manifest.json";
 const PREVIEW: &str = "preview.png";
 /// Frames of the first episode shown side by side in `preview.png`.
@@ -176,6 +179,9 @@ pub enum DatasetKind {
     Interact,
     /// Expert walks: frames only, with the expert's true moves kept apart for judging labels.
     Walks,
+    /// Frames picked from video files by `vmsr label FOLDER` ([`VideoDataset`]): frames and
+    /// where each episode came from, nothing known about the moves.
+    Videos,
 }
 
 impl DatasetKind {
@@ -183,6 +189,7 @@ impl DatasetKind {
         match self {
             DatasetKind::Interact => "interact",
             DatasetKind::Walks => "walks",
+            DatasetKind::Videos => "videos",
         }
     }
 }
@@ -228,6 +235,12 @@ impl DatasetSpec {
                 })
             }
         };
+        check(
+            self.kind != DatasetKind::Videos,
+            "kind",
+            "videos".into(),
+            "a videos dataset is made from video files by `vmsr label FOLDER`, not generated",
+        )?;
         splits::buildings_in(&self.split)?;
         check(
             (1..=MAX_EPISODES).contains(&self.episodes),
@@ -317,6 +330,7 @@ impl DatasetSpec {
         let per_step = match self.kind {
             DatasetKind::Interact => 2,
             DatasetKind::Walks => 1 + 8,
+            DatasetKind::Videos => 0,
         };
         frames + poses + 8 + per_step * self.steps as u64
     }
@@ -349,6 +363,7 @@ impl DatasetSpec {
                 "camera_pitch_deg_range": [tidy(VIDEO_CAMERA_PITCH_DEG.0), tidy(VIDEO_CAMERA_PITCH_DEG.1)],
                 "camera_drawn": "per walk",
             }),
+            DatasetKind::Videos => serde_json::json!({}),
         };
         let mut all = common;
         if let (Some(a), Some(b)) = (all.as_object_mut(), specific.as_object()) {
@@ -1248,6 +1263,13 @@ fn write_shard(
                 };
                 walk_episode(spec, lb, planner, (k, e, ep_seed))?
             }
+            DatasetKind::Videos => {
+                return Err(DatasetError::Setting {
+                    key: "kind",
+                    value: "videos".into(),
+                    expected: "a kind that is generated (interact, walks)",
+                })
+            }
         };
         if k == 0 && e == 0 {
             preview = Some(preview_frames(spec, &episode));
@@ -1414,6 +1436,7 @@ fn shard_layout(spec: &DatasetSpec, k: usize) -> Vec<(String, Vec<u64>, &'static
             files.push((file("expert"), vec![n, l], "|u1"));
             files.push((file("moves"), vec![n, l, 2], "<f4"));
         }
+        DatasetKind::Videos => {}
     }
     files
 }
