@@ -32,6 +32,9 @@ enum Command {
     Report(cli::report::Args),
     /// Feed a run's recorded frames through other models: where their decisions differ.
     Replay(cli::replay::Args),
+    /// Record random interaction on the configured base, as a dataset for the inverse model.
+    #[command(subcommand)]
+    Record(cli::record::Command),
     #[cfg(feature = "lab")]
     /// Pseudo-label a video or a walks dataset with the inverse model.
     Label(cli::label::Args),
@@ -100,6 +103,7 @@ fn main() -> ExitCode {
         Command::Goto(args) => cli::goto::run(args),
         Command::Report(args) => done(cli::report::run(args)),
         Command::Replay(args) => done(cli::replay::run(args)),
+        Command::Record(cmd) => done(cli::record::run(cmd)),
         #[cfg(feature = "lab")]
         Command::Label(args) => done(cli::label::run(args)),
         Command::CheckModels(args) => done(cli::check_models::run(args)),
@@ -152,6 +156,7 @@ fn catch_stop_signals(command: &Command) -> anyhow::Result<()> {
     match command {
         Command::Run(_)
         | Command::Goto(_)
+        | Command::Record(_)
         | Command::Create2(
             Create2Command::Probe(_) | Create2Command::Drive(_) | Create2Command::Calibrate(_),
         ) => cli::exit::catch_stop_signals(),

@@ -32,6 +32,7 @@ pub mod exit;
 pub mod goto;
 pub mod output;
 pub(crate) mod progress;
+pub mod record;
 pub mod replay;
 pub mod report;
 pub mod run;

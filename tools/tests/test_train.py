@@ -69,3 +69,22 @@ def test_walks_at_another_image_size_are_refused(tmp_path):
         train_pi(SubroutineArgs(walks=str(walks), labels=str(labels), psi=str(tmp_path / "psi.pt"),
                                 out_pi=str(tmp_path / "pi.pt"), out_f=str(tmp_path / "f.pt"), steps=1))
     assert not (tmp_path / "pi.pt").exists()
+
+
+def test_a_recording_that_says_drop_collided_leaves_its_bumps_out_of_psi(tmp_path):
+    """`vmsr record interact` marks bumped steps (a Create 2 backs off after a bump) and says
+    `drop_collided`: ψ's pairs leave them out; a simulated dataset keeps its collided steps."""
+    from vmsr_train.train_inverse import pair_index
+
+    root = write_dataset(tmp_path / "rec", kind="interact", shards=(2, 1), steps=5, h=24, w=32, seed=3)
+    collided = np.zeros((2, 5), np.uint8)
+    collided[0, 1] = collided[1, 4] = 1
+    np.save(root / "shard-00000-collided.npy", collided)
+    assert len(pair_index(open_dataset(root))[0]) == 3 * 5, "kept without the setting"
+    manifest = json.loads((root / "manifest.json").read_text())
+    manifest["settings"] = {**manifest.get("settings", {}), "drop_collided": True}
+    (root / "manifest.json").write_text(json.dumps(manifest))
+    eps, ts, ys = pair_index(open_dataset(root))
+    assert len(eps) == 3 * 5 - 2
+    assert (0, 1) not in set(zip(eps.tolist(), ts.tolist())) and (1, 4) not in set(zip(eps.tolist(), ts.tolist()))
+    assert (0, 0) in set(zip(eps.tolist(), ts.tolist()))

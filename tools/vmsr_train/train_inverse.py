@@ -45,10 +45,17 @@ class InverseArgs:
 
 
 def pair_index(ds: Dataset) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(episode, t, action) for every transition, episodes in manifest order."""
+    """(episode, t, action) for every transition ψ trains on, episodes in manifest order.
+
+    A dataset whose manifest says `drop_collided` (`vmsr record interact`: a Create 2 that
+    bumps backs off, so the pair shows a short move backwards under a "forward" label) leaves
+    its collided steps out; simulated ones keep them (the robot stays put there)."""
     actions = ds.concat("actions").astype(np.int64)  # [E, L]
     e, t = np.meshgrid(np.arange(actions.shape[0]), np.arange(ds.steps), indexing="ij")
-    return e.ravel(), t.ravel(), actions.ravel()
+    keep = np.ones(actions.shape, dtype=bool)
+    if ds.manifest.get("settings", {}).get("drop_collided"):
+        keep = ds.concat("collided") == 0
+    return e[keep], t[keep], actions[keep]
 
 
 def pair_batch(frames: EpisodeFrames, eps, ts, spec: ModelSpec, device) -> tuple[torch.Tensor, torch.Tensor]:

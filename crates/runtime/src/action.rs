@@ -20,6 +20,8 @@ impl Action {
     pub const COUNT: usize = 4;
     /// All actions in logit order.
     pub const ALL: [Action; 4] = [Action::Stay, Action::Left, Action::Right, Action::Forward];
+    /// The moves: what random interaction draws from, uniformly (paper: "random actions").
+    pub const MOVES: [Action; 3] = [Action::Left, Action::Right, Action::Forward];
     /// Names in logit order, as written in the models' `vmsr.actions` metadata.
     pub const NAMES: [&'static str; 4] = ["stay", "left", "right", "forward"];
 

@@ -11,7 +11,8 @@
 //! - [`map`]: occupancy grids, ROS maps and geodesics, for goals on a map;
 //! - [`draw`]: pixels, discs and segments for the pictures a run leaves;
 //! - [`config`]: the typed TOML config that picks the back end;
-//! - [`input`]: bounded reads of the files we did not write.
+//! - [`input`]: bounded reads of the files we did not write; [`shards`]: the dataset folder
+//!   format (manifest and `.npy` shards) that the laboratory and the robot's recorder write.
 
 pub mod action;
 pub mod camera;
@@ -28,6 +29,7 @@ pub mod mock;
 pub mod nets;
 pub mod pose;
 pub mod ring;
+pub mod shards;
 pub mod telemetry;
 
 pub use action::Action;

@@ -33,7 +33,6 @@ use crate::render::{CameraModel, RenderError, Renderer};
 use crate::robot::{random_free_pose, SimRobot};
 use crate::splits;
 use image::RgbImage;
-use npyz::WriterBuilder;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -41,7 +40,7 @@ use serde::{Deserialize, Serialize};
 use std::collections::hash_map::Entry;
 use std::collections::HashMap;
 use std::fs::File;
-use std::io::{BufWriter, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex, PoisonError};
 use vmsr_runtime::action::Action;
@@ -50,6 +49,12 @@ use vmsr_runtime::hal::{Base, Outcome};
 use vmsr_runtime::input::{self, InputError};
 use vmsr_runtime::map::Building;
 use vmsr_runtime::pose::Pose;
+pub(crate) use vmsr_runtime::shards::MANIFEST;
+use vmsr_runtime::shards::{self, shape_text, write_json_atomically, FormatError, NpyOut};
+pub use vmsr_runtime::shards::{
+    process_running, shard_name, DatasetKind, ImageSize, Manifest, ShardEntry, MAX_EPISODES,
+    MAX_IMAGE_SIDE, MAX_SHARDS, MAX_STEPS,
+};
 
 /// Robot disc radius for interaction episodes and the expert, metres.
 pub const ROBOT_RADIUS_M: f32 = 0.18;
@@ -62,21 +67,13 @@ pub const INTERACT_CAMERA_HEIGHT_M: (f32, f32) = (0.9, 1.5);
 /// Interaction camera elevation range, degrees.
 pub const INTERACT_CAMERA_PITCH_DEG: (f32, f32) = (-25.0, 5.0);
 /// The actions random interaction draws from, uniformly.
-pub const INTERACT_ACTIONS: [Action; 3] = [Action::Left, Action::Right, Action::Forward];
+pub const INTERACT_ACTIONS: [Action; 3] = Action::MOVES;
 
-/// Most episodes a dataset may have (the paper's video dataset has 217K clips).
-pub const MAX_EPISODES: usize = 10_000_000;
-/// Most shards a dataset may have (each is a handful of files and a sidecar).
-pub const MAX_SHARDS: usize = 100_000;
 /// Most frame bytes one episode may take: an episode is held in memory while it is made.
 pub const MAX_EPISODE_FRAME_BYTES: u64 = 1 << 30;
 /// Most worker threads (`--jobs`): more than any machine here has cores, and few enough that
 /// starting them cannot exhaust the process.
 pub const MAX_JOBS: usize = 256;
-/// Largest image side a manifest may declare, pixels (as for making a dataset).
-pub const MAX_IMAGE_SIDE: u32 = 4096;
-/// Most actions per episode.
-pub const MAX_STEPS: usize = 100_000;
 /// A temporary file left by a process that is still running but has not written for this
 /// long is stale (a writer appends every few seconds).
 const STALE_PARTIAL: std::time::Duration = std::time::Duration::from_secs(600);
@@ -84,7 +81,6 @@ const STALE_PARTIAL: std::time::Duration = std::time::Duration::from_secs(600);
 mod videos;
 pub use videos::VideoDataset;
 
-const MANIFEST: &str = "manifest.json";
 const PREVIEW: &str = "preview.png";
 /// Frames of the first episode shown side by side in `preview.png`.
 const PREVIEW_FRAMES: usize = 6;
@@ -95,6 +91,8 @@ const PREVIEW_FRAMES: usize = 6;
 pub enum DatasetError {
     #[error(transparent)]
     Sim(#[from] SimError),
+    #[error(transparent)]
+    Format(#[from] FormatError),
     #[error(transparent)]
     Camera(#[from] RenderError),
     #[error("setting `{key}` = {value}: {expected}")]
@@ -169,29 +167,6 @@ pub enum DatasetError {
     },
     #[error("cannot start {jobs} worker threads: {message}")]
     Threads { jobs: usize, message: String },
-}
-
-/// Which of the two datasets.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum DatasetKind {
-    /// Random interaction: frames, the random actions, collisions.
-    Interact,
-    /// Expert walks: frames only, with the expert's true moves kept apart for judging labels.
-    Walks,
-    /// Frames picked from video files by `vmsr label FOLDER` ([`VideoDataset`]): frames and
-    /// where each episode came from, nothing known about the moves.
-    Videos,
-}
-
-impl DatasetKind {
-    pub fn name(self) -> &'static str {
-        match self {
-            DatasetKind::Interact => "interact",
-            DatasetKind::Walks => "walks",
-            DatasetKind::Videos => "videos",
-        }
-    }
 }
 
 /// Everything that decides a dataset's bytes. Two runs with equal specs write equal files.
@@ -453,37 +428,6 @@ pub struct RunReport {
     pub manifest_written: bool,
 }
 
-/// One entry of the manifest's shard list.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct ShardEntry {
-    pub name: String,
-    pub episodes: usize,
-    pub seed: u64,
-}
-
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct ImageSize {
-    pub height: u32,
-    pub width: u32,
-}
-
-/// `manifest.json`, exactly as the Python tools read it.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Manifest {
-    pub format: String,
-    pub version: u32,
-    pub kind: DatasetKind,
-    pub split: String,
-    pub buildings: Vec<String>,
-    pub seed: u64,
-    pub image: ImageSize,
-    pub steps: usize,
-    pub episodes: usize,
-    pub shards: Vec<ShardEntry>,
-    pub settings: serde_json::Value,
-    pub software: String,
-}
-
 /// `<shard>.json`: written after a shard's arrays are in place; its presence marks it done.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 struct Sidecar {
@@ -496,11 +440,6 @@ struct Sidecar {
 }
 
 const SIDECAR_FORMAT: &str = "vmsr-dataset-shard";
-
-/// Name of shard `k`.
-pub fn shard_name(k: usize) -> String {
-    format!("shard-{k:05}")
-}
 
 /// SplitMix64 finaliser: a well-mixed 64-bit function of its input.
 fn mix(mut z: u64) -> u64 {
@@ -734,110 +673,7 @@ pub fn index(dir: &Path) -> Result<Manifest, DatasetError> {
 
 /// Reads and checks a dataset's manifest (every field: see [`Manifest::check`]).
 pub fn read_manifest(dir: &Path) -> Result<Manifest, DatasetError> {
-    let path = dir.join(MANIFEST);
-    let text = input::read_text(&path, input::TEXT_LIMIT, "a dataset manifest")
-        .map_err(DatasetError::Input)?;
-    let manifest: Manifest = serde_json::from_str(&text).map_err(|e| DatasetError::Parse {
-        path: path.clone(),
-        message: format!("not a vmsr dataset manifest: {e}"),
-    })?;
-    manifest
-        .check()
-        .map_err(|message| DatasetError::Parse { path, message })?;
-    Ok(manifest)
-}
-
-impl Manifest {
-    /// Refuses a manifest that cannot describe a readable dataset: the format and version, an
-    /// image size of 1..=4096 pixels a side, 1..=100000 steps, shard names that are plain file
-    /// names (no path separators, no `..`, no leading dot), each used once, each shard with at
-    /// least one episode, and episode counts that add up. The message names the key.
-    pub fn check(&self) -> Result<(), String> {
-        if self.format != "vmsr-dataset" || self.version != 1 {
-            return Err(format!(
-                "format `{}` version {}: expected `vmsr-dataset` version 1",
-                self.format, self.version
-            ));
-        }
-        for (key, v) in [
-            ("image.height", self.image.height),
-            ("image.width", self.image.width),
-        ] {
-            if !(1..=MAX_IMAGE_SIDE).contains(&v) {
-                return Err(format!("`{key}` = {v}: expected 1..=4096 pixels"));
-            }
-        }
-        if !(1..=MAX_STEPS).contains(&self.steps) {
-            return Err(format!(
-                "`steps` = {}: expected 1..=100000 actions per episode",
-                self.steps
-            ));
-        }
-        if self.shards.is_empty() {
-            return Err("`shards` is empty".into());
-        }
-        if self.shards.len() > MAX_SHARDS {
-            return Err(format!(
-                "`shards` lists {} shards: at most 100000",
-                self.shards.len()
-            ));
-        }
-        let mut names = std::collections::HashSet::new();
-        let mut listed = 0usize;
-        for (i, shard) in self.shards.iter().enumerate() {
-            check_shard_name(&shard.name)
-                .map_err(|why| format!("`shards[{i}].name` = {:?}: {why}", shard.name))?;
-            if !names.insert(shard.name.as_str()) {
-                return Err(format!(
-                    "`shards[{i}].name` = {:?} is listed twice",
-                    shard.name
-                ));
-            }
-            if !(1..=MAX_EPISODES).contains(&shard.episodes) {
-                return Err(format!(
-                    "`shards[{i}].episodes` = {}: expected 1..=10000000",
-                    shard.episodes
-                ));
-            }
-            listed += shard.episodes;
-        }
-        if listed != self.episodes {
-            return Err(format!(
-                "shards hold {listed} episodes, `episodes` says {}",
-                self.episodes
-            ));
-        }
-        Ok(())
-    }
-
-    /// Shape of a shard's `frames` array: [episodes, steps + 1, height, width, 3].
-    pub fn frames_shape(&self, shard: &ShardEntry) -> [usize; 5] {
-        [
-            shard.episodes,
-            self.steps + 1,
-            self.image.height as usize,
-            self.image.width as usize,
-            3,
-        ]
-    }
-}
-
-/// A shard name is used as a file name prefix inside the dataset folder: refuse anything that
-/// could name a file elsewhere (separators, `..`, absolute paths) or a hidden one.
-fn check_shard_name(name: &str) -> Result<(), &'static str> {
-    if name.is_empty() || name.len() > 200 {
-        return Err("expected 1..=200 characters");
-    }
-    if name.starts_with('.') || name.contains("..") {
-        return Err("a shard name may not start with `.` or contain `..`");
-    }
-    if !name
-        .bytes()
-        .all(|b| b.is_ascii_alphanumeric() || matches!(b, b'-' | b'_' | b'.'))
-    {
-        return Err("expected letters, digits, `-`, `_` and `.` only (no path separators)");
-    }
-    Ok(())
+    Ok(shards::read_manifest(dir)?)
 }
 
 fn camera_for(spec: &DatasetSpec, height_m: f32, pitch_deg: f32) -> CameraModel {
@@ -964,146 +800,6 @@ fn walk_episode(
     Ok(episode)
 }
 
-/// One `.npy` array being written under a temporary name.
-struct NpyOut<T: npyz::AutoSerialize> {
-    name: String,
-    temp: PathBuf,
-    shape: Vec<u64>,
-    writer: Option<npyz::NpyWriter<T, BufWriter<File>>>,
-    /// A byte array written in whole slices after npyz's header, and the bytes still due.
-    raw: Option<(BufWriter<File>, u64)>,
-}
-
-impl<T: npyz::AutoSerialize> NpyOut<T> {
-    fn create(dir: &Path, name: String, shape: Vec<u64>) -> Result<NpyOut<T>, DatasetError> {
-        let temp = dir.join(format!(".{name}.{}.partial", std::process::id()));
-        let wrap = |source| DatasetError::Write {
-            path: temp.clone(),
-            source,
-        };
-        let file = File::create(&temp).map_err(wrap)?;
-        let writer = npyz::WriteOptions::<T>::new()
-            .default_dtype()
-            .shape(&shape)
-            .writer(BufWriter::with_capacity(1 << 20, file))
-            .begin_nd()
-            .map_err(wrap)?;
-        Ok(NpyOut {
-            name,
-            temp,
-            shape,
-            writer: Some(writer),
-            raw: None,
-        })
-    }
-
-    fn extend(&mut self, values: impl IntoIterator<Item = T>) -> Result<(), DatasetError> {
-        match self.writer.as_mut() {
-            Some(w) => w.extend(values).map_err(|source| DatasetError::Write {
-                path: self.temp.clone(),
-                source,
-            }),
-            None => Ok(()),
-        }
-    }
-
-    /// Finishes the file and syncs it to disk (still under its temporary name).
-    fn finish(&mut self) -> Result<(), DatasetError> {
-        let wrap = |source| DatasetError::Write {
-            path: self.temp.clone(),
-            source,
-        };
-        if let Some(w) = self.writer.take() {
-            w.finish().map_err(wrap)?;
-        }
-        if let Some((file, due)) = self.raw.take() {
-            if due != 0 {
-                return Err(wrap(std::io::Error::new(
-                    std::io::ErrorKind::InvalidData,
-                    format!(
-                        "{due} byte(s) short of the shape {}",
-                        shape_text(&self.shape)
-                    ),
-                )));
-            }
-            file.into_inner().map_err(|e| wrap(e.into_error()))?;
-        }
-        File::open(&self.temp)
-            .and_then(|f| f.sync_all())
-            .map_err(wrap)
-    }
-
-    fn commit(&self, dir: &Path) -> Result<(), DatasetError> {
-        let target = dir.join(&self.name);
-        std::fs::rename(&self.temp, &target).map_err(|source| DatasetError::Write {
-            path: target,
-            source,
-        })
-    }
-}
-
-impl NpyOut<u8> {
-    /// A byte array (frames) written slice by slice: npyz writes one element per call, which
-    /// cost a quarter of a walk's time. The header is npyz's own, so the file is the same.
-    fn create_bytes(dir: &Path, name: String, shape: Vec<u64>) -> Result<NpyOut<u8>, DatasetError> {
-        let temp = dir.join(format!(".{name}.{}.partial", std::process::id()));
-        let wrap = |source| DatasetError::Write {
-            path: temp.clone(),
-            source,
-        };
-        let mut header = Vec::new();
-        // npyz writes the header as it begins; dropped before any element it writes nothing
-        // more (its check that the shape was filled fails, and drop ignores that).
-        drop(
-            npyz::WriteOptions::<u8>::new()
-                .default_dtype()
-                .shape(&shape)
-                .writer(&mut header)
-                .begin_nd()
-                .map_err(wrap)?,
-        );
-        let mut file = BufWriter::with_capacity(1 << 20, File::create(&temp).map_err(wrap)?);
-        file.write_all(&header).map_err(wrap)?;
-        let due = shape.iter().product();
-        Ok(NpyOut {
-            name,
-            temp,
-            shape,
-            writer: None,
-            raw: Some((file, due)),
-        })
-    }
-
-    fn extend_bytes(&mut self, bytes: &[u8]) -> Result<(), DatasetError> {
-        let wrap = |source| DatasetError::Write {
-            path: self.temp.clone(),
-            source,
-        };
-        if let Some((file, due)) = self.raw.as_mut() {
-            *due = due.checked_sub(bytes.len() as u64).ok_or_else(|| {
-                wrap(std::io::Error::new(
-                    std::io::ErrorKind::InvalidData,
-                    format!(
-                        "more bytes than the shape {} holds",
-                        shape_text(&self.shape)
-                    ),
-                ))
-            })?;
-            file.write_all(bytes).map_err(wrap)?;
-        }
-        Ok(())
-    }
-}
-
-impl<T: npyz::AutoSerialize> Drop for NpyOut<T> {
-    /// A file never committed is removed, so a failed shard leaves nothing behind.
-    fn drop(&mut self) {
-        self.writer.take();
-        self.raw.take();
-        let _ = std::fs::remove_file(&self.temp);
-    }
-}
-
 /// The arrays of one shard.
 struct ShardFiles {
     frames: NpyOut<u8>,
@@ -1180,20 +876,20 @@ impl ShardFiles {
         let mut files = Vec::new();
         let mut record = |name: &str, shape: &[u64]| files.push((name.to_string(), shape.to_vec()));
         self.frames.commit(dir)?;
-        record(&self.frames.name, &self.frames.shape);
+        record(self.frames.name(), self.frames.shape());
         self.poses.commit(dir)?;
-        record(&self.poses.name, &self.poses.shape);
+        record(self.poses.name(), self.poses.shape());
         self.camera.commit(dir)?;
-        record(&self.camera.name, &self.camera.shape);
+        record(self.camera.name(), self.camera.shape());
         self.actions.commit(dir)?;
-        record(&self.actions.name, &self.actions.shape);
+        record(self.actions.name(), self.actions.shape());
         if let Some(c) = &self.collided {
             c.commit(dir)?;
-            record(&c.name, &c.shape);
+            record(c.name(), c.shape());
         }
         if let Some(m) = &self.moves {
             m.commit(dir)?;
-            record(&m.name, &m.shape);
+            record(m.name(), m.shape());
         }
         Ok(files)
     }
@@ -1292,7 +988,7 @@ fn write_shard(
         spec: spec.clone(),
         files: written,
     };
-    write_json_atomically(&sidecar_path(dir, k), &sidecar)
+    Ok(write_json_atomically(&sidecar_path(dir, k), &sidecar)?)
 }
 
 /// A few evenly spaced frames of an episode.
@@ -1408,7 +1104,7 @@ fn remove_shard(dir: &Path, k: usize, sidecar: Option<&Sidecar>) -> Result<(), D
     let prefix = format!("{}-", shard_name(k));
     for (file, _) in sidecar.map(|s| s.files.as_slice()).unwrap_or_default() {
         // Only this shard's own plain file names; a sidecar naming anything else is not ours.
-        if file.starts_with(&prefix) && check_shard_name(file).is_ok() {
+        if file.starts_with(&prefix) && shards::check_shard_name(file).is_ok() {
             remove(dir.join(file))?;
         }
     }
@@ -1508,18 +1204,6 @@ fn verify_shard(
     Ok(())
 }
 
-/// A shape in words: `1x3x60x80x3` (`scalar` for none).
-fn shape_text(shape: &[u64]) -> String {
-    if shape.is_empty() {
-        return "scalar".into();
-    }
-    shape
-        .iter()
-        .map(u64::to_string)
-        .collect::<Vec<_>>()
-        .join("x")
-}
-
 /// A sidecar's shard entry in words: name, episodes and seed.
 fn entry_text(e: &ShardEntry) -> String {
     format!(
@@ -1601,20 +1285,6 @@ fn remove_stale_partials(dir: &Path) -> Result<(), DatasetError> {
         }
     }
     Ok(())
-}
-
-/// Whether a process with this id runs on this machine (signal 0 checks without sending):
-/// whether a temporary file named by it may still be being written.
-pub fn process_running(pid: u32) -> bool {
-    let Ok(pid) = libc::pid_t::try_from(pid) else {
-        return false;
-    };
-    if pid <= 0 {
-        return false;
-    }
-    // SAFETY: kill with signal 0 sends nothing; it only reports whether the process exists.
-    let r = unsafe { libc::kill(pid, 0) };
-    r == 0 || std::io::Error::last_os_error().raw_os_error() == Some(libc::EPERM)
 }
 
 /// Names the first field in which two specs differ: `found` is the folder's, `wanted` is
@@ -1725,33 +1395,7 @@ fn build_manifest(dir: &Path) -> Result<Manifest, DatasetError> {
 }
 
 fn write_manifest(dir: &Path, manifest: &Manifest) -> Result<(), DatasetError> {
-    write_json_atomically(&dir.join(MANIFEST), manifest)
-}
-
-/// Writes JSON to a temporary name, syncs it and renames it over `path`.
-fn write_json_atomically<T: Serialize>(path: &Path, value: &T) -> Result<(), DatasetError> {
-    let file_name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let temp = path.with_file_name(format!(".{file_name}.{}.partial", std::process::id()));
-    let wrap = |source| DatasetError::Write {
-        path: path.to_owned(),
-        source,
-    };
-    let text = serde_json::to_string_pretty(value)
-        .map_err(|e| wrap(std::io::Error::other(e.to_string())))?;
-    let result = File::create(&temp)
-        .and_then(|mut f| {
-            f.write_all(text.as_bytes())?;
-            f.write_all(b"\n")?;
-            f.sync_all()
-        })
-        .and_then(|()| std::fs::rename(&temp, path));
-    if result.is_err() {
-        let _ = std::fs::remove_file(&temp);
-    }
-    result.map_err(wrap)
+    Ok(write_json_atomically(&dir.join(MANIFEST), manifest)?)
 }
 
 /// Fails early, before anything is written, if the folder cannot take a file.

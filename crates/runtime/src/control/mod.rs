@@ -10,6 +10,6 @@ pub use goal_loop::{AreaGoal, Goal, GoalReport, PointGoal};
 pub use preprocess::{PreprocessError, Preprocessor};
 pub use run_log::{ReadLog, RunLog, StepEntry, StepRecord};
 pub use run_loop::{
-    ControlLoop, EpisodeReport, FrameSink, LoopError, Progress, Tick, CAPTURE_RETRIES,
+    Acted, ControlLoop, EpisodeReport, FrameSink, LoopError, Progress, Tick, CAPTURE_RETRIES,
     NOMINAL_TICK_S,
 };

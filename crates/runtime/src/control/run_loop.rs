@@ -104,6 +104,13 @@ impl Tick {
     }
 }
 
+/// What [`ControlLoop::act`] did: the move's outcome and the pose after it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Acted {
+    pub outcome: Outcome,
+    pub pose: Option<Pose>,
+}
+
 /// Called with every step's log line once it is written, and the steps the run plans (a
 /// progress line on a terminal or a journal).
 pub type Progress = Box<dyn FnMut(&StepRecord<'_>, u32)>;
@@ -169,7 +176,8 @@ pub struct ControlLoop<C: Camera, B: Base> {
     camera: C,
     base: B,
     frame: RgbImage,
-    preprocessor: Preprocessor,
+    /// Made for the agent of the first tick (none for a loop that only acts).
+    preprocessor: Option<Preprocessor>,
     /// Seconds per tick, for the log's nominal time.
     tick_s: f64,
     /// Log wall-clock time instead (a real robot); nominal time keeps simulated logs
@@ -194,11 +202,20 @@ impl<C: Camera, B: Base> ControlLoop<C, B> {
         frame_size: (u32, u32),
         tick_s: f64,
     ) -> Self {
+        let mut control = ControlLoop::without_nets(camera, base, frame_size, tick_s);
+        control.preprocessor = Some(Preprocessor::new(agent.input_spec()));
+        control
+    }
+
+    /// A loop for a policy that needs no nets (random interaction): [`ControlLoop::look`]
+    /// and [`ControlLoop::act`] instead of ticks, under the same rules (a frame captured after
+    /// the last move, the wheels stopped on any error, the battery and the time cap).
+    pub fn without_nets(camera: C, base: B, frame_size: (u32, u32), tick_s: f64) -> Self {
         ControlLoop {
             camera,
             base,
             frame: RgbImage::new(frame_size.0, frame_size.1),
-            preprocessor: Preprocessor::new(agent.input_spec()),
+            preprocessor: None,
             tick_s,
             wall_clock: false,
             moved_at: None,
@@ -228,7 +245,7 @@ impl<C: Camera, B: Base> ControlLoop<C, B> {
     /// Before a step of an episode that began at `started`, the loop's rules for going on:
     /// the time cap reached is `Ok(false)`, a clean end; a battery below the minimum is an
     /// error. Either way the wheels are told to stop.
-    pub(crate) fn may_step(
+    pub fn may_step(
         &mut self,
         started: std::time::Instant,
     ) -> Result<bool, LoopError<C::Error, B::Error>> {
@@ -380,17 +397,52 @@ impl<C: Camera, B: Base> ControlLoop<C, B> {
         agent: &mut Agent<Ch>,
     ) -> Result<Tick, LoopError<C::Error, B::Error>> {
         self.capture()?;
-        self.preprocessor.write(&self.frame, agent.frame_mut()?)?;
+        let preprocessor = self
+            .preprocessor
+            .get_or_insert_with(|| Preprocessor::new(agent.input_spec()));
+        preprocessor.write(&self.frame, agent.frame_mut()?)?;
         let decision = agent.step()?;
-        let outcome = self.base.execute(decision.action);
-        // Also after a failed move: whatever the wheels did, a later frame must follow it.
-        self.moved_at = Some(std::time::Instant::now());
-        let outcome = outcome.map_err(LoopError::Base)?;
+        let outcome = self.execute(decision.action)?;
         Ok(Tick {
             decision,
             outcome,
             pose: self.base.pose(),
         })
+    }
+
+    /// Executes `action`, noting when the move ended.
+    fn execute(&mut self, action: Action) -> Result<Outcome, LoopError<C::Error, B::Error>> {
+        let outcome = self.base.execute(action);
+        // Also after a failed move: whatever the wheels did, a later frame must follow it.
+        self.moved_at = Some(std::time::Instant::now());
+        outcome.map_err(LoopError::Base)
+    }
+
+    /// Captures a frame ([`ControlLoop::frame`]) taken after the last move ended, if any;
+    /// any error stops the wheels.
+    pub fn look(&mut self) -> Result<(), LoopError<C::Error, B::Error>> {
+        let result = self.capture();
+        if result.is_err() {
+            let _ = self.base.stop();
+        }
+        result
+    }
+
+    /// Executes `action`, then captures the frame after it (settled: taken after the move
+    /// ended) into [`ControlLoop::frame`]; the outcome and the pose after. Any error stops
+    /// the wheels.
+    pub fn act(&mut self, action: Action) -> Result<Acted, LoopError<C::Error, B::Error>> {
+        let result = self.execute(action).and_then(|outcome| {
+            self.capture()?;
+            Ok(Acted {
+                outcome,
+                pose: self.base.pose(),
+            })
+        });
+        if result.is_err() {
+            let _ = self.base.stop();
+        }
+        result
     }
 
     /// Runs an episode of `steps` ticks from the agent's reset state, logging every tick.

@@ -13,6 +13,7 @@
 
 use super::{
     shard_name, write_manifest, DatasetError, DatasetKind, ImageSize, Manifest, NpyOut, ShardEntry,
+    MANIFEST, MAX_STEPS,
 };
 use std::path::{Path, PathBuf};
 
@@ -42,7 +43,7 @@ impl VideoDataset {
             value,
             expected,
         };
-        if !(1..=super::MAX_STEPS).contains(&steps) {
+        if !(1..=MAX_STEPS).contains(&steps) {
             return Err(setting(
                 "steps",
                 steps.to_string(),
@@ -170,7 +171,7 @@ impl VideoDataset {
             software: format!("vmsr {}", env!("CARGO_PKG_VERSION")),
         };
         manifest.check().map_err(|message| DatasetError::Parse {
-            path: self.dest.join(super::MANIFEST),
+            path: self.dest.join(MANIFEST),
             message,
         })?;
         write_manifest(&self.temp, &manifest)?;

@@ -1,0 +1,171 @@
+//! `vmsr record interact` over hardware in the loop (`firmware_config/hil.toml`: the real
+//! driver on the built-in emulator, the camera rendering the emulated pose): an interaction
+//! dataset in the format `vmsr dataset interact` writes, one shard per episode, resumed by the
+//! same command, kept whole through a Ctrl-C, and refused where it would mix recordings.
+
+use std::path::{Path, PathBuf};
+use std::process::Stdio;
+use std::time::{Duration, Instant};
+
+#[path = "support/hil.rs"]
+mod hil;
+use hil::{bounded, finish, root, signal, vmsr};
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("vmsr-record-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+fn record(out: &Path, steps: u32, episode: u32) -> std::process::Command {
+    let mut cmd = vmsr();
+    cmd.args(["record", "interact", "--config"])
+        .arg(root().join("firmware_config/hil.toml"))
+        .args([
+            "--steps",
+            &steps.to_string(),
+            "--episode-steps",
+            &episode.to_string(),
+        ])
+        .arg("--out")
+        .arg(out);
+    cmd
+}
+
+fn manifest(dir: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json")).unwrap()).unwrap()
+}
+
+fn npy(path: &Path) -> (Vec<u64>, npyz::NpyFile<std::fs::File>) {
+    let f = npyz::NpyFile::new(std::fs::File::open(path).unwrap()).unwrap();
+    (f.shape().to_vec(), f)
+}
+
+fn hidden_files(dir: &Path) -> Vec<String> {
+    std::fs::read_dir(dir)
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with('.'))
+        .collect()
+}
+
+#[test]
+fn random_interaction_over_hil_is_an_interaction_dataset_and_resumes() {
+    let out = scratch("resume");
+    let o = bounded(record(&out, 20, 10), Duration::from_secs(120));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let m = manifest(&out);
+    assert_eq!(m["kind"], "interact");
+    assert_eq!(m["split"], "recorded");
+    assert_eq!(
+        (m["episodes"].as_u64(), m["steps"].as_u64()),
+        (Some(2), Some(10))
+    );
+    assert_eq!(m["settings"]["drop_collided"], true);
+    assert_eq!(m["settings"]["backend"], "hil");
+    for k in 0..2 {
+        let file = |s: &str| out.join(format!("shard-0000{k}-{s}.npy"));
+        assert_eq!(npy(&file("frames")).0, [1, 11, 60, 80, 3]);
+        assert_eq!(npy(&file("camera")).0, [1, 2]);
+        let (shape, actions) = npy(&file("actions"));
+        assert_eq!(shape, [1, 10]);
+        let actions: Vec<u8> = actions.into_vec().unwrap();
+        assert!(actions.iter().all(|a| (1..=3).contains(a)), "{actions:?}");
+        let collided: Vec<u8> = npy(&file("collided")).1.into_vec().unwrap();
+        assert!(collided.iter().all(|c| *c <= 1));
+        // Each pose follows its move (odometry of the real driver): a turn turns by about
+        // 30°, a forward move that did not bump goes about 0.4 m.
+        let poses: Vec<f32> = npy(&file("poses")).1.into_vec().unwrap();
+        for t in 0..10 {
+            let (a, b) = (&poses[3 * t..3 * t + 3], &poses[3 * t + 3..3 * t + 6]);
+            let moved = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
+            let turned = (b[2] - a[2]).sin().asin().abs().to_degrees();
+            match (actions[t], collided[t]) {
+                (1 | 2, _) => assert!((turned - 30.0).abs() < 3.0, "step {t}: {turned}°"),
+                (3, 0) => assert!((moved - 0.4).abs() < 0.03, "step {t}: {moved} m"),
+                _ => {}
+            }
+        }
+    }
+    let first = std::fs::read(out.join("shard-00000-frames.npy")).unwrap();
+    // The same command with more steps goes on: the episodes so far are kept as they are.
+    let o = bounded(record(&out, 30, 10), Duration::from_secs(120));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("resuming: 2 of 3 episodes"));
+    assert_eq!(manifest(&out)["episodes"], 3);
+    assert_eq!(
+        std::fs::read(out.join("shard-00000-frames.npy")).unwrap(),
+        first
+    );
+    // Done already: nothing moves.
+    let o = bounded(record(&out, 25, 10), Duration::from_secs(60));
+    assert!(o.status.success());
+    assert!(String::from_utf8_lossy(&o.stdout).contains("already holds 3 episodes"));
+    // Another episode length, or a folder with another kind of dataset, is refused.
+    let o = bounded(record(&out, 40, 20), Duration::from_secs(60));
+    assert_eq!(o.status.code(), Some(1));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("--episode-steps 10, and this one wants 20"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert_eq!(manifest(&out)["episodes"], 3);
+    assert!(hidden_files(&out).is_empty(), "{:?}", hidden_files(&out));
+    let walks = scratch("walks");
+    let o = vmsr()
+        .args([
+            "dataset", "walks", "--clips", "2", "--len", "4", "--quiet", "--out",
+        ])
+        .arg(&walks)
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    let o = bounded(record(&walks, 10, 10), Duration::from_secs(60));
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("not a recording of interaction"));
+    let _ = std::fs::remove_dir_all(&out);
+    let _ = std::fs::remove_dir_all(&walks);
+}
+
+#[test]
+fn ctrl_c_keeps_every_finished_episode_whole_and_the_same_command_goes_on() {
+    let out = scratch("sigint");
+    let child = record(&out, 200, 4)
+        .arg("--quiet")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let start = Instant::now();
+    while !out.join("manifest.json").exists() {
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "no episode recorded"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // Mid-episode: a move or two into the next one.
+    std::thread::sleep(Duration::from_millis(700));
+    signal(&child, libc::SIGINT);
+    let (status, err) = finish(child, Duration::from_secs(30));
+    assert_eq!(status.code(), Some(130), "{err}");
+    assert!(err.contains("finished episodes are kept"), "{err}");
+    let m = manifest(&out);
+    let n = m["episodes"].as_u64().unwrap() as usize;
+    assert!((1..50).contains(&n), "{n}");
+    assert_eq!(m["shards"].as_array().unwrap().len(), n);
+    for k in 0..n {
+        assert_eq!(
+            npy(&out.join(format!("shard-{k:05}-frames.npy"))).0,
+            [1, 5, 60, 80, 3]
+        );
+    }
+    assert!(hidden_files(&out).is_empty(), "{:?}", hidden_files(&out));
+    // Going on to n + 1 episodes records exactly one more.
+    let steps = 4 * (n as u32 + 1);
+    let o = bounded(record(&out, steps, 4), Duration::from_secs(60));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(manifest(&out)["episodes"].as_u64(), Some(n as u64 + 1));
+    let _ = std::fs::remove_dir_all(&out);
+}
