@@ -44,6 +44,7 @@ fn spec(kind: DatasetKind, episodes: usize, steps: usize) -> DatasetSpec {
         per_shard: 2,
         approach_rate: 0.0,
         recovery_rate: 0.0,
+        randomise: false,
     }
 }
 
@@ -351,6 +352,38 @@ fn approaching_walkers_are_seeded_recorded_and_refused_for_interaction() {
     };
     let err = make(&temp_dir("recovery-interact"), &bad, &all).unwrap_err();
     assert!(err.to_string().contains("recovery-rate"), "{err}");
+    // Domain randomisation: other frames, the same moves and poses (the look draws from its
+    // own stream), recorded in the manifest, and the same bytes again for the same seed.
+    for kind in [DatasetKind::Interact, DatasetKind::Walks] {
+        let plain_spec = spec(kind, 2, 5);
+        let random_spec = DatasetSpec {
+            randomise: true,
+            ..plain_spec.clone()
+        };
+        let (p, q, q2) = (
+            temp_dir(&format!("plain-{kind:?}")),
+            temp_dir(&format!("random-{kind:?}")),
+            temp_dir(&format!("random2-{kind:?}")),
+        );
+        make(&p, &plain_spec, &all).unwrap();
+        make(&q, &random_spec, &all).unwrap();
+        make(&q2, &random_spec, &all).unwrap();
+        let file =
+            |d: &Path, a: &str| std::fs::read(d.join(format!("shard-00000-{a}.npy"))).unwrap();
+        assert_ne!(file(&p, "frames"), file(&q, "frames"), "{kind:?}");
+        assert_eq!(file(&q, "frames"), file(&q2, "frames"), "{kind:?}");
+        assert_eq!(file(&p, "poses"), file(&q, "poses"), "{kind:?}");
+        assert!(read_manifest(&q).unwrap().settings["randomise"]
+            .as_str()
+            .unwrap()
+            .contains("Style::sample"));
+        assert!(!std::fs::read_to_string(p.join("manifest.json"))
+            .unwrap()
+            .contains("randomise"));
+        for d in [p, q, q2] {
+            std::fs::remove_dir_all(d).unwrap();
+        }
+    }
     // Videos datasets come from video files (`vmsr label FOLDER`), never from a spec.
     let err = make(
         &temp_dir("videos-spec"),

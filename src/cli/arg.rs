@@ -153,6 +153,19 @@ pub fn cap(minutes: f64) -> std::time::Duration {
     std::time::Duration::from_secs_f64(minutes * 60.0)
 }
 
+/// A renderer look (`plain`, `heldout`, `sample:N`).
+#[cfg(feature = "lab")]
+pub fn style(s: &str) -> Result<vmsr_sim::style::Style, String> {
+    vmsr_sim::style::Style::named(s)
+        .ok_or_else(|| format!("`{s}`: expected plain, heldout or sample:N (N a seed)"))
+}
+
+/// A renderer look's name, checked (`plain`, `heldout`, `sample:N`).
+#[cfg(feature = "lab")]
+pub fn style_name(s: &str) -> Result<String, String> {
+    style(s).map(|_| s.to_string())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -27,7 +27,7 @@ use {
     vmsr_runtime::config::Create2Config,
     vmsr_sim::camera::SimCamera,
     vmsr_sim::emulator::{EmulatorHandle, EmulatorOptions},
-    vmsr_sim::render::{CameraModel, Renderer},
+    vmsr_sim::render::Renderer,
     vmsr_sim::robot::read_pose,
     vmsr_sim::{splits, SimRobot},
 };
@@ -259,7 +259,7 @@ pub(crate) fn sim_camera(
     config: &Config,
     pose: vmsr_sim::robot::PoseHandle,
 ) -> anyhow::Result<SimCamera> {
-    let renderer = Renderer::new(Arc::clone(building), CameraModel::from(&config.camera))?;
+    let renderer = Renderer::for_config(Arc::clone(building), config)?;
     Ok(SimCamera::new(renderer, pose))
 }
 

@@ -91,6 +91,11 @@ pub struct CommonArgs {
     /// Episodes per shard, 1..=1000000.
     #[arg(long, default_value_t = 100, value_parser = count::<usize>(1_000_000))]
     pub per_shard: usize,
+    /// Domain randomisation: each episode in a look of its own (colours, floor and wall
+    /// textures, light, white balance, sensor noise, blur; `vmsr sim view --style sample:N`
+    /// shows them) and a field of view within 4° of --hfov.
+    #[arg(long)]
+    pub randomise: bool,
     /// Replace a complete dataset, or shards of a different one, in the output folder.
     #[arg(long)]
     pub force: bool,
@@ -150,6 +155,7 @@ fn make(
         per_shard: c.per_shard,
         approach_rate,
         recovery_rate,
+        randomise: c.randomise,
     };
     let options = RunOptions {
         shards: c.shard,

@@ -89,6 +89,10 @@ pub struct ExploreArgs {
     /// Lattice spacing of the affordance entropy picture, metres.
     #[arg(long, default_value_t = 1.0, value_parser = super::arg::lattice_spacing)]
     pub entropy_spacing: f32,
+    /// The camera's look, instead of the config's `[sim] style`: `plain`, `heldout` (the look
+    /// no randomised training frame had), `sample:N`.
+    #[arg(long, value_parser = super::arg::style_name)]
+    pub style: Option<String>,
 }
 
 /// `--protocol`.
@@ -117,7 +121,10 @@ pub fn run(cmd: Command) -> anyhow::Result<()> {
 }
 
 fn explore(args: ExploreArgs) -> anyhow::Result<()> {
-    let config = Config::load(&args.config)?;
+    let mut config = Config::load(&args.config)?;
+    if let Some(style) = &args.style {
+        config.sim.style = style.clone();
+    }
     if config.backend != Backend::Sim {
         bail!(
             "{}: backend is {:?}; `vmsr eval explore` runs in the simulator and needs backend = \"sim\"",
@@ -235,6 +242,7 @@ fn explore(args: ExploreArgs) -> anyhow::Result<()> {
         "map": args.map,
         "seed": args.seed,
         "protocol": protocol,
+        "style": config.sim.style,
         "start_pool": results.start_pool,
         "starts": args.starts,
         "rollouts": args.rollouts,

@@ -120,6 +120,10 @@ pub struct ViewArgs {
     /// Height of the large first-person picture.
     #[arg(long, default_value_t = 240, value_parser = super::arg::count::<u32>(super::arg::MAX_SIDE))]
     pub height: u32,
+    /// The look: `plain`, `heldout` (the domain-randomisation test look) or `sample:N` (a
+    /// training look drawn from seed N).
+    #[arg(long, default_value = "plain", value_parser = super::arg::style)]
+    pub style: vmsr_sim::style::Style,
 }
 
 pub fn run(cmd: Command) -> anyhow::Result<()> {
@@ -172,7 +176,7 @@ fn view(args: ViewArgs) -> anyhow::Result<()> {
         height: args.height,
         ..model_camera
     };
-    let renderer = Renderer::new(Arc::clone(&building), large_camera)?;
+    let renderer = Renderer::new(Arc::clone(&building), large_camera)?.with_style(args.style);
     let mut frame = image::RgbImage::new(1, 1);
     let save = |name: &str, img: &image::RgbImage| -> anyhow::Result<PathBuf> {
         let path = args.out.join(name);

@@ -69,6 +69,7 @@ class Settings:
     walk_len: int = 40
     walk_approach: float = 0.0  # chance per move that a walker walks up to what is ahead, then turns away
     walk_recovery: float = 0.0  # chance per training walk that it starts facing an obstacle and turns away
+    randomise: bool = False  # domain randomisation of the training data (looks, light, sensor, field of view)
     data_jobs: int = 2
     # ψ
     inverse_steps: int = 4000
@@ -295,15 +296,19 @@ def run_pipeline(out: Path, s: Settings, vmsr: Path | None, nproc: int, force: s
     stages.update(1)
 
     interact, interact_val = out / "interact", out / "interact-val"
+    # Training data only: the val building's data stays plain, so its figures compare across runs.
+    randomise = ["--randomise"] if s.randomise else []
     if sources.interact is not None:
         interact = sources.interact.resolve()
         cfg = {"recorded": str(interact), "data": _recorded(interact, "interact", s)}
         run.stage("interact", cfg, [], [], [], lambda: None)
     else:
-        cfg = {"starts": s.interact_starts, "steps": s.interact_steps, "seed": s.seed, "w": s.width, "h": s.height}
+        cfg = {"starts": s.interact_starts, "steps": s.interact_steps, "seed": s.seed, "w": s.width, "h": s.height,
+               **({"randomise": True} if s.randomise else {})}
         run.stage("interact", cfg, ["build"], [interact], [], lambda: (fresh_dir(interact), run.sh([
             vmsr, "dataset", "interact", "--split", "train-inverse", "--starts", s.interact_starts,
-            "--steps", s.interact_steps, "--out", interact, "--seed", s.seed, "--jobs", s.data_jobs, *image])))
+            "--steps", s.interact_steps, "--out", interact, "--seed", s.seed, "--jobs", s.data_jobs, *image,
+            *randomise])))
     stages.update(1)
     cfg = {"starts": s.val_starts, "steps": s.interact_steps, "seed": s.seed + 1, "w": s.width, "h": s.height}
     run.stage("interact-val", cfg, ["build"], [interact_val], [], lambda: (fresh_dir(interact_val), run.sh([
@@ -325,7 +330,8 @@ def run_pipeline(out: Path, s: Settings, vmsr: Path | None, nproc: int, force: s
     # Training walks only: the held-out walks stay the plain walker's, so α's figure is comparable.
     recovery = ["--recovery-rate", s.walk_recovery] if s.walk_recovery else []
     cfg = {"clips": s.walk_clips, "len": s.walk_len, "seed": s.seed + 2, "w": s.width, "h": s.height,
-           "approach": s.walk_approach, **({"recovery": s.walk_recovery} if s.walk_recovery else {})}
+           "approach": s.walk_approach, **({"recovery": s.walk_recovery} if s.walk_recovery else {}),
+           **({"randomise": True} if s.randomise else {})}
     if sources.videos is not None:
         # The frames are picked when they are labelled (they need ψ): here only what is read.
         cfg = {"videos": str(sources.videos.resolve()), "files": _videos_in(sources.videos),
@@ -334,7 +340,8 @@ def run_pipeline(out: Path, s: Settings, vmsr: Path | None, nproc: int, force: s
     else:
         run.stage("walks", cfg, ["build"], [walks], [], lambda: (fresh_dir(walks), run.sh([
             vmsr, "dataset", "walks", "--split", "train-video", "--clips", s.walk_clips, "--len", s.walk_len,
-            "--out", walks, "--seed", s.seed + 2, "--jobs", s.data_jobs, *approach, *recovery, *image])))
+            "--out", walks, "--seed", s.seed + 2, "--jobs", s.data_jobs, *approach, *recovery, *image,
+            *randomise])))
     stages.update(1)
 
     labels, probs, psi_models = out / "labels.npy", out / "label-probs.npy", out / "psi-model"
@@ -475,9 +482,12 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--video-hfov", type=float, default=70.0, help="with --videos: their horizontal field of view, degrees")
     hints = typing.get_type_hints(Settings)
     for name, value in asdict(Settings()).items():
+        flag = "--" + name.replace("_", "-")
+        if isinstance(value, bool):
+            p.add_argument(flag, action="store_true", default=None, help=f"switch on (ship: {value})")
+            continue
         choices = typing.get_args(hints[name]) if typing.get_origin(hints[name]) is Literal else None
-        p.add_argument("--" + name.replace("_", "-"), type=type(value), choices=choices, default=None,
-                       help=f"override (ship: {value})")
+        p.add_argument(flag, type=type(value), choices=choices, default=None, help=f"override (ship: {value})")
     a = p.parse_args(argv)
     overrides = {k: v for k, v in vars(a).items() if k in Settings.__dataclass_fields__ and v is not None}
     s = replace(PRESETS[a.preset], **overrides)

@@ -210,7 +210,7 @@ Each file carries its contract and provenance in its ONNX metadata (`vmsr.*`, `v
 
     cd tools && {r['command']}
 
-Seed {s['seed']}; images {s['height']}x{s['width']} (HxW); backbone `{s['backbone']}`; K = {s['subroutines']}, T = {s['clip_length']}, GRU {s['hidden']}.
+Seed {s['seed']}; images {s['height']}x{s['width']} (HxW); backbone `{s['backbone']}`; K = {s['subroutines']}, T = {s['clip_length']}, GRU {s['hidden']}{'; training data randomised (looks, light, sensor, field of view: `--randomise`)' if s.get('randomise') else ''}.
 
 | data | size |
 |---|---|

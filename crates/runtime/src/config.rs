@@ -221,6 +221,9 @@ pub struct SimConfig {
     pub building: String,
     /// A ROS map_server YAML file to load instead of a named building.
     pub map: Option<PathBuf>,
+    /// How the simulator's camera draws it: `plain` (the default), `heldout` (the look that
+    /// tests domain randomisation) or `sample:N` (a training look); the simulator checks it.
+    pub style: String,
     /// Whether the file set `building` (its default is `test`): with `map` too, it is refused.
     #[serde(skip)]
     building_set: bool,
@@ -232,6 +235,7 @@ pub struct SimConfig {
 struct SimToml {
     building: Option<String>,
     map: Option<PathBuf>,
+    style: Option<String>,
 }
 
 impl From<SimToml> for SimConfig {
@@ -240,6 +244,7 @@ impl From<SimToml> for SimConfig {
             building_set: t.building.is_some(),
             building: t.building.unwrap_or_else(|| SimConfig::default().building),
             map: t.map,
+            style: t.style.unwrap_or_else(|| SimConfig::default().style),
         }
     }
 }
@@ -249,6 +254,7 @@ impl Default for SimConfig {
         SimConfig {
             building: "test".into(),
             map: None,
+            style: "plain".into(),
             building_set: false,
         }
     }

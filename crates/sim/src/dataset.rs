@@ -32,6 +32,7 @@ use crate::npy::{NpyFile, NpyFileError};
 use crate::render::{CameraModel, RenderError, Renderer};
 use crate::robot::{random_free_pose, SimRobot};
 use crate::splits;
+use crate::style::Style;
 use image::RgbImage;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -190,7 +191,16 @@ pub struct DatasetSpec {
     /// Walks only: the walker's [`ExpertSettings::recovery_rate`]; left out at 0 likewise.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub recovery_rate: f32,
+    /// Domain randomisation: each episode in a look drawn by [`Style::sample`], its field of
+    /// view jittered by up to [`RANDOMISE_HFOV_DEG`]. Left out of the JSON when off.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub randomise: bool,
 }
+
+/// How far a randomised episode's horizontal field of view strays from the spec's, degrees.
+pub const RANDOMISE_HFOV_DEG: f32 = 4.0;
+/// Mixed into an episode's seed for its look, so plain datasets keep their bytes.
+const STYLE_SALT: u64 = 0x57_71_E5;
 
 fn is_zero(v: &f32) -> bool {
     *v == 0.0
@@ -353,6 +363,16 @@ impl DatasetSpec {
                 a.insert(
                     "recovery_rate".into(),
                     serde_json::json!(tidy(self.recovery_rate)),
+                );
+            }
+            if self.randomise {
+                a.insert(
+                    "randomise".into(),
+                    serde_json::json!(format!(
+                        "per episode: a look drawn by vmsr_sim::style::Style::sample (colours, \
+                         floor and wall textures, light, white balance, noise, blur) and the \
+                         field of view within {RANDOMISE_HFOV_DEG} degrees of hfov_deg"
+                    )),
                 );
             }
         }
@@ -686,6 +706,26 @@ fn camera_for(spec: &DatasetSpec, height_m: f32, pitch_deg: f32) -> CameraModel 
     }
 }
 
+/// An episode's renderer: `loaded`'s building through its camera (height, pitch), and, where
+/// the spec randomises, in a look and field of view drawn from the episode's seed (a stream of
+/// its own, so the episode's other draws are those of a plain dataset).
+fn episode_renderer(
+    spec: &DatasetSpec,
+    loaded: &LoadedBuilding,
+    (height_m, pitch_deg): (f32, f32),
+    seed: u64,
+) -> Result<Renderer, DatasetError> {
+    let mut camera = camera_for(spec, height_m, pitch_deg);
+    if !spec.randomise {
+        return Ok(loaded.renderer.with_camera(camera)?);
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ STYLE_SALT);
+    let style = Style::sample(&mut rng);
+    camera.hfov_deg = (spec.hfov_deg + rng.random_range(-RANDOMISE_HFOV_DEG..=RANDOMISE_HFOV_DEG))
+        .clamp(10.0, 170.0);
+    Ok(loaded.renderer.with_camera(camera)?.with_style(style))
+}
+
 /// One episode in memory, ready to append to the shard's arrays.
 struct Episode {
     frames: Vec<u8>,
@@ -732,9 +772,7 @@ fn interact_episode(
     let turn_deg = INTERACT_TURNS_DEG[rng.random_range(0..INTERACT_TURNS_DEG.len())];
     let height_m = rng.random_range(INTERACT_CAMERA_HEIGHT_M.0..=INTERACT_CAMERA_HEIGHT_M.1);
     let pitch_deg = rng.random_range(INTERACT_CAMERA_PITCH_DEG.0..=INTERACT_CAMERA_PITCH_DEG.1);
-    let renderer = loaded
-        .renderer
-        .with_camera(camera_for(spec, height_m, pitch_deg))?;
+    let renderer = episode_renderer(spec, loaded, (height_m, pitch_deg), seed)?;
     let robot_config = RobotConfig {
         radius_m: ROBOT_RADIUS_M,
         step_m,
@@ -775,9 +813,7 @@ fn walk_episode(
 ) -> Result<Episode, DatasetError> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let (height_m, pitch_deg) = sample_video_camera(&mut rng);
-    let renderer = loaded
-        .renderer
-        .with_camera(camera_for(spec, height_m, pitch_deg))?;
+    let renderer = episode_renderer(spec, loaded, (height_m, pitch_deg), seed)?;
     let walk = planner
         .walk(spec.steps, &mut rng)
         .map_err(|source| DatasetError::Episode {
@@ -1483,6 +1519,7 @@ mod tests {
             per_shard: 100,
             approach_rate: 0.0,
             recovery_rate: 0.0,
+            randomise: false,
         };
         assert_eq!(spec.shard_count(), 3);
         let sizes: Vec<_> = (0..3).map(|k| spec.shard_episodes(k)).collect();

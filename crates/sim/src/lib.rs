@@ -3,7 +3,7 @@
 //! - the world: procedural office floors ([`building`], [`furniture`], [`splits`]), the simulated robot
 //!   ([`robot`]), the expert navigator ([`expert`]), top-down pictures ([`topdown`]);
 //! - the camera: a first-person raycaster ([`render`]) behind the runtime's `Camera` trait
-//!   ([`camera`]);
+//!   ([`camera`]), and other looks for it ([`style`]: domain randomisation);
 //! - [`emulator`]: a byte-level Create 2 on a pseudo-terminal whose wheels move the simulated
 //!   robot (hardware in the loop);
 //! - [`dataset`]: interaction and walks datasets for the training tools, and [`npy`], the
@@ -24,6 +24,7 @@ pub mod npy;
 pub mod render;
 pub mod robot;
 pub mod splits;
+pub mod style;
 pub mod tasks;
 pub mod topdown;
 

@@ -21,6 +21,7 @@
 //! building, camera and pose always give the same bytes.
 
 use crate::furniture::Piece;
+use crate::style::{self, FloorTexture, Style, WallTexture};
 use image::RgbImage;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -43,6 +44,10 @@ const TRIM_M: f32 = 0.05;
 const DOOR_FRAME_CELLS: i64 = 3;
 /// Light falls off as `1 / (1 + FOG_PER_M * d)`.
 const FOG_PER_M: f32 = 0.09;
+/// Posters (a style's walls): from, to, metres above the floor, and one slot along the wall
+/// every this many metres.
+const POSTER_M: (f32, f32) = (1.1, 1.75);
+const POSTER_EVERY_M: f32 = 2.5;
 /// Fixed-point fraction bits for floor and ceiling coordinates (in cells).
 const FIX: u32 = 16;
 
@@ -57,6 +62,8 @@ pub enum RenderError {
     },
     #[error("frame buffer of {len} bytes: expected width x height x 3 = {expected}")]
     Buffer { len: usize, expected: usize },
+    #[error("[sim] style = {name:?}: expected \"plain\", \"heldout\" or \"sample:N\" (N a seed)")]
+    Style { name: String },
 }
 
 /// The pinhole the renderer draws through (paper defaults: 1.2 m, -15°, 60°).
@@ -160,7 +167,9 @@ struct Scene {
     region: Vec<u16>,
     /// True for occupied cells drawn as a door frame.
     door_frame: Vec<bool>,
-    looks: Vec<RegionLook>,
+    looks: Arc<Vec<RegionLook>>,
+    /// The regions, for a style's new palette.
+    regions: Vec<Region>,
     door_frame_colour: [u8; 3],
     skirting: [u8; 3],
     ceiling: [u8; 3],
@@ -202,6 +211,8 @@ struct RowCast {
 #[derive(Debug, Default)]
 struct Scratch {
     columns: Vec<ColumnSpan>,
+    /// Per column, a poster's rows and colour (a style with posters only).
+    posters: Vec<Option<(u32, u32, [u8; 3])>>,
 }
 
 /// Renders first-person frames of one building through one camera model.
@@ -213,6 +224,11 @@ struct Scratch {
 #[derive(Debug)]
 pub struct Renderer {
     scene: Arc<Scene>,
+    /// The regions' looks: the building's own, or a style's palette.
+    looks: Arc<Vec<RegionLook>>,
+    style: Style,
+    /// A style's wooden floor colour.
+    wood: [u8; 3],
     camera: CameraModel,
     focal: f32,
     horizon: f32,
@@ -226,6 +242,9 @@ impl Clone for Renderer {
     fn clone(&self) -> Renderer {
         Renderer {
             scene: Arc::clone(&self.scene),
+            looks: Arc::clone(&self.looks),
+            style: self.style,
+            wood: self.wood,
             camera: self.camera,
             focal: self.focal,
             horizon: self.horizon,
@@ -245,6 +264,17 @@ impl Renderer {
         Renderer::from_grid(&building.grid, building.palette_seed, camera)
     }
 
+    /// A renderer of a building through a config's camera, in its `[sim] style`.
+    pub fn for_config(
+        building: Arc<vmsr_runtime::map::Building>,
+        config: &vmsr_runtime::config::Config,
+    ) -> Result<Renderer, RenderError> {
+        let style = Style::named(&config.sim.style).ok_or_else(|| RenderError::Style {
+            name: config.sim.style.clone(),
+        })?;
+        Ok(Renderer::new(building, CameraModel::from(&config.camera))?.with_style(style))
+    }
+
     /// A renderer for a bare grid (tests, loaded maps before they become buildings).
     pub fn from_grid(
         grid: &OccupancyGrid,
@@ -256,10 +286,51 @@ impl Renderer {
         Ok(Renderer::with_scene(scene, camera))
     }
 
-    /// The same building through another camera (per-episode jitter); shares the scene.
+    /// The same building through another camera (per-episode jitter); shares the scene and
+    /// keeps the style.
     pub fn with_camera(&self, camera: CameraModel) -> Result<Renderer, RenderError> {
         camera.validate()?;
-        Ok(Renderer::with_scene(Arc::clone(&self.scene), camera))
+        Ok(Renderer::with_scene(Arc::clone(&self.scene), camera).styled(self.style))
+    }
+
+    /// The same building and camera in another look ([`Style`]); shares the scene.
+    pub fn with_style(&self, style: Style) -> Renderer {
+        Renderer::with_scene(Arc::clone(&self.scene), self.camera).styled(style)
+    }
+
+    pub fn style(&self) -> &Style {
+        &self.style
+    }
+
+    fn styled(mut self, style: Style) -> Renderer {
+        if style.is_plain() {
+            return self;
+        }
+        let s = &self.scene;
+        if let Some(seed) = style.palette_seed {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let hue = rng.random_range(0.0..360.0);
+            let looks: Vec<RegionLook> = if s.regions.is_empty() {
+                vec![region_look(&plain_room(), hue, &mut rng)]
+            } else {
+                s.regions
+                    .iter()
+                    .map(|r| region_look(r, hue, &mut rng))
+                    .collect()
+            };
+            self.looks = Arc::new(looks);
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(style.texture_seed);
+        self.wood = hsv(
+            rng.random_range(18.0..42.0),
+            rng.random_range(0.35..0.7),
+            rng.random_range(0.3..0.65),
+        );
+        for row in &mut self.rows {
+            row.shade = shade_at(row.distance_m, style.fog_per_m);
+        }
+        self.style = style;
+        self
     }
 
     pub fn camera(&self) -> &CameraModel {
@@ -288,12 +359,15 @@ impl Renderer {
                 };
                 RowCast {
                     distance_m,
-                    shade: shade(distance_m),
+                    shade: shade_at(distance_m, FOG_PER_M),
                     floor,
                 }
             })
             .collect();
         Renderer {
+            looks: Arc::clone(&scene.looks),
+            style: Style::PLAIN,
+            wood: [0, 0, 0],
             scene,
             camera,
             focal,
@@ -332,6 +406,16 @@ impl Renderer {
         match self.scratch.try_lock() {
             Ok(mut scratch) => self.render_with(pose, out, &mut scratch),
             Err(_) => self.render_with(pose, out, &mut Scratch::default()),
+        }
+        if !self.style.is_plain() {
+            // The noise follows the pose: the same pose, the same bytes.
+            let key = style::hash(
+                u64::from(pose.x.to_bits()),
+                u64::from(pose.y.to_bits()),
+                u64::from(pose.heading.to_bits()),
+            );
+            let (w, h) = (self.camera.width as usize, self.camera.height as usize);
+            style::develop(&self.style, out, w, h, key);
         }
     }
 
@@ -381,11 +465,16 @@ impl Renderer {
         let ((ox, oy), rays) = self.rays(pose);
         let hc = self.camera.height_m;
         let mut farthest_m = 0.0f32;
+        let posters = self.style.wall == WallTexture::Posters;
+        scratch.posters.clear();
         for (col, (rdx, rdy)) in scratch.columns.iter_mut().zip(rays) {
             let hit = s.cast(&s.clearance, ox, oy, rdx, rdy);
             let d_m = (hit.distance_cells * s.cell_m).max(0.01);
             farthest_m = farthest_m.max(d_m);
             *col = self.column_span(&hit, d_m, hc);
+            if posters {
+                scratch.posters.push(self.poster_band(&hit, d_m, hc, col));
+            }
             if hit.furniture && col.wall_start > 0 {
                 // Above the piece: the wall behind it.
                 let from = (hit.distance_cells, hit.last_free);
@@ -398,6 +487,37 @@ impl Renderer {
             }
         }
         self.fill(out, scratch, ox, oy, cos_h, sin_h, farthest_m);
+        // Posters over the walls they hang on, in a pass of their own so that the plain
+        // renderer's pixel loop does not test for them.
+        for (c, band) in scratch.posters.iter().enumerate() {
+            if let Some((from, to, rgb)) = *band {
+                for r in from..to {
+                    let i = 3 * (r as usize * w + c);
+                    out[i..i + 3].copy_from_slice(&rgb);
+                }
+            }
+        }
+    }
+
+    /// The rows a poster covers in a column whose ray `hit` a wall at `d_m`, and its colour,
+    /// within the wall's rows above the skirting.
+    fn poster_band(
+        &self,
+        hit: &Hit,
+        d_m: f32,
+        hc: f32,
+        col: &ColumnSpan,
+    ) -> Option<(u32, u32, [u8; 3])> {
+        let colour = self.poster(hit)?;
+        let h = self.camera.height as f32;
+        let k = self.focal / d_m;
+        let row_of =
+            |z: f32| -> u32 { (self.horizon + k * (hc - z) - 0.5).ceil().clamp(0.0, h) as u32 };
+        let from = row_of(POSTER_M.1).max(col.wall_start);
+        let to = row_of(POSTER_M.0).min(col.skirt_start);
+        let brightness =
+            shade_at(d_m, self.style.fog_per_m) * if hit.x_side { 256 } else { 210 } / 256;
+        (from < to).then_some((from, to, scale(colour, brightness)))
     }
 
     /// Rows and colours of one column's wall.
@@ -410,7 +530,7 @@ impl Renderer {
             // A pixel belongs to the band if its centre is inside: first row with r0 + 0.5 >= r.
             (r - 0.5).ceil().clamp(0.0, h) as u32
         };
-        let look = &s.looks[(hit.region as usize).min(s.looks.len() - 1)];
+        let look = &self.looks[(hit.region as usize).min(self.looks.len() - 1)];
         let top_m = if hit.furniture {
             look.height_m.min(s.ceiling_m)
         } else {
@@ -424,7 +544,8 @@ impl Renderer {
             (false, _) => (s.skirting, SKIRTING_M),
         };
         let skirt_start = row_of(skirt_m).max(wall_start);
-        let brightness = shade(d_m) * if hit.x_side { 256 } else { 210 } / 256;
+        let brightness =
+            shade_at(d_m, self.style.fog_per_m) * if hit.x_side { 256 } else { 210 } / 256;
         let (wall, dado) = if hit.door_frame {
             (s.door_frame_colour, None)
         } else {
@@ -436,8 +557,10 @@ impl Renderer {
                     let n = (hit.along_m / STRIPE_M).floor() as i64 as u64;
                     stripes[(n.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 62) as usize]
                 }
-                None => look.wall,
+                None if hit.furniture => look.wall,
+                None => self.wall_texture(look.wall, hit.along_m),
             };
+            let seam = seam && self.style.wall == WallTexture::Plain;
             (if seam { look.seam } else { body }, look.dado)
         };
         // Walls: the dado rail; furniture: a trim along its top.
@@ -467,6 +590,51 @@ impl Renderer {
         }
     }
 
+    /// A wall's colour at `along_m` in the style's wall texture.
+    fn wall_texture(&self, paint: [u8; 3], along_m: f32) -> [u8; 3] {
+        let seed = self.style.texture_seed;
+        match self.style.wall {
+            WallTexture::Plain | WallTexture::Posters => paint,
+            WallTexture::Plaster => {
+                let strip = (along_m / 0.15).floor() as i64 as u64;
+                scale(paint, style::jitter(style::hash(seed, strip, 1), 0.07))
+            }
+            WallTexture::Wallpaper { period } => {
+                let stripe = (along_m / period.max(0.02)).floor() as i64;
+                if stripe.rem_euclid(2) == 0 {
+                    paint
+                } else {
+                    scale(paint, 205)
+                }
+            }
+        }
+    }
+
+    /// The poster a wall (not furniture, not a door frame) shows at the hit, if any: one in
+    /// a frame of `POSTER_EVERY_M` metres along the wall, most frames.
+    fn poster(&self, hit: &Hit) -> Option<[u8; 3]> {
+        if self.style.wall != WallTexture::Posters || hit.furniture || hit.door_frame {
+            return None;
+        }
+        let slot = (hit.along_m / POSTER_EVERY_M).floor();
+        let within = hit.along_m - slot * POSTER_EVERY_M;
+        let h = style::hash(self.style.texture_seed, slot as i64 as u64, 2);
+        let (from, width) = (0.4 + (h & 0xFF) as f32 / 255.0 * 0.8, 0.6);
+        if h >> 62 == 0 || !(from..from + width).contains(&within) {
+            return None;
+        }
+        let edge = within - from < 0.04 || from + width - within < 0.04;
+        Some(if edge {
+            [40, 36, 30]
+        } else {
+            hsv(
+                ((h >> 20) % 360) as f32,
+                0.6,
+                0.45 + ((h >> 12) & 0x3F) as f32 / 160.0,
+            )
+        })
+    }
+
     /// Writes every pixel row by row: ceiling above each column's wall, the wall, the floor.
     #[allow(clippy::too_many_arguments)]
     fn fill(
@@ -485,6 +653,7 @@ impl Renderer {
         let dt = -1.0 / self.focal;
         let one = (1i64 << FIX) as f32;
         let (gw, gh) = (s.width as u32, s.height as u32);
+        let plain_floor = self.style.floor == FloorTexture::Plain;
         for ((r, row), cast) in out.chunks_exact_mut(w * 3).enumerate().zip(&self.rows) {
             let r = r as u32;
             // The world point under column 0 and its step per column, in fixed-point cells.
@@ -532,12 +701,16 @@ impl Renderer {
                     }
                 } else if cast.floor && ci < gw && cj < gh {
                     let region = s.region[cj as usize * s.width + ci as usize] as usize;
-                    let look = &s.looks[region.min(s.looks.len() - 1)];
-                    // Floor tiles of 8 cells (0.4 m) in two shades.
-                    let base = if ((ci >> 3) ^ (cj >> 3)) & 1 == 0 {
-                        look.floor
+                    let look = &self.looks[region.min(self.looks.len() - 1)];
+                    let base = if plain_floor {
+                        // Floor tiles of 8 cells (0.4 m) in two shades.
+                        if ((ci >> 3) ^ (cj >> 3)) & 1 == 0 {
+                            look.floor
+                        } else {
+                            look.floor_alt
+                        }
                     } else {
-                        look.floor_alt
+                        self.floor_texture(look, ci, cj)
                     };
                     scale(base, shade_row)
                 } else {
@@ -545,6 +718,53 @@ impl Renderer {
                 };
                 px.copy_from_slice(&rgb);
             }
+        }
+    }
+}
+
+impl Renderer {
+    /// The floor's colour at cell `(ci, cj)` of a region that looks like `look`, in a
+    /// style's floor texture (the plain floor is drawn inline).
+    #[inline(never)]
+    fn floor_texture(&self, look: &RegionLook, ci: u32, cj: u32) -> [u8; 3] {
+        let seed = self.style.texture_seed;
+        match self.style.floor {
+            // Floor tiles of 8 cells (0.4 m) in two shades.
+            FloorTexture::Plain => {
+                if ((ci >> 3) ^ (cj >> 3)) & 1 == 0 {
+                    look.floor
+                } else {
+                    look.floor_alt
+                }
+            }
+            FloorTexture::Tiles { period } => {
+                let p = period.max(2);
+                if ci.is_multiple_of(p) || cj.is_multiple_of(p) {
+                    scale(look.floor, 165)
+                } else {
+                    let tile = style::hash(seed, u64::from(ci / p), u64::from(cj / p));
+                    scale(look.floor, style::jitter(tile, 0.06))
+                }
+            }
+            FloorTexture::Wood { width } => {
+                let plank = cj / width.max(1);
+                let offset = (style::hash(seed, u64::from(plank), 3) % 37) as u32;
+                let board = (ci + offset) / 40;
+                let k = style::jitter(style::hash(seed, u64::from(plank), u64::from(board)), 0.16);
+                let grain = style::jitter(
+                    style::hash(seed ^ 5, u64::from(plank), u64::from(ci / 2)),
+                    0.04,
+                );
+                if cj.is_multiple_of(width.max(1)) {
+                    scale(self.wood, k * 170 / 256)
+                } else {
+                    scale(self.wood, k * grain / 256)
+                }
+            }
+            FloorTexture::Carpet => scale(
+                look.floor,
+                style::jitter(style::hash(seed, u64::from(ci), u64::from(cj)), 0.18),
+            ),
         }
     }
 }
@@ -639,12 +859,7 @@ impl Scene {
             .map(|r| region_look(r, corridor_hue, &mut rng))
             .collect::<Vec<_>>();
         let looks = if looks.is_empty() {
-            let room = Region {
-                id: 0,
-                kind: RegionKind::Room,
-                name: String::new(),
-            };
-            vec![region_look(&room, corridor_hue, &mut rng)]
+            vec![region_look(&plain_room(), corridor_hue, &mut rng)]
         } else {
             looks
         };
@@ -662,7 +877,8 @@ impl Scene {
             },
             region,
             door_frame,
-            looks,
+            looks: Arc::new(looks),
+            regions: grid.regions().to_vec(),
             door_frame_colour,
             skirting,
             ceiling,
@@ -988,8 +1204,17 @@ fn furniture_look(piece: Option<Piece>, rng: &mut ChaCha8Rng) -> RegionLook {
 }
 
 /// Brightness (0..=256) of a surface at `d` metres.
-fn shade(d_m: f32) -> u32 {
-    (256.0 / (1.0 + FOG_PER_M * d_m)).clamp(0.0, 256.0) as u32
+fn shade_at(d_m: f32, fog_per_m: f32) -> u32 {
+    (256.0 / (1.0 + fog_per_m * d_m)).clamp(0.0, 256.0) as u32
+}
+
+/// The look of a building without regions.
+fn plain_room() -> Region {
+    Region {
+        id: 0,
+        kind: RegionKind::Room,
+        name: String::new(),
+    }
 }
 
 /// Scales a colour by `k / 256`.
@@ -1096,6 +1321,59 @@ mod tests {
             fa.get_pixel(centre as u32, top),
             fb.get_pixel(centre as u32, top)
         );
+    }
+
+    #[test]
+    fn a_style_changes_the_frame_the_plain_style_changes_nothing() {
+        let g = room(100, 80);
+        let camera = CameraModel {
+            height_m: 1.2,
+            pitch_deg: -15.0,
+            hfov_deg: 60.0,
+            width: 64,
+            height: 48,
+        };
+        let plain = Renderer::from_grid(&g, 3, camera).unwrap();
+        let pose = Pose::new(1.5, 2.0, 0.3);
+        let frame = |r: &Renderer| {
+            let mut f = RgbImage::new(1, 1);
+            r.render(&pose, &mut f);
+            f.into_raw()
+        };
+        let base = frame(&plain);
+        assert_eq!(frame(&plain.with_style(Style::PLAIN)), base);
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        for style in [
+            Style::heldout(),
+            Style::sample(&mut rng),
+            Style::sample(&mut rng),
+        ] {
+            let styled = plain.with_style(style);
+            let a = frame(&styled);
+            assert_ne!(a, base, "{style:?}");
+            assert_eq!(frame(&styled), a, "the same pose, the same bytes");
+            // Re-targeting the camera keeps the look.
+            let moved = styled.with_camera(camera).unwrap();
+            assert_eq!(moved.style(), &style);
+            assert_eq!(frame(&moved), a);
+        }
+        // Posters hang on the walls: the held-out look with its walls plain differs only
+        // where they are.
+        let held = Style::heldout();
+        let no_posters = Style {
+            wall: WallTexture::Plain,
+            ..held
+        };
+        let (with, without) = (
+            frame(&plain.with_style(held)),
+            frame(&plain.with_style(no_posters)),
+        );
+        let differ = with
+            .chunks(3)
+            .zip(without.chunks(3))
+            .filter(|(a, b)| a != b)
+            .count();
+        assert!(differ > 0 && differ < with.len() / 3 / 2, "{differ}");
     }
 
     #[test]

@@ -11,7 +11,7 @@
 
 use super::baselines::{BaselineKind, BaselinePolicy};
 use super::metrics::{ExplorationMetrics, GeodesicSolver};
-use crate::render::{CameraModel, RenderError, Renderer};
+use crate::render::{RenderError, Renderer};
 use crate::{Building, SimRobot};
 use image::RgbImage;
 use rand::{Rng, SeedableRng};
@@ -382,7 +382,7 @@ impl BatchedAgent {
         let [_, aff, sub] = nets::model_paths(models);
         let affordance = Affordance::load(&aff, batch)?;
         let subroutine = Subroutine::load(&sub, batch, MAX_HIDDEN)?;
-        let renderer = Renderer::new(Arc::clone(building), CameraModel::from(&config.camera))?;
+        let renderer = Renderer::for_config(Arc::clone(building), config)?;
         let preprocessor = Preprocessor::new(subroutine.model().contract().input);
         let producer = subroutine.model().contract().producer.clone();
         let chooser = ExploreChooser::new(affordance, ZRule::Affordance)?;

@@ -4,7 +4,7 @@
 
 use super::metrics::ExplorationMetrics;
 use crate::camera::SimCamera;
-use crate::render::{CameraModel, RenderError, Renderer};
+use crate::render::{RenderError, Renderer};
 use crate::robot::random_free_pose;
 use crate::{Building, SimError, SimRobot};
 use rand::SeedableRng;
@@ -77,7 +77,7 @@ pub fn run_sim_episode<W: Write>(
         start,
         seed.wrapping_add(ROBOT_SEED_OFFSET),
     );
-    let renderer = Renderer::new(Arc::clone(building), CameraModel::from(&config.camera))?;
+    let renderer = Renderer::for_config(Arc::clone(building), config)?;
     let camera = SimCamera::new(renderer, robot.pose_handle());
     let frame_size = (config.camera.width, config.camera.height);
     let mut control = ControlLoop::new(camera, robot, agent, frame_size, NOMINAL_TICK_S);
