@@ -87,7 +87,8 @@ def test_pipeline_lists_the_options_and_refuses_a_joint_alpha_without_its_prior(
     text = capsys.readouterr().out
     for flag in ("--z-prior {balance,alpha,none}", "--encoder {positional,pooled}", "--f-input {onehot,probs}",
                  "--clip-start-prev {stay,episode}", "--alpha-init {pi_trunk,joint,scratch}", "--alpha-stride",
-                 "--alpha-patience", "--clip-stride", "fast"):
+                 "--alpha-patience", "--clip-stride", "fast", "--randomise", "--interact", "--videos",
+                 "--video-every"):
         assert flag in text, flag
     with pytest.raises(SystemExit, match="--alpha-init joint starts α from the prior trained with --z-prior alpha"):
         pipeline.main(["--out", str(tmp_path / "run"), "--preset", "toy", "--alpha-init", "joint"])

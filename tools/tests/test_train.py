@@ -88,3 +88,22 @@ def test_a_recording_that_says_drop_collided_leaves_its_bumps_out_of_psi(tmp_pat
     assert len(eps) == 3 * 5 - 2
     assert (0, 1) not in set(zip(eps.tolist(), ts.tolist())) and (1, 4) not in set(zip(eps.tolist(), ts.tolist()))
     assert (0, 0) in set(zip(eps.tolist(), ts.tolist()))
+
+
+def test_augmented_pairs_mirror_with_their_turns_swapped_and_keep_both_frames_alike():
+    import torch
+    from vmsr_train.train_inverse import augment
+
+    rng = np.random.default_rng(0)
+    a = torch.rand(64, 3, 6, 8)
+    b = a.roll(1, -1)  # a shift to the right: one direction of turning
+    y = torch.tensor([1, 2, 3, 0] * 16)
+    a2, b2, y2 = augment(a, b, y, rng)
+    mirrored = ~torch.isclose(a2.sort(1).values, a.sort(1).values).all(dim=(1, 2, 3))
+    assert 10 < int(mirrored.sum()) < 54
+    for i in range(64):
+        want = {1: 2, 2: 1}.get(int(y[i]), int(y[i])) if mirrored[i] else int(y[i])
+        assert int(y2[i]) == want
+        # The same channel order for both frames: b2 is still a2 shifted (mirrored: the other way).
+        shift = -1 if mirrored[i] else 1
+        assert torch.allclose(b2[i], a2[i].roll(shift, -1))

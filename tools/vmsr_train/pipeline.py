@@ -74,6 +74,7 @@ class Settings:
     # ψ
     inverse_steps: int = 4000
     inverse_batch: int = 64
+    inverse_augment: bool = False  # ψ's pairs mirrored (turns swapped) and colour-permuted: for small recordings
     # f + π
     subroutines: int = 4  # K
     clip_length: int = 10  # T
@@ -318,11 +319,14 @@ def run_pipeline(out: Path, s: Settings, vmsr: Path | None, nproc: int, force: s
 
     psi = ck / "psi.pt"
     cfg = {k: getattr(s, k) for k in ("inverse_steps", "inverse_batch", "lr", "seed", "backbone", "feature_size")}
+    if s.inverse_augment:
+        cfg["augment"] = True
     run.stage("inverse", cfg, ["interact", "interact-val"], [psi], ["train_inverse", "nets", "data"],
               lambda: run.python_stage("train_inverse", [
                   "--data", interact, "--val-data", interact_val, "--out", psi, "--steps", s.inverse_steps,
                   "--batch", s.inverse_batch, "--lr", s.lr, "--seed", s.seed, "--threads", s.threads,
-                  "--backbone", s.backbone, "--feature-size", s.feature_size, "--device", s.device]))
+                  "--backbone", s.backbone, "--feature-size", s.feature_size, "--device", s.device,
+                  *(["--augment"] if s.inverse_augment else [])]))
     stages.update(1)
 
     walks = out / "walks"

@@ -42,6 +42,10 @@ class InverseArgs:
     backbone: str = "small"
     feature_size: int = 128
     device: str = "auto"
+    # Mirror a pair left-right (a left turn becomes a right one) half the time, and permute
+    # its colour channels: for small recorded datasets, whose few rooms ψ would otherwise learn
+    # by their colours. Off for the simulator's (its buildings have palettes of their own).
+    augment: bool = False
 
 
 def pair_index(ds: Dataset) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -61,6 +65,22 @@ def pair_index(ds: Dataset) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def pair_batch(frames: EpisodeFrames, eps, ts, spec: ModelSpec, device) -> tuple[torch.Tensor, torch.Tensor]:
     x = normalise(torch.from_numpy(frames.batch(eps, ts, 2)), spec).to(device)  # [B, 2, 3, H, W]
     return x[:, 0], x[:, 1]
+
+
+# A mirrored pair: left (1) and right (2) swap, stay and forward stay.
+MIRRORED = torch.tensor([0, 2, 1, 3])
+
+
+def augment(a: torch.Tensor, b: torch.Tensor, y: torch.Tensor, rng) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Half the pairs mirrored left-right with their turn swapped; every pair's colour
+    channels in a random order (the same for both frames). a, b: [B, 3, H, W]."""
+    flip = torch.from_numpy(rng.random(len(y)) < 0.5).to(a.device)
+    a = torch.where(flip[:, None, None, None], a.flip(-1), a)
+    b = torch.where(flip[:, None, None, None], b.flip(-1), b)
+    y = torch.where(flip, MIRRORED.to(y.device)[y], y)
+    perm = torch.from_numpy(np.argsort(rng.random((len(y), 3)), axis=1)).to(a.device)
+    index = perm[:, :, None, None].expand_as(a)
+    return a.gather(1, index), b.gather(1, index), y
 
 
 @torch.no_grad()
@@ -121,6 +141,8 @@ def train(args: InverseArgs) -> dict:
         idx = rng.integers(0, len(ys), args.batch)
         a, b = pair_batch(frames, eps[idx], ts[idx], spec, proc.device)
         y = torch.from_numpy(ys[idx]).to(proc.device)
+        if args.augment:
+            a, b, y = augment(a, b, y, rng)
         logits = psi(a, b)
         loss = F.cross_entropy(logits, y)
         opt.zero_grad(set_to_none=True)
