@@ -83,6 +83,19 @@ fn spawn_error(program: &str, e: std::io::Error) -> anyhow::Error {
     }
 }
 
+/// What ffmpeg says on its standard error, read by a thread of its own so that a chatty child
+/// never blocks on a full pipe; joined for the message of a failure.
+fn collect_stderr(
+    child: &mut std::process::Child,
+) -> anyhow::Result<std::thread::JoinHandle<String>> {
+    let mut stderr = child.stderr.take().context("ffmpeg's standard error")?;
+    Ok(std::thread::spawn(move || {
+        let mut text = String::new();
+        let _ = stderr.read_to_string(&mut text);
+        text
+    }))
+}
+
 /// The first video stream's size, by ffprobe.
 fn probe(path: &Path) -> anyhow::Result<(u32, u32)> {
     let out = Command::new("ffprobe")
@@ -155,12 +168,7 @@ pub fn decode(
         .stderr(Stdio::piped())
         .spawn()
         .map_err(|e| spawn_error("ffmpeg", e))?;
-    let mut stderr = child.stderr.take().context("ffmpeg's standard error")?;
-    let errors = std::thread::spawn(move || {
-        let mut text = String::new();
-        let _ = stderr.read_to_string(&mut text);
-        text
-    });
+    let errors = collect_stderr(&mut child)?;
     let frame_len = 3 * w as usize * h as usize;
     let mut stdout = child.stdout.take().context("ffmpeg's standard output")?;
     let mut data = Vec::new();
@@ -275,12 +283,7 @@ impl Encoder {
             .stderr(Stdio::piped())
             .spawn()
             .map_err(|e| spawn_error("ffmpeg", e))?;
-        let mut stderr = child.stderr.take().context("ffmpeg's standard error")?;
-        let errors = std::thread::spawn(move || {
-            let mut text = String::new();
-            let _ = stderr.read_to_string(&mut text);
-            text
-        });
+        let errors = collect_stderr(&mut child)?;
         Ok(Encoder {
             stdin: child.stdin.take(),
             child,
