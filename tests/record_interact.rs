@@ -63,6 +63,7 @@ fn random_interaction_over_hil_is_an_interaction_dataset_and_resumes() {
         (Some(2), Some(10))
     );
     assert_eq!(m["settings"]["drop_collided"], true);
+    assert_eq!(m["settings"]["turn_after_bump"], true);
     assert_eq!(m["settings"]["backend"], "hil");
     for k in 0..2 {
         let file = |s: &str| out.join(format!("shard-0000{k}-{s}.npy"));
@@ -74,6 +75,15 @@ fn random_interaction_over_hil_is_an_interaction_dataset_and_resumes() {
         assert!(actions.iter().all(|a| (1..=3).contains(a)), "{actions:?}");
         let collided: Vec<u8> = npy(&file("collided")).1.into_vec().unwrap();
         assert!(collided.iter().all(|c| *c <= 1));
+        // After a bump, a turn: the robot still faces what it hit.
+        for t in 0..9 {
+            if collided[t] == 1 {
+                assert!(
+                    matches!(actions[t + 1], 1 | 2),
+                    "step {t}: {actions:?} {collided:?}"
+                );
+            }
+        }
         // Each pose follows its move (odometry of the real driver): a turn turns by about
         // 30°, a forward move that did not bump goes about 0.4 m.
         let poses: Vec<f32> = npy(&file("poses")).1.into_vec().unwrap();

@@ -3,7 +3,8 @@
 //! the format `vmsr dataset interact` writes, so that ψ learns from the robot's own moves and
 //! camera. In the robot build.
 //!
-//! Each step draws a move uniformly (left, right, forward), executes it under the driver's
+//! Each step draws a move uniformly (left, right, forward; a turn after a bump, unless
+//! `--uniform-after-bump`), executes it under the driver's
 //! safety rules, and takes the next frame only after the move has ended (the control loop's
 //! rule: a frame captured before that is skipped and waited past), so the pair (o_t, o_t+1)
 //! shows the whole move. Odometry gives the poses.
@@ -37,6 +38,8 @@ use vmsr_runtime::shards::{
 };
 use vmsr_runtime::Action;
 
+/// What the move after a bump is drawn from (unless `--uniform-after-bump`).
+const TURNS: [Action; 2] = [Action::Left, Action::Right];
 /// The manifest's `split` of a recorded dataset.
 const SPLIT: &str = "recorded";
 /// Keeps a second recorder out of a folder one is writing (holds its process id).
@@ -66,6 +69,11 @@ pub struct InteractArgs {
     /// Seed of the random moves (episode e draws from stream e).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Draw every move uniformly, a bump or not. By default the move after a bump is a turn
+    /// (left or right, uniformly): a robot that backs off 5 cm still faces what it hit, and
+    /// driving at it again teaches ψ nothing (uniform moves bumped on 2 of 3 forward moves).
+    #[arg(long)]
+    pub uniform_after_bump: bool,
     /// Frame size kept, pixels (the models' input: 80x60); camera frames are resized to it.
     #[arg(long, default_value_t = 80, value_parser = super::arg::count::<u32>(shards::MAX_IMAGE_SIDE as u64))]
     pub width: u32,
@@ -99,7 +107,13 @@ fn interact(args: InteractArgs) -> anyhow::Result<()> {
             "hfov_deg": config.camera.hfov_deg,
         },
         "seed": args.seed,
-        "actions": "uniform over left, right, forward; episode e draws from ChaCha8 stream e",
+        "actions": if args.uniform_after_bump {
+            "uniform over left, right, forward; episode e draws from ChaCha8 stream e"
+        } else {
+            "uniform over left, right, forward, but uniform over left, right after a bump; \
+             episode e draws from ChaCha8 stream e"
+        },
+        "turn_after_bump": !args.uniform_after_bump,
         "frames": "each captured after the move before it ended; resized to the image size",
         "poses": "odometry, from the origin at the start of each recording session",
         "camera": "the config's camera height and pitch",
@@ -147,6 +161,7 @@ fn interact(args: InteractArgs) -> anyhow::Result<()> {
         camera: [config.camera.height_m, config.camera.pitch_deg],
         frame: (config.camera.width, config.camera.height),
         seed: args.seed,
+        turn_after_bump: !args.uniform_after_bump,
         done,
         target,
         settings,
@@ -235,7 +250,7 @@ fn resumable(
             args.episode_steps.to_string(),
         ));
     }
-    for key in ["robot", "seed"] {
+    for key in ["robot", "seed", "turn_after_bump"] {
         if m.settings.get(key) != settings.get(key) {
             let text = |v: Option<&serde_json::Value>| v.map_or("none".into(), |v| v.to_string());
             return Err(differs(
@@ -257,7 +272,8 @@ fn resumable(
     Ok(m.shards.len())
 }
 
-/// Removes temporary arrays of recorders that are gone (a killed or powered-off run).
+/// Removes the temporary arrays and manifests of recorders that are gone (a killed or
+/// powered-off run).
 fn remove_stale_partials(dir: &Path) {
     let Ok(entries) = std::fs::read_dir(dir) else {
         return;
@@ -268,7 +284,8 @@ fn remove_stale_partials(dir: &Path) {
             continue;
         };
         let pid = name
-            .strip_prefix(".shard-")
+            .strip_prefix('.')
+            .filter(|n| n.starts_with("shard-") || n.starts_with(MANIFEST))
             .and_then(|n| n.strip_suffix(".partial"))
             .and_then(|n| n.rsplit('.').next())
             .and_then(|p| p.parse::<u32>().ok());
@@ -335,6 +352,8 @@ struct Recorder<'a> {
     /// The camera's frame size.
     frame: (u32, u32),
     seed: u64,
+    /// After a bump, draw a turn.
+    turn_after_bump: bool,
     done: usize,
     target: usize,
     settings: serde_json::Value,
@@ -493,12 +512,18 @@ impl Job for Recorder<'_> {
                 collided: Vec::with_capacity(l),
             };
             e.push_frame(control.frame(), &self.image, control.base().pose());
+            let mut bumped = false;
             for t in 0..l {
                 let step = control.may_step(started).and_then(|go| {
                     if !go {
                         return Ok(None);
                     }
-                    let action = Action::MOVES[rng.random_range(0..Action::MOVES.len())];
+                    let choices: &[Action] = if bumped && self.turn_after_bump {
+                        &TURNS
+                    } else {
+                        &Action::MOVES
+                    };
+                    let action = choices[rng.random_range(0..choices.len())];
                     control.act(action).map(|r| Some((action, r)))
                 });
                 let (action, Acted { outcome, pose }) = match step {
@@ -514,8 +539,9 @@ impl Job for Recorder<'_> {
                         });
                     }
                 };
+                bumped = outcome.is_collision();
                 e.actions.push(action.index() as u8);
-                e.collided.push(u8::from(outcome.is_collision()));
+                e.collided.push(u8::from(bumped));
                 collided_total += usize::from(outcome.is_collision());
                 e.push_frame(control.frame(), &self.image, pose);
                 if let Some(p) = printer.as_mut() {
