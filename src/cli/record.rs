@@ -77,6 +77,7 @@ pub struct InteractArgs {
     /// Frame size kept, pixels (the models' input: 80x60); camera frames are resized to it.
     #[arg(long, default_value_t = 80, value_parser = super::arg::count::<u32>(shards::MAX_IMAGE_SIDE as u64))]
     pub width: u32,
+    /// Frame height kept, pixels.
     #[arg(long, default_value_t = 60, value_parser = super::arg::count::<u32>(shards::MAX_IMAGE_SIDE as u64))]
     pub height: u32,
     /// Stop, cleanly, before a move that would start this many minutes after the first.
