@@ -552,11 +552,12 @@ impl Job for Recorder<'_> {
                         .and_then(|b| b.percent)
                         .map_or(String::new(), |p| format!(", battery {p:.0} %"));
                     p.show(&format!(
-                        "recording: episode {}/{}, move {}/{l}: {action} -> {outcome:?}{battery}, \
+                        "recording: episode {}/{}, move {}/{l}: {action} -> {}{battery}, \
                          {collided_total} collided",
                         k + 1,
                         self.target,
-                        t + 1
+                        t + 1,
+                        format!("{outcome:?}").to_lowercase()
                     ));
                 }
             }
