@@ -134,6 +134,29 @@ fn random_interaction_over_hil_is_an_interaction_dataset_and_resumes() {
     let o = bounded(record(&walks, 10, 10), Duration::from_secs(60));
     assert_eq!(o.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&o.stderr).contains("not a recording of interaction"));
+    // A start that fails (no robot on the port) leaves no folder behind.
+    let nowhere = scratch("nowhere");
+    let mut cmd = vmsr();
+    cmd.args(["record", "interact", "--steps", "5", "--config"])
+        .arg(root().join("firmware_config/create2.toml"))
+        .arg("--out")
+        .arg(&nowhere);
+    let config = std::fs::read_to_string(root().join("firmware_config/create2.toml")).unwrap();
+    let port = config
+        .lines()
+        .find_map(|l| l.trim().strip_prefix("port = \""))
+        .and_then(|l| l.split('"').next())
+        .unwrap();
+    if !Path::new(port).exists() {
+        let o = bounded(cmd, Duration::from_secs(60));
+        assert_eq!(
+            o.status.code(),
+            Some(1),
+            "{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        assert!(!nowhere.exists());
+    }
     let _ = std::fs::remove_dir_all(&out);
     let _ = std::fs::remove_dir_all(&walks);
 }

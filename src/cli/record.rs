@@ -129,8 +129,7 @@ fn interact(args: InteractArgs) -> anyhow::Result<()> {
     let inputs = super::output::Inputs::new().config(&args.config, &config);
     let mut outputs = super::output::Outputs::new(inputs);
     outputs.file("--out", &args.out.join(MANIFEST))?;
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    let _made = MadeFolder::create(&args.out)?;
     let _lock = Lock::take(&args.out)?;
     remove_stale_partials(&args.out);
     let done = match shards::read_manifest(&args.out) {
@@ -292,6 +291,28 @@ fn remove_stale_partials(dir: &Path) {
             .and_then(|p| p.parse::<u32>().ok());
         if pid.is_some_and(|p| p != std::process::id() && !shards::process_running(p)) {
             let _ = std::fs::remove_file(entry.path());
+        }
+    }
+}
+
+/// The output folder, made if missing; one this run made is removed again on drop if nothing
+/// was recorded into it (a config refused, a robot that did not answer), so a failed start
+/// leaves nothing behind. Declared before the lock, so dropped after it.
+struct MadeFolder(Option<PathBuf>);
+
+impl MadeFolder {
+    fn create(dir: &Path) -> anyhow::Result<MadeFolder> {
+        let made = std::fs::symlink_metadata(dir).is_err();
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        Ok(MadeFolder(made.then(|| dir.to_owned())))
+    }
+}
+
+impl Drop for MadeFolder {
+    fn drop(&mut self) {
+        if let Some(dir) = &self.0 {
+            // Only an empty folder goes (remove_dir refuses any other).
+            let _ = std::fs::remove_dir(dir);
         }
     }
 }
