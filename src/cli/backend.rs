@@ -63,6 +63,30 @@ pub(crate) struct World {
     pub truth: Option<Pose>,
 }
 
+/// Where a simulated robot (the simulator, the emulator) starts for `seed`: the evaluation's
+/// random start pose (`run`, `record`). A real robot's odometry starts where it stands.
+pub(crate) fn random_start(
+    config: &Config,
+    seed: u64,
+) -> impl Fn(&Building) -> anyhow::Result<Pose> + '_ {
+    #[cfg(feature = "lab")]
+    return move |b: &Building| Ok(vmsr_sim::eval::start_pose(b, config.robot.radius_m, seed)?);
+    #[cfg(not(feature = "lab"))]
+    return move |_: &Building| {
+        let _ = (config, seed);
+        Ok(Pose::default())
+    };
+}
+
+/// How a drive that ended early left the robot, for its message.
+pub(crate) fn how_left(robot: bool) -> &'static str {
+    if robot {
+        "wheels stopped, the robot left in Passive"
+    } else {
+        "wheels stopped"
+    }
+}
+
 /// "sim", "hil" or "create2", for summaries and output folder names.
 pub(crate) fn label(config: &Config) -> &'static str {
     match (&config.backend, &config.create2) {

@@ -492,13 +492,6 @@ impl Job for Drive<'_> {
             }
             None => control.run_to_goal(agent, &goal, &mut self.log),
         };
-        driven.map_err(|e| {
-            let left = if robot {
-                "wheels stopped, the robot left in Passive"
-            } else {
-                "wheels stopped"
-            };
-            super::run::ended(&e, left).into()
-        })
+        driven.map_err(|e| super::run::ended(&e, super::backend::how_left(robot)).into())
     }
 }

@@ -153,7 +153,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Input::Dataset { dir, manifest } => label_dataset(dir, manifest, &mut labeler)?,
         Input::Images { paths } => label_images(paths, &mut labeler)?,
         Input::Video { path } => label_npy_video(path, &mut labeler)?,
-        Input::Videos { paths, .. } => {
+        Input::Videos { paths } => {
             let folder = frames_out.as_deref().context("the --frames folder")?;
             let steps = args.steps.unwrap_or(VIDEO_EPISODE_STEPS);
             let (ds, shape) = label_videos(paths, folder, steps, pick, args.hfov, &mut labeler)?;
@@ -176,14 +176,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 path.display(),
                 frames.count
             );
-            let len = 3 * w as usize * h as usize;
-            for k in 1..frames.count {
-                let (a, b) = (
-                    &frames.data[(k - 1) * len..k * len],
-                    &frames.data[k * len..(k + 1) * len],
-                );
-                labeler.push(a, b, w, h)?;
-            }
+            labeler.push_picked(&frames, frames.count - 1)?;
             let shape = vec![frames.count as u64 - 1];
             picked = Some(frames);
             shape
@@ -459,6 +452,20 @@ impl Labeler {
         Ok(())
     }
 
+    /// Queues the first `pairs` consecutive pairs of a video's picked frames.
+    fn push_picked(&mut self, frames: &super::video::Frames, pairs: usize) -> anyhow::Result<()> {
+        let (w, h) = (frames.width, frames.height);
+        let len = 3 * w as usize * h as usize;
+        for k in 1..=pairs {
+            let (a, b) = (
+                &frames.data[(k - 1) * len..k * len],
+                &frames.data[k * len..(k + 1) * len],
+            );
+            self.push(a, b, w, h)?;
+        }
+        Ok(())
+    }
+
     fn flush(&mut self) -> anyhow::Result<()> {
         if self.pending == 0 {
             return Ok(());
@@ -583,17 +590,9 @@ fn label_videos(
     let mut shown = Vec::new();
     for path in paths {
         let frames = super::video::decode(path, pick, f64::from(hfov), trained, (w, h))?;
-        let len = 3 * w as usize * h as usize;
         let episodes = ds.episodes_in(frames.count);
-        for e in 0..episodes {
-            for k in e * steps + 1..=(e + 1) * steps {
-                let (a, b) = (
-                    &frames.data[(k - 1) * len..k * len],
-                    &frames.data[k * len..(k + 1) * len],
-                );
-                labeler.push(a, b, w, h)?;
-            }
-        }
+        // Episodes share their boundary frames: their pairs are the video's first ones.
+        labeler.push_picked(&frames, episodes * steps)?;
         let name = path.file_name().map_or_else(
             || path.display().to_string(),
             |n| n.to_string_lossy().into_owned(),

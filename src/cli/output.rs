@@ -451,7 +451,7 @@ pub fn remove_stale_temps(dest: &Path) {
             .and_then(|f| f.strip_prefix(&prefix))
             .and_then(|f| f.strip_suffix(".tmp"))
             .and_then(|p| p.parse::<u32>().ok());
-        let gone = |p: u32| p != std::process::id() && !vmsr_sim::dataset::process_running(p);
+        let gone = |p: u32| p != std::process::id() && !vmsr_runtime::shards::process_running(p);
         if pid.is_some_and(gone) {
             let _ = std::fs::remove_file(entry.path());
         }

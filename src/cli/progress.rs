@@ -101,7 +101,7 @@ pub(crate) fn step_line(record: &StepRecord<'_>, planned: u32, extra: Option<&st
 }
 
 /// What the base said it did, in the words the run log uses (a bumper: "bumped").
-fn outcome_name(outcome: Outcome) -> &'static str {
+pub(crate) fn outcome_name(outcome: Outcome) -> &'static str {
     match outcome {
         Outcome::Stayed => "stayed",
         Outcome::Turned => "turned",

@@ -30,9 +30,8 @@ use rand_chacha::ChaCha8Rng;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use vmsr_runtime::config::Config;
-use vmsr_runtime::control::{Acted, ControlLoop, NOMINAL_TICK_S};
-use vmsr_runtime::hal::{Base, Camera};
-use vmsr_runtime::map::Building;
+use vmsr_runtime::control::{Acted, ControlLoop, LoopError, NOMINAL_TICK_S};
+use vmsr_runtime::hal::{Base, Camera, ErrorType};
 use vmsr_runtime::shards::{
     self, shard_name, DatasetKind, FormatError, ImageSize, Manifest, NpyOut, ShardEntry, MANIFEST,
 };
@@ -116,7 +115,8 @@ fn interact(args: InteractArgs) -> anyhow::Result<()> {
         },
         "turn_after_bump": !args.uniform_after_bump,
         "frames": "each captured after the move before it ended; resized to the image size",
-        "poses": "odometry, from the origin at the start of each recording session",
+        "poses": "the driver's odometry, from the session's start pose (the origin on a \
+                  robot, the simulated start in the simulator and the emulator)",
         "camera": "the config's camera height and pitch",
         "drop_collided": true,
         "collided": "a bump, cliff or wheel drop; a Create 2 backs off about 5 cm after a bump, \
@@ -131,7 +131,7 @@ fn interact(args: InteractArgs) -> anyhow::Result<()> {
     outputs.file("--out", &args.out.join(MANIFEST))?;
     let _made = MadeFolder::create(&args.out)?;
     let _lock = Lock::take(&args.out)?;
-    remove_stale_partials(&args.out);
+    shards::remove_stale_partials(&args.out)?;
     let done = match shards::read_manifest(&args.out) {
         Ok(m) => resumable(&m, &args, &image, &settings)?,
         Err(_) if !args.out.join(MANIFEST).exists() => 0,
@@ -169,22 +169,12 @@ fn interact(args: InteractArgs) -> anyhow::Result<()> {
         max_minutes: args.max_minutes,
         quiet: args.quiet,
     };
-    #[cfg(feature = "lab")]
-    let start = |b: &Building| {
-        Ok(vmsr_sim::eval::start_pose(
-            b,
-            config.robot.radius_m,
-            args.seed,
-        )?)
-    };
-    #[cfg(not(feature = "lab"))]
-    let start = |_: &Building| Ok(vmsr_runtime::Pose::default());
     let started = Instant::now();
     let (recorded, _) = backend::run_on(
         &config,
         &args.config,
         args.seed,
-        start,
+        backend::random_start(&config, args.seed),
         vmsr_runtime::Pose::default(),
         &mut recorder,
     )?;
@@ -270,29 +260,6 @@ fn resumable(
         );
     }
     Ok(m.shards.len())
-}
-
-/// Removes the temporary arrays and manifests of recorders that are gone (a killed or
-/// powered-off run).
-fn remove_stale_partials(dir: &Path) {
-    let Ok(entries) = std::fs::read_dir(dir) else {
-        return;
-    };
-    for entry in entries.flatten() {
-        let name = entry.file_name();
-        let Some(name) = name.to_str() else {
-            continue;
-        };
-        let pid = name
-            .strip_prefix('.')
-            .filter(|n| n.starts_with("shard-") || n.starts_with(MANIFEST))
-            .and_then(|n| n.strip_suffix(".partial"))
-            .and_then(|n| n.rsplit('.').next())
-            .and_then(|p| p.parse::<u32>().ok());
-        if pid.is_some_and(|p| p != std::process::id() && !shards::process_running(p)) {
-            let _ = std::fs::remove_file(entry.path());
-        }
-    }
 }
 
 /// The output folder, made if missing; one this run made is removed again on drop if nothing
@@ -450,12 +417,10 @@ impl Recorder<'_> {
         camera.finish()?;
         actions.finish()?;
         collided.finish()?;
-        for array in [&poses, &camera] {
-            array.commit(self.out)?;
-        }
-        for array in [&actions, &collided] {
-            array.commit(self.out)?;
-        }
+        poses.commit(self.out)?;
+        camera.commit(self.out)?;
+        actions.commit(self.out)?;
+        collided.commit(self.out)?;
         frames.commit(self.out)?;
         let manifest = Manifest {
             format: "vmsr-dataset".into(),
@@ -495,36 +460,58 @@ impl Job for Recorder<'_> {
         if let Some(minutes) = self.max_minutes {
             control = control.with_time_cap(super::arg::cap(minutes));
         }
-        let mut printer = (!self.quiet).then(Printer::new);
-        let started = Instant::now();
-        let (mut episodes, mut collided_total) = (self.done, 0usize);
-        let left = if robot {
-            "wheels stopped, the robot left in Passive"
-        } else {
-            "wheels stopped"
+        let mut tally = Tally {
+            episodes: self.done,
+            collided: 0,
         };
-        let out = self.out;
-        let failed = |e: &vmsr_runtime::control::LoopError<C::Error, B::Error>, episodes: usize| {
+        let ran = self.record(&mut control, &mut tally);
+        let _ = control.stop();
+        let end = ran?.err().map(|e| {
             let left = format!(
-                "{left}; the {episodes} finished episodes are kept in {} (the same command goes \
-                 on)",
-                out.display()
+                "{}; the {} finished episodes are kept in {} (the same command goes on)",
+                backend::how_left(robot),
+                tally.episodes,
+                self.out.display()
             );
-            super::run::ended(e, &left)
-        };
-        let first = control.look();
-        if let Err(e) = first {
-            let end = failed(&e, episodes);
-            return Ok(Recorded {
-                episodes,
-                collided: 0,
-                end: Some(end),
-            });
+            super::run::ended(&e, &left)
+        });
+        Ok(Recorded {
+            episodes: tally.episodes,
+            collided: tally.collided,
+            end,
+        })
+    }
+}
+
+/// Why the control loop ended a recording (a stop, the battery, a device).
+type Stop<C, B> = LoopError<<C as ErrorType>::Error, <B as ErrorType>::Error>;
+
+/// What a session has done so far.
+struct Tally {
+    /// Episodes in the folder.
+    episodes: usize,
+    /// Collided moves this session.
+    collided: usize,
+}
+
+impl Recorder<'_> {
+    /// Records episodes `done..target` into the folder, counting into `tally`: `Ok(Err(e))`
+    /// where the loop ended the recording (a stop, the battery, a device), `Ok(Ok(()))` when
+    /// done or the time cap was reached, `Err` where an episode could not be written.
+    fn record<C: Camera, B: Base>(
+        &self,
+        control: &mut ControlLoop<C, B>,
+        tally: &mut Tally,
+    ) -> anyhow::Result<Result<(), Stop<C, B>>> {
+        let mut printer = (!self.quiet).then(Printer::new);
+        if let Err(e) = control.look() {
+            return Ok(Err(e));
         }
-        'episodes: for k in self.done..self.target {
+        let started = Instant::now();
+        let l = self.episode_steps;
+        for k in self.done..self.target {
             let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
             rng.set_stream(k as u64);
-            let l = self.episode_steps;
             let mut e = Episode {
                 frames: Vec::with_capacity(
                     (l + 1) * 3 * self.image.width as usize * self.image.height as usize,
@@ -536,35 +523,26 @@ impl Job for Recorder<'_> {
             e.push_frame(control.frame(), &self.image, control.base().pose());
             let mut bumped = false;
             for t in 0..l {
-                let step = control.may_step(started).and_then(|go| {
-                    if !go {
-                        return Ok(None);
-                    }
-                    let choices: &[Action] = if bumped && self.turn_after_bump {
-                        &TURNS
-                    } else {
-                        &Action::MOVES
-                    };
-                    let action = choices[rng.random_range(0..choices.len())];
-                    control.act(action).map(|r| Some((action, r)))
-                });
-                let (action, Acted { outcome, pose }) = match step {
-                    Ok(Some(done)) => done,
+                match control.may_step(started) {
                     // The time cap: a clean end; the episode under way is not kept.
-                    Ok(None) => break 'episodes,
-                    Err(e) => {
-                        let end = failed(&e, episodes);
-                        return Ok(Recorded {
-                            episodes,
-                            collided: collided_total,
-                            end: Some(end),
-                        });
-                    }
+                    Ok(false) => return Ok(Ok(())),
+                    Ok(true) => {}
+                    Err(e) => return Ok(Err(e)),
+                }
+                let choices: &[Action] = if bumped && self.turn_after_bump {
+                    &TURNS
+                } else {
+                    &Action::MOVES
+                };
+                let action = choices[rng.random_range(0..choices.len())];
+                let Acted { outcome, pose } = match control.act(action) {
+                    Ok(acted) => acted,
+                    Err(e) => return Ok(Err(e)),
                 };
                 bumped = outcome.is_collision();
                 e.actions.push(action.index() as u8);
                 e.collided.push(u8::from(bumped));
-                collided_total += usize::from(outcome.is_collision());
+                tally.collided += usize::from(bumped);
                 e.push_frame(control.frame(), &self.image, pose);
                 if let Some(p) = printer.as_mut() {
                     let battery = control
@@ -573,26 +551,19 @@ impl Job for Recorder<'_> {
                         .and_then(|b| b.percent)
                         .map_or(String::new(), |p| format!(", battery {p:.0} %"));
                     p.show(&format!(
-                        "recording: episode {}/{}, move {}/{l}: {action} -> {}{battery}, \
-                         {collided_total} collided",
+                        "recording: episode {}/{}, move {}/{l}: {action} -> {}{battery}, {} \
+                         collided",
                         k + 1,
                         self.target,
                         t + 1,
-                        format!("{outcome:?}").to_lowercase()
+                        super::progress::outcome_name(outcome),
+                        tally.collided
                     ));
                 }
             }
-            if let Err(err) = self.write(k, &e) {
-                let _ = control.stop();
-                return Err(err).context("writing the recording");
-            }
-            episodes = k + 1;
+            self.write(k, &e).context("writing the recording")?;
+            tally.episodes = k + 1;
         }
-        let _ = control.stop();
-        Ok(Recorded {
-            episodes,
-            collided: collided_total,
-            end: None,
-        })
+        Ok(Ok(()))
     }
 }

@@ -22,7 +22,6 @@ use vmsr_runtime::config::Config;
 use vmsr_runtime::control::{ControlLoop, EpisodeReport, LoopError, RunLog, NOMINAL_TICK_S};
 use vmsr_runtime::executor::ExploreAgent;
 use vmsr_runtime::hal::{self, Base, Camera};
-use vmsr_runtime::map::Building;
 use vmsr_runtime::telemetry::Telemetry;
 
 #[derive(clap::Args)]
@@ -106,15 +105,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         record_frames: args.record_frames,
         quiet: args.quiet,
     };
-    #[cfg(feature = "lab")]
-    let start = |b: &Building| Ok(vmsr_sim::eval::start_pose(b, config.robot.radius_m, seed)?);
-    #[cfg(not(feature = "lab"))]
-    let start = |_: &Building| Ok(vmsr_runtime::Pose::default());
     let (ran, world) = backend::run_on(
         &config,
         &args.config,
         seed,
-        start,
+        backend::random_start(&config, seed),
         vmsr_runtime::Pose::default(),
         &mut explore,
     )?;
@@ -325,13 +320,9 @@ impl Job for Explore<'_> {
         // The progress line ends before anything else is printed.
         drop(control);
         let end = result.err().map(|e| {
-            let left = if robot {
-                "wheels stopped, the robot left in Passive"
-            } else {
-                "wheels stopped"
-            };
             let left = format!(
-                "{left}; the log so far is in {}, the summary beside it",
+                "{}; the log so far is in {}, the summary beside it",
+                backend::how_left(robot),
                 path.display()
             );
             ended(&e, &left)

@@ -410,6 +410,54 @@ pub fn shape_text(shape: &[u64]) -> String {
         .join("x")
 }
 
+/// A temporary file left by a process that is still running but has not written for this
+/// long is stale (a writer appends every few seconds).
+const STALE_PARTIAL: std::time::Duration = std::time::Duration::from_secs(600);
+
+/// Removes the temporaries ([`NpyOut`], [`write_json_atomically`]: `.NAME.PID.partial`) in
+/// `dir` of writers that are gone: a process killed mid-shard leaves them, and nothing else
+/// would. One is stale when the process that named it is not running on this machine, or
+/// when it has not been written to for [`STALE_PARTIAL`] (a writer on another machine sharing
+/// the folder appends every few seconds); this process's own are kept.
+pub fn remove_stale_partials(dir: &Path) -> Result<(), FormatError> {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Ok(());
+    };
+    let own = std::process::id();
+    for entry in entries.flatten() {
+        let name = entry.file_name();
+        let Some(name) = name.to_str() else { continue };
+        let Some(stem) = name
+            .strip_prefix('.')
+            .and_then(|n| n.strip_suffix(".partial"))
+        else {
+            continue;
+        };
+        let pid = stem
+            .rsplit_once('.')
+            .and_then(|(_, p)| p.parse::<u32>().ok());
+        if pid == Some(own) {
+            continue;
+        }
+        let old = entry
+            .metadata()
+            .ok()
+            .and_then(|m| m.modified().ok())
+            .and_then(|t| t.elapsed().ok())
+            .is_some_and(|age| age > STALE_PARTIAL);
+        let gone = pid.is_some_and(|p| !process_running(p));
+        if old || gone {
+            let path = entry.path();
+            match std::fs::remove_file(&path) {
+                Ok(()) => {}
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+                Err(source) => return Err(FormatError::Write { path, source }),
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Whether a process with this id runs on this machine (signal 0 checks without sending):
 /// whether a temporary file named by it may still be being written.
 pub fn process_running(pid: u32) -> bool {

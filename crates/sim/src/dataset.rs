@@ -53,8 +53,8 @@ use vmsr_runtime::pose::Pose;
 pub(crate) use vmsr_runtime::shards::MANIFEST;
 use vmsr_runtime::shards::{self, shape_text, write_json_atomically, FormatError, NpyOut};
 pub use vmsr_runtime::shards::{
-    process_running, shard_name, DatasetKind, ImageSize, Manifest, ShardEntry, MAX_EPISODES,
-    MAX_IMAGE_SIDE, MAX_SHARDS, MAX_STEPS,
+    shard_name, DatasetKind, ImageSize, Manifest, ShardEntry, MAX_EPISODES, MAX_IMAGE_SIDE,
+    MAX_SHARDS, MAX_STEPS,
 };
 
 /// Robot disc radius for interaction episodes and the expert, metres.
@@ -75,9 +75,6 @@ pub const MAX_EPISODE_FRAME_BYTES: u64 = 1 << 30;
 /// Most worker threads (`--jobs`): more than any machine here has cores, and few enough that
 /// starting them cannot exhaust the process.
 pub const MAX_JOBS: usize = 256;
-/// A temporary file left by a process that is still running but has not written for this
-/// long is stale (a writer appends every few seconds).
-const STALE_PARTIAL: std::time::Duration = std::time::Duration::from_secs(600);
 
 mod videos;
 pub use videos::VideoDataset;
@@ -620,7 +617,7 @@ pub fn generate_with(
             source,
         })?;
     }
-    remove_stale_partials(dir)?;
+    shards::remove_stale_partials(dir)?;
     // Which of our shards still need making.
     done.sort_unstable();
     let todo: Vec<usize> = (0..spec.shard_count())
@@ -666,7 +663,7 @@ pub fn generate_with(
     let manifest_written = match build_manifest(dir) {
         Ok(manifest) => {
             write_manifest(dir, &manifest)?;
-            remove_stale_partials(dir)?;
+            shards::remove_stale_partials(dir)?;
             true
         }
         Err(DatasetError::Incomplete { .. }) => false,
@@ -687,7 +684,7 @@ pub fn generate_with(
 pub fn index(dir: &Path) -> Result<Manifest, DatasetError> {
     let manifest = build_manifest(dir)?;
     write_manifest(dir, &manifest)?;
-    remove_stale_partials(dir)?;
+    shards::remove_stale_partials(dir)?;
     Ok(manifest)
 }
 
@@ -1277,50 +1274,6 @@ fn files_mismatch(found: &[(String, Vec<u64>)], expected: &[(String, Vec<u64>)])
             file(&expected[found.len()])
         ),
     }
-}
-
-/// Removes the temporary files (`.NAME.PID.partial`) of writers that are gone: a process
-/// killed mid-shard leaves them, and nothing else would. A file counts as stale when the
-/// process that named it is not running on this machine, or when it has not been written to
-/// for ten minutes (a writer on another machine sharing the folder appends every few
-/// seconds).
-fn remove_stale_partials(dir: &Path) -> Result<(), DatasetError> {
-    let Ok(entries) = std::fs::read_dir(dir) else {
-        return Ok(());
-    };
-    let own = std::process::id();
-    for entry in entries.flatten() {
-        let name = entry.file_name();
-        let Some(name) = name.to_str() else { continue };
-        let Some(stem) = name
-            .strip_prefix('.')
-            .and_then(|n| n.strip_suffix(".partial"))
-        else {
-            continue;
-        };
-        let pid = stem
-            .rsplit_once('.')
-            .and_then(|(_, p)| p.parse::<u32>().ok());
-        if pid == Some(own) {
-            continue;
-        }
-        let old = entry
-            .metadata()
-            .ok()
-            .and_then(|m| m.modified().ok())
-            .and_then(|t| t.elapsed().ok())
-            .is_some_and(|age| age > STALE_PARTIAL);
-        let gone = pid.is_some_and(|p| !process_running(p));
-        if old || gone {
-            let path = entry.path();
-            match std::fs::remove_file(&path) {
-                Ok(()) => {}
-                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
-                Err(source) => return Err(DatasetError::Write { path, source }),
-            }
-        }
-    }
-    Ok(())
 }
 
 /// Names the first field in which two specs differ: `found` is the folder's, `wanted` is

@@ -42,8 +42,6 @@ const STRIPE_M: f32 = 0.04;
 const TRIM_M: f32 = 0.05;
 /// How far from a door region a wall cell still counts as the door frame, in cells.
 const DOOR_FRAME_CELLS: i64 = 3;
-/// Light falls off as `1 / (1 + FOG_PER_M * d)`.
-const FOG_PER_M: f32 = 0.09;
 /// Posters (a style's walls): from, to, metres above the floor, and one slot along the wall
 /// every this many metres.
 const POSTER_M: (f32, f32) = (1.1, 1.75);
@@ -283,61 +281,74 @@ impl Renderer {
     ) -> Result<Renderer, RenderError> {
         camera.validate()?;
         let scene = Arc::new(Scene::new(grid, palette_seed));
-        Ok(Renderer::with_scene(scene, camera))
+        let looks = Arc::clone(&scene.looks);
+        Ok(Renderer::with_scene(
+            scene,
+            camera,
+            Style::PLAIN,
+            looks,
+            [0, 0, 0],
+        ))
     }
 
     /// The same building through another camera (per-episode jitter); shares the scene and
     /// keeps the style.
     pub fn with_camera(&self, camera: CameraModel) -> Result<Renderer, RenderError> {
         camera.validate()?;
-        Ok(Renderer::with_scene(Arc::clone(&self.scene), camera).styled(self.style))
+        Ok(Renderer::with_scene(
+            Arc::clone(&self.scene),
+            camera,
+            self.style,
+            Arc::clone(&self.looks),
+            self.wood,
+        ))
     }
 
     /// The same building and camera in another look ([`Style`]); shares the scene.
     pub fn with_style(&self, style: Style) -> Renderer {
-        Renderer::with_scene(Arc::clone(&self.scene), self.camera).styled(style)
+        let s = &self.scene;
+        let looks = match style.palette_seed {
+            None => Arc::clone(&s.looks),
+            Some(seed) => {
+                let mut rng = ChaCha8Rng::seed_from_u64(seed);
+                let hue = rng.random_range(0.0..360.0);
+                let looks: Vec<RegionLook> = if s.regions.is_empty() {
+                    vec![region_look(&plain_room(), hue, &mut rng)]
+                } else {
+                    s.regions
+                        .iter()
+                        .map(|r| region_look(r, hue, &mut rng))
+                        .collect()
+                };
+                Arc::new(looks)
+            }
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(style.texture_seed);
+        let wood = hsv(
+            rng.random_range(18.0..42.0),
+            rng.random_range(0.35..0.7),
+            rng.random_range(0.3..0.65),
+        );
+        Renderer::with_scene(Arc::clone(s), self.camera, style, looks, wood)
     }
 
     pub fn style(&self) -> &Style {
         &self.style
     }
 
-    fn styled(mut self, style: Style) -> Renderer {
-        if style.is_plain() {
-            return self;
-        }
-        let s = &self.scene;
-        if let Some(seed) = style.palette_seed {
-            let mut rng = ChaCha8Rng::seed_from_u64(seed);
-            let hue = rng.random_range(0.0..360.0);
-            let looks: Vec<RegionLook> = if s.regions.is_empty() {
-                vec![region_look(&plain_room(), hue, &mut rng)]
-            } else {
-                s.regions
-                    .iter()
-                    .map(|r| region_look(r, hue, &mut rng))
-                    .collect()
-            };
-            self.looks = Arc::new(looks);
-        }
-        let mut rng = ChaCha8Rng::seed_from_u64(style.texture_seed);
-        self.wood = hsv(
-            rng.random_range(18.0..42.0),
-            rng.random_range(0.35..0.7),
-            rng.random_range(0.3..0.65),
-        );
-        for row in &mut self.rows {
-            row.shade = shade_at(row.distance_m, style.fog_per_m);
-        }
-        self.style = style;
-        self
-    }
-
     pub fn camera(&self) -> &CameraModel {
         &self.camera
     }
 
-    fn with_scene(scene: Arc<Scene>, camera: CameraModel) -> Renderer {
+    /// A renderer of `scene` through `camera` in `style`, its regions looking like `looks`
+    /// and its wooden floors `wood`.
+    fn with_scene(
+        scene: Arc<Scene>,
+        camera: CameraModel,
+        style: Style,
+        looks: Arc<Vec<RegionLook>>,
+        wood: [u8; 3],
+    ) -> Renderer {
         let focal = camera.focal_px();
         let horizon = camera.horizon_row();
         let half_w = camera.width as f32 / 2.0;
@@ -359,15 +370,15 @@ impl Renderer {
                 };
                 RowCast {
                     distance_m,
-                    shade: shade_at(distance_m, FOG_PER_M),
+                    shade: shade_at(distance_m, style.fog_per_m),
                     floor,
                 }
             })
             .collect();
         Renderer {
-            looks: Arc::clone(&scene.looks),
-            style: Style::PLAIN,
-            wood: [0, 0, 0],
+            looks,
+            style,
+            wood,
             scene,
             camera,
             focal,
@@ -515,8 +526,7 @@ impl Renderer {
             |z: f32| -> u32 { (self.horizon + k * (hc - z) - 0.5).ceil().clamp(0.0, h) as u32 };
         let from = row_of(POSTER_M.1).max(col.wall_start);
         let to = row_of(POSTER_M.0).min(col.skirt_start);
-        let brightness =
-            shade_at(d_m, self.style.fog_per_m) * if hit.x_side { 256 } else { 210 } / 256;
+        let brightness = self.wall_brightness(hit, d_m);
         (from < to).then_some((from, to, scale(colour, brightness)))
     }
 
@@ -544,8 +554,7 @@ impl Renderer {
             (false, _) => (s.skirting, SKIRTING_M),
         };
         let skirt_start = row_of(skirt_m).max(wall_start);
-        let brightness =
-            shade_at(d_m, self.style.fog_per_m) * if hit.x_side { 256 } else { 210 } / 256;
+        let brightness = self.wall_brightness(hit, d_m);
         let (wall, dado) = if hit.door_frame {
             (s.door_frame_colour, None)
         } else {
@@ -588,6 +597,12 @@ impl Renderer {
             skirt: scale(skirt, brightness),
             back: [0, 0, 0],
         }
+    }
+
+    /// How lit a wall `d_m` away is, in 256ths: the light's falloff, and faces along y a
+    /// little darker than faces along x.
+    fn wall_brightness(&self, hit: &Hit, d_m: f32) -> u32 {
+        shade_at(d_m, self.style.fog_per_m) * if hit.x_side { 256 } else { 210 } / 256
     }
 
     /// A wall's colour at `along_m` in the style's wall texture.

@@ -364,11 +364,7 @@ impl<C: Camera, B: Base> ControlLoop<C, B> {
         agent: &mut Agent<Ch>,
     ) -> Result<Tick, LoopError<C::Error, B::Error>> {
         let result = self.tick_inner(agent);
-        if result.is_err() {
-            // Best effort: the original error matters more than a failing stop.
-            let _ = self.base.stop();
-        }
-        result
+        self.stopped_on_error(result)
     }
 
     /// A frame captured after the last move ended (a stale one is skipped and waited past),
@@ -422,10 +418,7 @@ impl<C: Camera, B: Base> ControlLoop<C, B> {
     /// any error stops the wheels.
     pub fn look(&mut self) -> Result<(), LoopError<C::Error, B::Error>> {
         let result = self.capture();
-        if result.is_err() {
-            let _ = self.base.stop();
-        }
-        result
+        self.stopped_on_error(result)
     }
 
     /// Executes `action`, then captures the frame after it (settled: taken after the move
@@ -439,6 +432,15 @@ impl<C: Camera, B: Base> ControlLoop<C, B> {
                 pose: self.base.pose(),
             })
         });
+        self.stopped_on_error(result)
+    }
+
+    /// `result`, the wheels told to stop first where it is an error (best effort: the
+    /// original error matters more than a failing stop).
+    fn stopped_on_error<T>(
+        &mut self,
+        result: Result<T, LoopError<C::Error, B::Error>>,
+    ) -> Result<T, LoopError<C::Error, B::Error>> {
         if result.is_err() {
             let _ = self.base.stop();
         }
