@@ -36,8 +36,69 @@ fn settings(starts: usize, jobs: usize) -> ProtocolSettings {
         steps: 12,
         seed: 9,
         jobs,
-        models: PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/tiny"),
+        models: tiny(),
+        methods: Method::CORE.to_vec(),
+        baselines: None,
     }
+}
+
+fn tiny() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/tiny")
+}
+
+#[test]
+fn a_learned_baseline_joins_the_table_and_changes_no_other_method() {
+    let (b, c) = (small_floor(), config());
+    let dir = std::env::temp_dir().join(format!("vmsr-eval-baselines-{}", std::process::id()));
+    std::fs::create_dir_all(dir.join("diayn")).unwrap();
+    std::fs::copy(
+        tiny().join("subroutine.onnx"),
+        dir.join("diayn/subroutine.onnx"),
+    )
+    .unwrap();
+    let core = run_protocol(&b, &c, &settings(5, 1), &|_| {}).unwrap();
+    let mut s = settings(5, 1);
+    s.methods = Method::ALL
+        .into_iter()
+        .filter(|&m| m != Method::Curiosity)
+        .collect();
+    s.baselines = Some(dir.clone());
+    let all = run_protocol(&b, &c, &s, &|_| {}).unwrap();
+    assert_eq!(all.methods.len(), 6);
+    let d = all
+        .methods
+        .iter()
+        .position(|&m| m == Method::Diayn)
+        .unwrap();
+    assert_eq!(all.results[d].len(), 5);
+    for (m, method) in core.methods.iter().enumerate() {
+        let i = all.methods.iter().position(|x| x == method).unwrap();
+        for (ra, rb) in core.results[m]
+            .iter()
+            .flatten()
+            .zip(all.results[i].iter().flatten())
+        {
+            assert_eq!(ra.poses, rb.poses, "{method:?}");
+        }
+    }
+    // Hand-made baselines learned from nothing; the fixture's nets say nothing.
+    assert_eq!(all.samples[0].interaction, Some(0));
+    assert_eq!(all.samples[d].interaction, None);
+    let rows = table::summarise(&all, 9);
+    let core_rows = table::summarise(&core, 9);
+    let find = |rows: &[table::MethodSummary], name: &str| {
+        rows.iter().find(|r| r.method == name).unwrap().adt_m.lo
+    };
+    assert_eq!(
+        find(&rows, "always-forward"),
+        find(&core_rows, "always-forward")
+    );
+    // The curiosity model is not in the folder: refused, naming the file.
+    s.methods = vec![Method::Curiosity];
+    let e = run_protocol(&b, &c, &s, &|_| {}).unwrap_err();
+    assert!(matches!(e, ExploreError::NoBaseline { .. }), "{e}");
+    assert!(e.to_string().contains("curiosity"), "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
@@ -56,7 +117,7 @@ fn same_seed_same_results_whatever_the_thread_count() {
         "progress counts every rollout"
     );
     assert_eq!(one.starts, two.starts);
-    assert_eq!(one.results.len(), Method::ALL.len());
+    assert_eq!(one.results.len(), Method::CORE.len());
     for (m, (a, b)) in one.results.iter().zip(&two.results).enumerate() {
         assert_eq!(a.len(), 7);
         for (ra, rb) in a.iter().flatten().zip(b.iter().flatten()) {
@@ -67,7 +128,7 @@ fn same_seed_same_results_whatever_the_thread_count() {
         }
     }
     // Every method starts each rollout from the same pose; rollouts of a start differ in heading.
-    for m in 1..Method::ALL.len() {
+    for m in 1..Method::CORE.len() {
         assert_eq!(one.results[m][3][1].poses[0], one.results[0][3][1].poses[0]);
     }
     assert_ne!(one.results[0][3][0].poses[0], one.results[0][3][1].poses[0]);

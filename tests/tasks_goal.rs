@@ -477,10 +477,54 @@ fn a_bounded_pointgoal_field_grows_to_exact_values_far_away() {
     // The farthest reachable cell is far outside the first bound (17 steps + 2 m).
     let ((i, j), far) = exact.farthest().unwrap();
     assert!(far > 20.0, "{far}");
-    assert!(!env.field().distance(i, j).is_finite());
+    assert!(!env
+        .field()
+        .expect("a goal field")
+        .distance(i, j)
+        .is_finite());
     let (x, y) = g.centre_of(i, j);
     assert_eq!(env.distance_to_goal(x, y), far);
     // Values near the goal are unchanged by the growth.
     let s = env.episode().start;
     assert_eq!(env.distance_to_goal(s.x, s.y), env.episode().geodesic_start);
+}
+
+#[test]
+fn explore_has_no_goal_no_reward_and_ends_with_its_budget_in_every_floor_of_a_split() {
+    let floors: Vec<Arc<Building>> = splits::buildings_in("train-inverse")
+        .unwrap()
+        .iter()
+        .map(|n| Arc::new(splits::building(n).unwrap()))
+        .collect();
+    let mut c = config("explore", Scoring::Habitat);
+    c.budget = Some(6);
+    let mut env = VecEnv::across(&floors, c, 8, 5).unwrap();
+    env.reset().unwrap();
+    for (i, e) in env.envs().iter().enumerate() {
+        assert_eq!(e.building().name, floors[i % floors.len()].name);
+        assert!(e.field().is_none());
+    }
+    // Stay is habitat's STOP, but Explore has nothing to stop at.
+    for t in 1..=12u32 {
+        let actions: Vec<u8> = (0..8).map(|i| ((i + t) % 4) as u8).collect();
+        env.step(&actions).unwrap();
+        assert!(env.rewards().iter().all(|&r| r == 0.0));
+        assert!(env.goals().iter().all(|&g| g == 0.0));
+        assert!(!env.terminated().iter().any(|&x| x));
+        assert!(
+            env.truncated().iter().all(|&x| x == (t % 6 == 0)),
+            "step {t}"
+        );
+    }
+    assert!(env
+        .last_episode()
+        .iter()
+        .all(|e| e.is_some_and(|e| e.steps == 6 && !e.success)));
+    assert!(matches!(
+        VecEnv::across(&[], config("explore", Scoring::Paper), 2, 0),
+        Err(TaskError::Setting {
+            key: "buildings",
+            ..
+        })
+    ));
 }

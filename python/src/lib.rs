@@ -68,6 +68,35 @@ struct Finished {
 /// convention: a finished environment is reset at once; its frame is the new episode's first,
 /// its finished episode is reported in `infos` and its last frame and goal are kept in
 /// `final_frames` / `final_goals`).
+/// The buildings of `building` (one named building, or every floor of a split such as
+/// `train-inverse`), or the ROS map `map` (its YAML file) instead, and the name to report.
+fn load_buildings(
+    building: &str,
+    map: Option<std::path::PathBuf>,
+) -> PyResult<(Vec<Arc<vmsr_sim::Building>>, String)> {
+    if let Some(map) = map {
+        let b = vmsr_sim::rosmap::load(&map)
+            .map_err(|e| PyValueError::new_err(format!("map {}: {e}", map.display())))?;
+        let name = b.name.clone();
+        return Ok((vec![Arc::new(b)], name));
+    }
+    let names = if splits::SPLITS.contains(&building) {
+        splits::buildings_in(building)
+            .map_err(|e| PyValueError::new_err(format!("building: {e}")))?
+    } else {
+        vec![building.to_string()]
+    };
+    let buildings = names
+        .iter()
+        .map(|n| {
+            splits::building(n)
+                .map(Arc::new)
+                .map_err(|e| PyValueError::new_err(format!("building: {e}")))
+        })
+        .collect::<PyResult<Vec<_>>>()?;
+    Ok((buildings, building.to_string()))
+}
+
 #[pyclass(module = "vmsr_env", name = "VecEnv")]
 struct VecEnv {
     env: vmsr_sim::tasks::VecEnv,
@@ -88,7 +117,7 @@ struct VecEnv {
 #[pymethods]
 impl VecEnv {
     #[new]
-    #[pyo3(signature = (task="pointgoal", building="test", n=8, width=80, height=60, seed=0, reward="dense", scoring="paper", budget=None))]
+    #[pyo3(signature = (task="pointgoal", building="test", n=8, width=80, height=60, seed=0, reward="dense", scoring="paper", budget=None, map=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -101,6 +130,7 @@ impl VecEnv {
         reward: &str,
         scoring: &str,
         budget: Option<i64>,
+        map: Option<std::path::PathBuf>,
     ) -> PyResult<VecEnv> {
         let mut config = GoalEnvConfig::new(Task::parse(task).map_err(value_error)?);
         config.reward = RewardKind::parse(reward).map_err(value_error)?;
@@ -112,16 +142,17 @@ impl VecEnv {
             .transpose()?;
         let n = ranged("n", n, 1, MAX_ENVS as i64)? as usize;
         let seed = ranged("seed", seed, 0, i64::MAX)?;
-        let building = Arc::new(
-            splits::building(building)
-                .map_err(|e| PyValueError::new_err(format!("building: {e}")))?,
-        );
+        let (buildings, name) = load_buildings(building, map)?;
         let env = py
-            .detach(|| vmsr_sim::tasks::VecEnv::new(Arc::clone(&building), config.clone(), n, seed))
+            .detach(|| vmsr_sim::tasks::VecEnv::across(&buildings, config.clone(), n, seed))
             .map_err(value_error)?;
-        let grid = &building.grid;
-        let diagonal_m =
-            (grid.width() as f32 * grid.cell_m()).hypot(grid.height() as f32 * grid.cell_m());
+        let diagonal_m = buildings
+            .iter()
+            .map(|b| {
+                let grid = &b.grid;
+                (grid.width() as f32 * grid.cell_m()).hypot(grid.height() as f32 * grid.cell_m())
+            })
+            .fold(0.0, f32::max);
         let (h, w) = (config.camera.height as usize, config.camera.width as usize);
         Ok(VecEnv {
             env,
@@ -133,7 +164,7 @@ impl VecEnv {
             reward: config.reward,
             budget: config.budget(),
             diagonal_m,
-            building: building.name.clone(),
+            building: name,
             buffers: Buffers {
                 frames: PyArray4::zeros(py, [n, h, w, 3], false).unbind(),
                 goals: PyArray2::zeros(py, [n, 2], false).unbind(),
@@ -163,7 +194,7 @@ impl VecEnv {
     /// True where the task gives a goal vector (PointGoal); AreaGoal's goals are zeros.
     #[getter]
     fn has_goal(&self) -> bool {
-        matches!(self.task, Task::PointGoal)
+        self.task.has_goal()
     }
 
     /// The success rule's name: `paper` or `habitat`.
@@ -184,7 +215,8 @@ impl VecEnv {
         self.budget
     }
 
-    /// The building's name.
+    /// The building's name (a split's name for the environments spread over its floors; a
+    /// ROS map's for `map=`).
     #[getter]
     fn building(&self) -> &str {
         &self.building

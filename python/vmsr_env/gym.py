@@ -1,7 +1,7 @@
 """Gymnasium 1.x environments over the Rust goal tasks (`vmsr_env.VecEnv`).
 
     import gymnasium as gym
-    import vmsr_env.gym  # registers vmsr/PointGoal-v0 and vmsr/AreaGoal-v0
+    import vmsr_env.gym  # registers vmsr/PointGoal-v0, vmsr/AreaGoal-v0 and vmsr/Explore-v0
 
     env = gym.make("vmsr/PointGoal-v0")                    # GoalEnv, a gymnasium.Env
     envs = gym.make_vec("vmsr/PointGoal-v0", num_envs=32)  # GoalVectorEnv, a VectorEnv
@@ -11,7 +11,10 @@
 - Observation: the camera frame, `Box(0, 255, (H, W, 3), uint8)`; for PointGoal a
   `Dict(image=that Box, goal=Box([0, -pi], [D, pi], (2,), float32))` with the goal as
   (distance m, angle rad counter-clockwise from the heading) and D the building's diagonal.
-  AreaGoal (the nearest washroom) has no goal vector: its observation is the frame alone.
+  AreaGoal (the nearest washroom) and Explore (no goal, no reward: the world of the
+  skill-learning baselines) have no goal vector: their observation is the frame alone.
+- `building`: a named building, or a split (`train-inverse`: its floors take turns over the
+  environments); `map`: a ROS map's YAML file instead.
 - Action: `Discrete(4)`: 0 stay, 1 left, 2 right, 3 forward (under `scoring="habitat"` 0 is
   STOP); `ACTIONS` names them.
 - `terminated`: the task ended the episode (paper rule: the goal reached, i.e. success;
@@ -52,7 +55,7 @@ __all__ = ["ACTIONS", "ENV_IDS", "GoalEnv", "GoalVectorEnv", "observation_space"
 #: Action names by index (the nets' logit order, `vmsr_runtime::Action`).
 ACTIONS = ("stay", "left", "right", "forward")
 #: Gymnasium ids by task.
-ENV_IDS = {"pointgoal": "vmsr/PointGoal-v0", "areagoal": "vmsr/AreaGoal-v0"}
+ENV_IDS = {"pointgoal": "vmsr/PointGoal-v0", "areagoal": "vmsr/AreaGoal-v0", "explore": "vmsr/Explore-v0"}
 #: The info of an episode's last step (`GoalEnv`), `infos["final_info"]` (`GoalVectorEnv`).
 EPISODE_KEYS = ("success", "spl", "steps", "collisions", "geodesic_start", "path_length", "distance_left")
 
@@ -110,12 +113,14 @@ class GoalVectorEnv(VectorEnv):
         budget: int | None = None,
         seed: int | None = None,
         render_mode: str | None = None,
+        map: str | None = None,
         copy: bool = True,
     ):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode {render_mode!r}: expected None or 'rgb_array'")
         self.vec_env = VecEnv(task=task, building=building, n=num_envs, width=width, height=height,
-                          seed=_initial_seed(seed), reward=reward, scoring=scoring, budget=budget)
+                          seed=_initial_seed(seed), reward=reward, scoring=scoring, budget=budget,
+                          map=map)
         self.num_envs = num_envs
         self.metadata = dict(type(self).metadata)
         self.render_mode = render_mode
@@ -195,11 +200,13 @@ class GoalEnv(gymnasium.Env):
         budget: int | None = None,
         seed: int | None = None,
         render_mode: str | None = None,
+        map: str | None = None,
     ):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode {render_mode!r}: expected None or 'rgb_array'")
         self._env = VecEnv(task=task, building=building, n=1, width=width, height=height,
-                           seed=_initial_seed(seed), reward=reward, scoring=scoring, budget=budget)
+                           seed=_initial_seed(seed), reward=reward, scoring=scoring, budget=budget,
+                          map=map)
         self.render_mode = render_mode
         self.observation_space = observation_space(self._env)
         self.action_space = spaces.Discrete(len(ACTIONS))
@@ -256,7 +263,8 @@ class GoalEnv(gymnasium.Env):
 
 
 def register_envs() -> None:
-    """Registers `vmsr/PointGoal-v0` and `vmsr/AreaGoal-v0` (once; importing this module does)."""
+    """Registers `vmsr/PointGoal-v0`, `vmsr/AreaGoal-v0` and `vmsr/Explore-v0` (once; importing
+    this module does)."""
     for task, env_id in ENV_IDS.items():
         if env_id not in gymnasium.registry:
             gymnasium.register(

@@ -71,6 +71,14 @@ pub struct ExploreArgs {
     /// Model folder; default: the config's `[agent] models`.
     #[arg(long)]
     pub models: Option<PathBuf>,
+    /// The learned baselines' models: a folder holding `curiosity/subroutine.onnx` and
+    /// `diayn/subroutine.onnx`; default: `baselines/` in the model folder, where it exists.
+    #[arg(long)]
+    pub baselines: Option<PathBuf>,
+    /// Methods to run, comma-separated, of: random, forward-bias, always-forward, curiosity,
+    /// diayn, uniform, ours; default: all whose models are there.
+    #[arg(long, value_delimiter = ',', value_parser = method_name)]
+    pub methods: Option<Vec<Method>>,
     /// Also write the results JSON here.
     #[arg(long)]
     pub json: Option<PathBuf>,
@@ -93,6 +101,13 @@ pub struct ExploreArgs {
     /// no randomised training frame had), `sample:N`.
     #[arg(long, value_parser = super::arg::style_name)]
     pub style: Option<String>,
+}
+
+fn method_name(s: &str) -> Result<Method, String> {
+    Method::parse(s).ok_or_else(|| {
+        let known: Vec<&str> = Method::ALL.iter().map(|m| m.flag()).collect();
+        format!("unknown method `{s}`: expected one of {}", known.join(", "))
+    })
 }
 
 /// `--protocol`.
@@ -156,13 +171,37 @@ fn explore(args: ExploreArgs) -> anyhow::Result<()> {
     if let Some(map) = &args.map {
         inputs = inputs.map(map);
     }
+    let baselines = args.baselines.clone().or_else(|| {
+        let inside = models.join("baselines");
+        inside.is_dir().then_some(inside)
+    });
+    if let Some(b) = &baselines {
+        anyhow::ensure!(
+            b.is_dir(),
+            "baselines folder {} does not exist",
+            b.display()
+        );
+        inputs = inputs.folder(b);
+    }
+    // Asked for, in table order; by default every method whose models are there.
+    let methods: Vec<Method> = match &args.methods {
+        Some(list) => Method::ALL
+            .into_iter()
+            .filter(|m| list.contains(m))
+            .collect(),
+        None => Method::ALL
+            .into_iter()
+            .filter(|m| match m.baseline_folder() {
+                None => true,
+                Some(folder) => baselines
+                    .as_ref()
+                    .is_some_and(|b| vmsr_runtime::nets::model_paths(&b.join(folder))[2].is_file()),
+            })
+            .collect(),
+    };
     let mut outputs = output::Outputs::new(inputs);
     let mut names: Vec<String> = RESULTS.iter().map(|s| s.to_string()).collect();
-    names.extend(
-        Method::ALL
-            .iter()
-            .map(|m| format!("coverage-{}.png", m.slug())),
-    );
+    names.extend(methods.iter().map(|m| format!("coverage-{}.png", m.slug())));
     let folder = outputs.folder(
         "--out",
         &out,
@@ -197,9 +236,11 @@ fn explore(args: ExploreArgs) -> anyhow::Result<()> {
         seed: args.seed,
         jobs,
         models: models.clone(),
+        methods: methods.clone(),
+        baselines: baselines.clone(),
     };
 
-    let total = (args.starts * args.rollouts * Method::ALL.len()) as u64;
+    let total = (args.starts * args.rollouts * methods.len()) as u64;
     let bar = ProgressBar::new(total).with_style(
         ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} rollouts ({eta})")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
@@ -225,7 +266,8 @@ fn explore(args: ExploreArgs) -> anyhow::Result<()> {
         &out.join("paired.md"),
         table::paired_markdown(&paired).as_bytes(),
     )?;
-    let per_rollout: Vec<serde_json::Value> = Method::ALL
+    let per_rollout: Vec<serde_json::Value> = results
+        .methods
         .iter()
         .zip(&results.results)
         .enumerate()
@@ -254,6 +296,7 @@ fn explore(args: ExploreArgs) -> anyhow::Result<()> {
             "used": args.steps.is_none() && protocol == Protocol::PaperCode,
         },
         "models": models,
+        "baselines": baselines,
         "producer": results.producer,
         "num_subroutines": results.num_subroutines,
         "subroutine_length": results.subroutine_length,
@@ -275,7 +318,7 @@ fn explore(args: ExploreArgs) -> anyhow::Result<()> {
     }
 
     let pictures_started = Instant::now();
-    for (m, per_start) in Method::ALL.iter().zip(&results.results) {
+    for (m, per_start) in results.methods.iter().zip(&results.results) {
         let tracks: Vec<&[vmsr_runtime::Pose]> = per_start
             .iter()
             .flatten()

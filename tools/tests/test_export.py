@@ -94,3 +94,24 @@ def test_resnet18_backbone_exports(tmp_path):
     spec = ModelSpec(image_height=32, image_width=32, backbone="resnet18", feature_size=32, hidden_size=16)
     errs = export_fresh(tmp_path, spec, seed=0)
     assert all(e < 1e-3 for e in errs.values())
+
+
+def test_annotating_counts_changes_the_metadata_and_nothing_else(tmp_path):
+    from vmsr_train.export import main
+
+    spec = ModelSpec(image_height=24, image_width=32, num_subroutines=4, hidden_size=16, subroutine_length=3,
+                     feature_size=16)
+    export_fresh(tmp_path, spec, seed=3)
+    before = {n: onnx.load(str(tmp_path / f"{n}.onnx")) for n in ("inverse", "affordance", "subroutine")}
+    main(["--annotate", str(tmp_path), "--interaction-samples", "30000", "--video-frames", "205000"])
+    main(["--annotate", str(tmp_path), "--interaction-samples", "45000"])  # again: replaced, not doubled
+    for name, old in before.items():
+        new = onnx.load(str(tmp_path / f"{name}.onnx"))
+        assert new.graph.SerializeToString() == old.graph.SerializeToString()
+        meta = read_metadata(tmp_path / f"{name}.onnx")
+        assert meta["vmsr.interaction_samples"] == "45000" and meta["vmsr.video_frames"] == "205000"
+        assert [p.key for p in new.metadata_props].count("vmsr.interaction_samples") == 1
+        counts = ("vmsr.interaction_samples", "vmsr.video_frames")
+        assert {k: v for k, v in meta.items() if k not in counts} == {p.key: p.value for p in old.metadata_props}
+    with pytest.raises(SystemExit):
+        main(["--annotate", str(tmp_path / "nothing")])

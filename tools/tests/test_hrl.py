@@ -19,6 +19,7 @@ from vmsr_train.train_hrl import (
     HrlArgs,
     Rollouts,
     build_policy,
+    copy_subroutine_policy,
     match_feature_scale,
     rescore,
     train,
@@ -59,6 +60,31 @@ def test_feature_scale_is_matched_and_only_the_scale_changes():
         rms = lambda t: t.pow(2).mean().sqrt()  # noqa: E731
         assert torch.allclose(rms(b(x)), rms(a(x)), rtol=1e-4)
         assert torch.allclose(b(x), before * c, atol=1e-6)
+
+
+def test_a_flat_policy_becomes_every_subroutine(tmp_path):
+    """The curiosity initialisation: a K = 1 policy copied into K = 4 acts as it whatever z;
+    a K = 4 one (DIAYN) is copied as it is."""
+    torch.manual_seed(2)
+    flat_spec = ModelSpec(**{**SPEC.__dict__, "num_subroutines": 1})
+    flat, many = SubroutinePolicy(flat_spec), SubroutinePolicy(SPEC)
+    copy_subroutine_policy(flat, many)
+    x, prev, h = torch.randn(2, 3, 24, 32), torch.eye(4)[[0, 3]], torch.randn(2, SPEC.hidden_size)
+    with torch.no_grad():
+        want = flat(x, torch.ones(2, 1), prev, h)
+        for z in range(4):
+            got = many(x, torch.eye(4)[[z, z]], prev, h)
+            assert torch.allclose(got[0], want[0], atol=1e-5) and torch.allclose(got[1], want[1], atol=1e-5)
+    other = SubroutinePolicy(SPEC)
+    copy_subroutine_policy(many, other)
+    assert all(torch.equal(a, b) for a, b in zip(many.state_dict().values(), other.state_dict().values()))
+
+
+def test_learned_baseline_inits_need_their_models(checkpoints, tmp_path):
+    args = HrlArgs(out=str(tmp_path / "r"), init="diayn", checkpoints=str(checkpoints),
+                   baselines=str(tmp_path / "none"))
+    with pytest.raises(SystemExit, match="diayn"):
+        build_policy(args)
 
 
 def test_meta_from_alpha_starts_as_alpha(checkpoints, tmp_path):

@@ -128,11 +128,11 @@ def checkpoints_from_onnx(models: Path, out: Path) -> dict[str, float]:
     return diffs
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--from-onnx", type=Path, required=True, help="folder of inverse/affordance/subroutine.onnx")
     p.add_argument("--out", type=Path, required=True, help="checkpoint folder to write")
-    a = p.parse_args()
+    a = p.parse_args(argv)
     from .export import FILE_NAMES
 
     for role, diff in checkpoints_from_onnx(a.from_onnx, a.out).items():

@@ -2,6 +2,8 @@
 
     python -m vmsr_train.export --fresh --out DIR [--seed 0] [--height 60 --width 80]
     python -m vmsr_train.export --checkpoints RUN/checkpoints --out DIR
+    python -m vmsr_train.export --policy RUN/diayn/checkpoints/policy-N.pt --out DIR   # subroutine.onnx alone
+    python -m vmsr_train.export --annotate DIR --interaction-samples N --video-frames N  # counts only
 
 Contract (docs/model-contract.md): one file per role, NCHW f32 tensors with a dynamic
 batch axis N, and `metadata_props` naming the role, image size, pixel normalisation, action
@@ -51,12 +53,14 @@ class ExportMismatch(RuntimeError):
 
 
 def contract_metadata(
-    role: str, spec: ModelSpec, producer: str | None, task: str | None = None
+    role: str, spec: ModelSpec, producer: str | None, task: str | None = None, samples: dict | None = None
 ) -> dict[str, str]:
     """The `vmsr.*` metadata_props for a role (all values strings, as the contract says).
 
     For `meta`, T (`vmsr.subroutine_length`) is the number of steps each chosen subroutine
-    runs before μ chooses again, and `vmsr.task` the task it was trained for.
+    runs before μ chooses again, and `vmsr.task` the task it was trained for. `samples`
+    ({"interaction": n, "video_frames": n}, either optional) says what the method learned
+    from, as Table 1 counts it.
     """
     meta = {
         "vmsr.role": role,
@@ -78,6 +82,9 @@ def contract_metadata(
         meta["vmsr.task"] = task
     if producer:
         meta["vmsr.producer"] = producer
+    for key, name in (("interaction", "vmsr.interaction_samples"), ("video_frames", "vmsr.video_frames")):
+        if (samples or {}).get(key) is not None:
+            meta[name] = str(int(samples[key]))
     return meta
 
 
@@ -125,6 +132,7 @@ def export_role(
     producer: str | None = None,
     atol: float = 1e-4,
     task: str | None = None,
+    samples: dict | None = None,
 ) -> float:
     """Export one net to `path`, write its metadata, check it; returns the max |ort - torch|."""
     path = Path(path)
@@ -151,7 +159,7 @@ def export_role(
         )
     model = onnx.load(str(tmp))
     del model.metadata_props[:]
-    for key, value in contract_metadata(role, spec, producer, task).items():
+    for key, value in contract_metadata(role, spec, producer, task, samples).items():
         entry = model.metadata_props.add()
         entry.key, entry.value = key, value
     model.producer_name = "vmsr_train"
@@ -190,11 +198,12 @@ def export_all(
     spec: ModelSpec,
     out_dir: str | os.PathLike,
     producer: str | None = None,
+    samples: dict | None = None,
 ) -> dict[str, float]:
     """Write inverse.onnx, affordance.onnx, subroutine.onnx to `out_dir`; returns parity errors."""
     out_dir = Path(out_dir)
     return {
-        role: export_role(net, role, spec, out_dir / FILE_NAMES[role], producer)
+        role: export_role(net, role, spec, out_dir / FILE_NAMES[role], producer, samples=samples)
         for role, net in (("inverse", psi), ("affordance", alpha), ("subroutine", pi))
     }
 
@@ -218,16 +227,50 @@ def export_fresh(
     return errs
 
 
+def annotate(folder: str | os.PathLike, samples: dict) -> list[Path]:
+    """Write the training-sample counts given (`interaction`, `video_frames`) into the models of
+    `folder` (models made before the counts were recorded): only those metadata keys change,
+    each file replaced atomically."""
+    done = []
+    for name in ("inverse.onnx", "affordance.onnx", "subroutine.onnx"):
+        path = Path(folder) / name
+        if not path.is_file():
+            continue
+        model = onnx.load(str(path))
+        counts = {k: v for k, v in contract_metadata("inverse", ModelSpec(), None, samples=samples).items()
+                  if k in ("vmsr.interaction_samples", "vmsr.video_frames")}
+        keep = [(p.key, p.value) for p in model.metadata_props if p.key not in counts]
+        del model.metadata_props[:]
+        for key, value in keep + list(counts.items()):
+            entry = model.metadata_props.add()
+            entry.key, entry.value = key, value
+        onnx.checker.check_model(model)
+        tmp = path.with_name(path.name + ".tmp")
+        onnx.save(model, str(tmp))
+        os.replace(tmp, path)
+        done.append(path)
+    if not done:
+        raise SystemExit(f"--annotate {folder}: no inverse/affordance/subroutine.onnx there")
+    return done
+
+
 def read_metadata(path: str | os.PathLike) -> dict[str, str]:
     return {p.key: p.value for p in onnx.load(str(path), load_external_data=False).metadata_props}
 
 
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--out", required=True, help="folder for the three .onnx files")
+    p.add_argument("--out", help="folder for the three .onnx files (all but --annotate)")
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--fresh", action="store_true", help="export freshly initialised nets")
     src.add_argument("--checkpoints", help="folder with psi.pt, alpha.pt, pi.pt from training")
+    src.add_argument("--annotate", help="a model folder: write --interaction-samples/--video-frames into its "
+                     "files' metadata, nothing else")
+    src.add_argument("--policy", help="a learned baseline's policy checkpoint (train_diayn, train_curiosity): "
+                     "subroutine.onnx alone, its interaction samples from the checkpoint")
+    p.add_argument("--interaction-samples", type=int, help="with --checkpoints or --annotate: ψ's interaction samples")
+    p.add_argument("--video-frames", type=int, help="with --checkpoints or --annotate: the video frames f, π and α "
+                   "learned from")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--height", type=int, default=60)
     p.add_argument("--width", type=int, default=80)
@@ -236,6 +279,13 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--backbone", default="small", choices=["small", "resnet18"])
     p.add_argument("--meta", action="store_true", help="with --fresh, also write a PointGoal meta.onnx")
     a = p.parse_args(argv)
+    if a.annotate:
+        for path in annotate(a.annotate, {"interaction": a.interaction_samples, "video_frames": a.video_frames}):
+            print(f"{path}: {read_metadata(path).get('vmsr.interaction_samples')} interaction samples, "
+                  f"{read_metadata(path).get('vmsr.video_frames')} video frames")
+        return
+    if not a.out:
+        p.error("--out is required (but with --annotate)")
     if a.fresh:
         spec = ModelSpec(
             image_height=a.height,
@@ -245,11 +295,19 @@ def main(argv: list[str] | None = None) -> None:
             backbone=a.backbone,
         )
         errs = export_fresh(a.out, spec, a.seed, meta=a.meta)
+    elif a.policy:
+        from .checkpoints import load_checkpoint
+
+        pi, spec, info = load_checkpoint(a.policy, SubroutinePolicy)
+        samples = {"interaction": info["env_steps"], "video_frames": 0}
+        path = Path(a.out) / FILE_NAMES["subroutine"]
+        errs = {"subroutine": export_role(pi, "subroutine", spec, path, info.get("producer"), samples=samples)}
     else:
         from .checkpoints import load_trained
 
         psi, alpha, pi, spec, producer = load_trained(a.checkpoints)
-        errs = export_all(psi, alpha, pi, spec, a.out, producer)
+        samples = {"interaction": a.interaction_samples, "video_frames": a.video_frames}
+        errs = export_all(psi, alpha, pi, spec, a.out, producer, samples)
     for role, err in errs.items():
         print(f"{Path(a.out) / FILE_NAMES[role]}: onnxruntime parity max|diff| = {err:.2e}")
 

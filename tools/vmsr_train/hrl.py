@@ -27,7 +27,8 @@ import numpy as np
 
 from .train_hrl import INITS
 
-LABELS = {"ours": "subroutines + affordance (ours)", "inverse": "inverse-model features", "random": "random init"}
+LABELS = {"ours": "subroutines + affordance (ours)", "inverse": "inverse-model features", "random": "random init",
+          "diayn": "DIAYN skills", "curiosity": "curiosity policy"}
 
 
 def run_dir(out: Path, task: str, init: str, seed: int) -> Path:
@@ -41,7 +42,7 @@ def launch(out: Path, task: str, init: str, seed: int, a: argparse.Namespace) ->
     cmd = [
         sys.executable, "-m", "vmsr_train.train_hrl", "--out", str(d), "--task", task, "--init", init,
         "--seed", str(seed), "--steps", str(a.steps), "--checkpoints", a.checkpoints, "--threads", "1",
-        "--reward", a.reward, "--option-length", str(a.option_length), "--export",
+        "--reward", a.reward, "--option-length", str(a.option_length), "--baselines", a.baselines, "--export",
     ]  # fmt: skip
     d.mkdir(parents=True, exist_ok=True)
     with open(d / "train.log", "w") as log:
@@ -105,6 +106,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--reward", default="dense")
     p.add_argument("--option-length", type=int, default=5)
     p.add_argument("--checkpoints", default="../runs/ship/checkpoints")
+    p.add_argument("--baselines", default="../models/baselines", help="the learned baselines (--inits diayn, curiosity)")
     p.add_argument("--jobs", type=int, default=max(1, (os.cpu_count() or 1)))
     p.add_argument("--window", type=int, default=200, help="episodes in the success-rate window")
     p.add_argument("--targets", default="0.15,0.3", help="success rates that count as learnt")

@@ -417,10 +417,14 @@ def run_pipeline(out: Path, s: Settings, vmsr: Path | None, nproc: int, force: s
 
     def export() -> None:
         from .checkpoints import load_trained
+        from .data import open_dataset
         from .export import export_all
 
         net_psi, net_alpha, net_pi, spec, producer = load_trained(ck)
-        errs = export_all(net_psi, net_alpha, net_pi, spec, models, f"{command_line} | {producer}")
+        # What the method learned from, as Table 1 counts it: ψ's interaction pairs, the clips' frames.
+        pairs, clips = open_dataset(interact), open_dataset(walks)
+        samples = {"interaction": pairs.episodes * pairs.steps, "video_frames": clips.episodes * (clips.steps + 1)}
+        errs = export_all(net_psi, net_alpha, net_pi, spec, models, f"{command_line} | {producer}", samples)
         (out / "parity.json").write_text(json.dumps(errs, indent=1))
         r = subprocess.run([str(vmsr), "check-models", str(models), "--runs", "20"], capture_output=True, text=True)
         (out / "check-models.txt").write_text(r.stdout + r.stderr)

@@ -21,7 +21,13 @@ Initialisations (`--init`):
   inverse  the same networks without subroutine pre-training: both image trunks from the
            inverse model ψ's (the paper's supplementary baseline), their features rescaled to
            the RMS of α's (one scalar, `match_feature_scale`), heads random;
-  random   everything random.
+  random   everything random;
+  diayn    π from the DIAYN skills (`--baselines`/diayn/subroutine.onnx), μ's trunk theirs
+           (ψ's, rescaled), μ's head random: the paper's "initialised from DIAYN skills";
+  curiosity π from the curiosity policy (`--baselines`/curiosity/subroutine.onnx, K = 1): its
+           weights for its one z copied to all K, so every z starts as that policy; μ as for
+           diayn. The curiosity policy never reset its state in training; here, as every
+           subroutine, its h restarts when μ picks (every L steps).
 
 The run writes `episodes.jsonl` (one line per finished episode: env step, success, SPL, steps),
 `summary.json` (settings, wall time, final greedy-free evaluation) and, with `--export`,
@@ -61,31 +67,64 @@ from .nets import (
     normalise,
 )
 
-INITS = ("ours", "inverse", "random")
+INITS = ("ours", "inverse", "random", "diayn", "curiosity")
 
 
-@dataclass
-class HrlArgs:
-    out: str
-    task: str = "pointgoal"  # pointgoal | areagoal
-    init: str = "ours"  # ours | inverse | random
-    checkpoints: str = "../runs/ship/checkpoints"  # psi.pt, alpha.pt, pi.pt
-    building: str = "test"  # the paper trains goal tasks in E_test
-    reward: str = "dense"  # dense | sparse | sparse-slack
-    steps: int = 100_000  # environment steps
+@dataclass(kw_only=True)
+class Ppo:
+    """PPO's settings, one set for every RL run here: the goal tasks and the learned baselines."""
+
     envs: int = 32
     rollout: int = 32  # steps per env per update
     epochs: int = 4  # PPO passes over each rollout
-    minibatches: int = 4  # split by environment (π is recurrent)
+    minibatches: int = 4  # split by environment (the policies are recurrent)
     clip: float = 0.2
-    option_length: int = 5  # L: steps per chosen subroutine
-    clip_start_prev: Literal["stay", "episode"] = "stay"  # π's a_prev when μ picks a new z (as train_subroutines)
     lr: float = 5e-4
     gamma: float = 0.99
     gae: float = 0.95
     entropy: float = 0.01
     value_coef: float = 0.5
     max_grad_norm: float = 0.5
+
+
+def ppo_update(args: Ppo, opt, params: list, batch: dict, adv: torch.Tensor, returns: torch.Tensor,
+               rescore_part, gen: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+    """PPO's epochs over a stored rollout [T, n], minibatches split by environment (the hidden
+    state runs along each one's steps): clipped surrogate, value loss, entropy bonus.
+    `rescore_part(part, env_indices)` gives (log-probs, entropies, values) of a minibatch
+    under the current nets. Returns the last minibatch's value loss and entropies."""
+    n = adv.shape[1]
+    for _ in range(args.epochs):
+        order = torch.randperm(n, generator=gen)
+        for idx in order.chunk(args.minibatches):
+            part = {key: v[:, idx] for key, v in batch.items()}
+            logp, ent, value = rescore_part(part, idx)
+            a = adv[:, idx]
+            a = (a - a.mean()) / (a.std() + 1e-8)
+            ratio = (logp - part["logp"]).exp()
+            clipped = ratio.clamp(1.0 - args.clip, 1.0 + args.clip)
+            policy_loss = -torch.min(ratio * a, clipped * a).mean()
+            value_loss = 0.5 * (returns[:, idx] - value).pow(2).mean()
+            loss = policy_loss + args.value_coef * value_loss - args.entropy * ent.mean()
+            opt.zero_grad()
+            loss.backward()
+            nn.utils.clip_grad_norm_(params, args.max_grad_norm)
+            opt.step()
+    return value_loss.detach(), ent.detach()
+
+
+@dataclass(kw_only=True)
+class HrlArgs(Ppo):
+    out: str
+    task: str = "pointgoal"  # pointgoal | areagoal
+    init: str = "ours"  # ours | inverse | random
+    checkpoints: str = "../runs/ship/checkpoints"  # psi.pt, alpha.pt, pi.pt
+    baselines: str = "../models/baselines"  # diayn/, curiosity/ (--init diayn | curiosity)
+    building: str = "test"  # the paper trains goal tasks in E_test
+    reward: str = "dense"  # dense | sparse | sparse-slack
+    steps: int = 100_000  # environment steps
+    option_length: int = 5  # L: steps per chosen subroutine
+    clip_start_prev: Literal["stay", "episode"] = "stay"  # π's a_prev when μ picks a new z (as train_subroutines)
     eval_episodes: int = 200
     seed: int = 0
     threads: int = 1
@@ -125,7 +164,14 @@ def match_feature_scale(trunk: nn.Module, reference: nn.Module, obs: torch.Tenso
     factor. ψ's features are ~20x larger than α's (it reads motion from a pair, and a single
     frame twice is far from its data), which saturates fresh GRU gates; ReLU is positively
     homogeneous, so this changes the features' scale and nothing else."""
-    c = float(reference(obs).pow(2).mean().sqrt() / trunk(obs).pow(2).mean().sqrt().clamp_min(1e-8))
+    return scale_features(trunk, obs, float(reference(obs).pow(2).mean().sqrt()))
+
+
+@torch.no_grad()
+def scale_features(trunk: nn.Module, obs: torch.Tensor, target_rms: float) -> float:
+    """Scale `trunk`'s last layer so its features' RMS on `obs` is `target_rms`; returns the
+    factor (exact: ReLU is positively homogeneous)."""
+    c = float(target_rms / trunk(obs).pow(2).mean().sqrt().clamp_min(1e-8))
     trunk.fc.weight.mul_(c)
     trunk.fc.bias.mul_(c)
     return c
@@ -154,9 +200,35 @@ def build_policy(args: HrlArgs) -> tuple[MetaController, SubroutinePolicy, Criti
         source = f"image trunks from {ckpt / 'psi.pt'} (features x {c:.4f} to α's RMS), heads random"
     elif args.init == "random":
         source = "random"
+    elif args.init in ("diayn", "curiosity"):
+        from .checkpoints import net_from_onnx
+
+        path = Path(args.baselines) / args.init / "subroutine.onnx"
+        if not path.is_file():
+            raise SystemExit(f"--init {args.init}: no {path} (train and select it, or pass --baselines)")
+        learned, learned_spec, _ = net_from_onnx(path, SubroutinePolicy)
+        copy_subroutine_policy(learned, pi)
+        mu.trunk.load_state_dict(learned.trunk.state_dict())
+        source = f"π from {path} (K = {learned_spec.num_subroutines}), μ's trunk from it, μ's head random"
     else:
         raise SystemExit(f"--init {args.init!r}: expected one of {', '.join(INITS)}")
     return mu, pi, critic, spec, source
+
+
+def copy_subroutine_policy(src: SubroutinePolicy, dst: SubroutinePolicy) -> None:
+    """`src`'s weights into `dst`, whose K may differ: where `src` has one z (a flat policy),
+    its z column goes to every one of `dst`'s, so `dst` acts as `src` whatever z."""
+    state = {k: v.clone() for k, v in src.state_dict().items()}
+    k_src, k_dst = src.gru.ih.in_features, dst.gru.ih.in_features
+    if k_src != k_dst:
+        feat = src.trunk.fc.out_features
+        k_in = k_src - feat - NUM_ACTIONS
+        if k_in != 1:
+            raise SystemExit(f"cannot map a policy of K = {k_in} onto K = {k_dst - feat - NUM_ACTIONS}")
+        w = state["gru.ih.weight"]
+        k_out = k_dst - feat - NUM_ACTIONS
+        state["gru.ih.weight"] = torch.cat([w[:, :feat], w[:, feat:feat + 1].repeat(1, k_out), w[:, feat + 1:]], 1)
+    dst.load_state_dict(state)
 
 
 def split_obs(obs, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -398,22 +470,9 @@ def train(args: HrlArgs) -> dict:
         adv = gae(torch.stack(rewards), batch["value"], torch.stack(dones), roll.value(), args.gamma, args.gae,
                   torch.stack(bootstrap) if args.bootstrap_truncation else None)
         returns = adv + batch["value"]
-        for _ in range(args.epochs):
-            order = torch.randperm(args.envs, generator=gen)
-            for idx in order.chunk(args.minibatches):
-                part = {key: v[:, idx] for key, v in batch.items()}
-                logp, ent, value = rescore(mu, pi, critic, part, h0[idx], spec.num_subroutines)
-                a = adv[:, idx]
-                a = (a - a.mean()) / (a.std() + 1e-8)
-                ratio = (logp - part["logp"]).exp()
-                clipped = ratio.clamp(1.0 - args.clip, 1.0 + args.clip)
-                policy_loss = -torch.min(ratio * a, clipped * a).mean()
-                value_loss = 0.5 * (returns[:, idx] - value).pow(2).mean()
-                loss = policy_loss + args.value_coef * value_loss - args.entropy * ent.mean()
-                opt.zero_grad()
-                loss.backward()
-                nn.utils.clip_grad_norm_(heads, args.max_grad_norm)
-                opt.step()
+        value_loss, ent = ppo_update(
+            args, opt, heads, batch, adv, returns,
+            lambda part, idx: rescore(mu, pi, critic, part, h0[idx], spec.num_subroutines), gen)
         if update % 25 == 0 or update == updates - 1:
             rate = np.mean(recent) if recent else float("nan")
             print(

@@ -38,6 +38,8 @@ pub enum AgentError {
     Ring(#[from] RingError),
     #[error("fixed z = {z} but the models have only K = {k} subroutines")]
     FixedZOutOfRange { z: usize, k: usize },
+    #[error("z from the affordance model, but no affordance model is loaded (a policy alone runs uniform or fixed z)")]
+    NoAffordance,
     #[error("the agent runs one robot: models must be loaded at batch 1, found {0}")]
     Batch(usize),
     #[error("the chooser runs at batch {chooser}, π at batch {subroutine}")]
@@ -232,29 +234,46 @@ impl From<&ZMode> for ZRule {
 }
 
 /// The exploration chooser: α, uniform or fixed z by its [`ZRule`]. α stays loaded whatever
-/// the rule, so one set of nets runs every method of the evaluation.
+/// the rule, so one set of nets runs every method of the evaluation; a chooser made with
+/// [`uniform`](Self::uniform) has no α (a learned baseline's policy alone) and refuses the
+/// affordance rule.
 pub struct ExploreChooser {
-    affordance: AffordanceChooser,
+    affordance: Option<AffordanceChooser>,
+    k: usize,
     rule: ZRule,
 }
 
 impl ExploreChooser {
     /// Refuses a fixed z that is not one of α's K subroutines.
     pub fn new(affordance: Affordance, rule: ZRule) -> Result<ExploreChooser, AgentError> {
+        let affordance = AffordanceChooser::new(affordance);
         let mut c = ExploreChooser {
-            affordance: AffordanceChooser::new(affordance),
+            k: affordance.k,
+            affordance: Some(affordance),
             rule: ZRule::Affordance,
         };
         c.set_rule(rule)?;
         Ok(c)
     }
 
+    /// Uniform z over `k` subroutines, no α.
+    pub fn uniform(k: usize) -> ExploreChooser {
+        ExploreChooser {
+            affordance: None,
+            k: k.max(1),
+            rule: ZRule::Uniform,
+        }
+    }
+
     pub fn set_rule(&mut self, rule: ZRule) -> Result<(), AgentError> {
-        let k = self.affordance.k;
+        let k = self.k;
         if let ZRule::Fixed(zs) = &rule {
             if let Some(&z) = zs.iter().find(|&&z| z >= k) {
                 return Err(AgentError::FixedZOutOfRange { z, k });
             }
+        }
+        if rule == ZRule::Affordance && self.affordance.is_none() {
+            return Err(AgentError::NoAffordance);
         }
         self.rule = rule;
         Ok(())
@@ -264,24 +283,28 @@ impl ExploreChooser {
         &self.rule
     }
 
-    pub fn affordance(&self) -> &AffordanceChooser {
-        &self.affordance
+    /// α, unless this chooser was made without one.
+    pub fn affordance(&self) -> Option<&AffordanceChooser> {
+        self.affordance.as_ref()
     }
 
-    pub fn affordance_mut(&mut self) -> &mut AffordanceChooser {
-        &mut self.affordance
+    pub fn affordance_mut(&mut self) -> Result<&mut AffordanceChooser, AgentError> {
+        self.affordance.as_mut().ok_or(AgentError::NoAffordance)
     }
 }
 
 impl Chooser for ExploreChooser {
     fn num_subroutines(&self) -> usize {
-        self.affordance.k
+        self.k
     }
     fn batch(&self) -> Option<usize> {
-        self.affordance.batch()
+        self.affordance.as_ref().and_then(|a| a.batch())
     }
     fn check(&self, subroutine: &Subroutine) -> Result<(), AgentError> {
-        self.affordance.check(subroutine)
+        match &self.affordance {
+            Some(a) => a.check(subroutine),
+            None => Ok(()),
+        }
     }
     fn choose(
         &mut self,
@@ -290,11 +313,12 @@ impl Chooser for ExploreChooser {
         rngs: &mut [ChaCha8Rng],
         z: &mut [usize],
     ) -> Result<(), AgentError> {
-        let k = self.affordance.k;
-        let zs = match &self.rule {
-            ZRule::Affordance => return self.affordance.choose(obs, due, rngs, z),
-            ZRule::Uniform => None,
-            ZRule::Fixed(zs) => Some(zs),
+        let k = self.k;
+        let zs = match (&self.rule, &mut self.affordance) {
+            (ZRule::Affordance, Some(a)) => return a.choose(obs, due, rngs, z),
+            (ZRule::Affordance, None) => return Err(AgentError::NoAffordance),
+            (ZRule::Uniform, _) => None,
+            (ZRule::Fixed(zs), _) => Some(zs),
         };
         for (b, ((&due, rng), z)) in due.iter().zip(rngs).zip(z).enumerate() {
             if due {
@@ -307,8 +331,8 @@ impl Chooser for ExploreChooser {
         Ok(())
     }
     fn probs(&self, row: usize) -> Option<&[f32]> {
-        match self.rule {
-            ZRule::Affordance => self.affordance.probs(row),
+        match (&self.rule, &self.affordance) {
+            (ZRule::Affordance, Some(a)) => a.probs(row),
             _ => None,
         }
     }

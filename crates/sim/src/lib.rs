@@ -31,4 +31,6 @@ pub mod topdown;
 pub use building::FloorSize;
 pub use error::SimError;
 pub use robot::{random_free_pose, PoseHandle, SimRobot};
-pub use vmsr_runtime::map::{Building, GeodesicField, OccupancyGrid, Region, RegionKind, CELL_M};
+pub use vmsr_runtime::map::{
+    rosmap, Building, GeodesicField, OccupancyGrid, Region, RegionKind, CELL_M,
+};

@@ -189,6 +189,17 @@ pub struct Contract {
     pub task: Option<GoalTask>,
     /// Free text: how the model was made.
     pub producer: Option<String>,
+    /// How much training data the model's method used, as Table 1 counts it (optional):
+    /// environment steps of interaction (random interaction for ψ, reinforcement learning
+    /// for the learned baselines) and video frames.
+    pub samples: TrainingSamples,
+}
+
+/// `vmsr.interaction_samples` and `vmsr.video_frames`: what the method that made a model saw.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct TrainingSamples {
+    pub interaction: Option<u64>,
+    pub video_frames: Option<u64>,
 }
 
 impl Contract {
@@ -339,6 +350,15 @@ impl Contract {
             }
             _ => None,
         };
+        let count = |key: &'static str| -> Result<Option<u64>, NetError> {
+            get(key)
+                .map(|text| {
+                    text.trim().parse::<u64>().map_err(|_| {
+                        err(key, "a non-negative integer".into(), format!("\"{text}\""))
+                    })
+                })
+                .transpose()
+        };
         Ok(Contract {
             role: expected,
             input,
@@ -347,6 +367,10 @@ impl Contract {
             subroutine_length,
             task,
             producer: get("vmsr.producer").map(str::to_string),
+            samples: TrainingSamples {
+                interaction: count("vmsr.interaction_samples")?,
+                video_frames: count("vmsr.video_frames")?,
+            },
         })
     }
 

@@ -8,7 +8,7 @@ pub mod contract;
 pub mod error;
 pub mod model;
 
-pub use contract::{Contract, GoalTask, InputSpec, Role};
+pub use contract::{Contract, GoalTask, InputSpec, Role, TrainingSamples};
 pub use error::NetError;
 pub use model::Model;
 

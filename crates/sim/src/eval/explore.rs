@@ -25,24 +25,41 @@ use vmsr_runtime::control::preprocess::{PreprocessError, Preprocessor};
 use vmsr_runtime::control::EpisodeReport;
 use vmsr_runtime::executor::{AgentError, Decision, Executor, ExploreChooser, ZRule, MAX_HIDDEN};
 use vmsr_runtime::hal::Base;
-use vmsr_runtime::nets::{self, Affordance, NetError, Subroutine};
+use vmsr_runtime::nets::{self, Affordance, NetError, Subroutine, TrainingSamples};
 use vmsr_runtime::pose::Pose;
 
 /// Starts per work unit (fixed, so results do not depend on the thread count).
 pub const STARTS_PER_UNIT: usize = 5;
 
-/// The five methods of Table 1, in the table's order.
+/// The methods of Table 1, in the table's order: three hand-made baselines, two learned
+/// from interaction alone (run only where their models are given), and the subroutines.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Method {
     Random,
     ForwardBias,
     AlwaysForward,
+    /// A flat policy trained on curiosity (Pathak et al. 2017): `curiosity/subroutine.onnx`.
+    Curiosity,
+    /// Skills trained on diversity (DIAYN, Eysenbach et al. 2018), z uniform every T steps:
+    /// `diayn/subroutine.onnx`.
+    Diayn,
     SubroutinesUniform,
     SubroutinesOurs,
 }
 
 impl Method {
-    pub const ALL: [Method; 5] = [
+    pub const ALL: [Method; 7] = [
+        Method::Random,
+        Method::ForwardBias,
+        Method::AlwaysForward,
+        Method::Curiosity,
+        Method::Diayn,
+        Method::SubroutinesUniform,
+        Method::SubroutinesOurs,
+    ];
+
+    /// The methods that need no learned baseline's model.
+    pub const CORE: [Method; 5] = [
         Method::Random,
         Method::ForwardBias,
         Method::AlwaysForward,
@@ -56,14 +73,57 @@ impl Method {
             Method::Random => "random",
             Method::ForwardBias => "forward-bias",
             Method::AlwaysForward => "always-forward",
+            Method::Curiosity => "curiosity",
+            Method::Diayn => "skills (DIAYN)",
             Method::SubroutinesUniform => "subroutines (uniform z)",
             Method::SubroutinesOurs => "subroutines (ours)",
         }
     }
 
+    /// The short name `--methods` takes.
+    pub fn flag(self) -> &'static str {
+        match self {
+            Method::Random => "random",
+            Method::ForwardBias => "forward-bias",
+            Method::AlwaysForward => "always-forward",
+            Method::Curiosity => "curiosity",
+            Method::Diayn => "diayn",
+            Method::SubroutinesUniform => "uniform",
+            Method::SubroutinesOurs => "ours",
+        }
+    }
+
+    /// Parses a `--methods` name.
+    pub fn parse(name: &str) -> Option<Method> {
+        Method::ALL.into_iter().find(|m| m.flag() == name)
+    }
+
     /// A file-name form of the name (`subroutines-ours`).
     pub fn slug(self) -> String {
         self.name().replace(['(', ')'], "").replace(' ', "-")
+    }
+
+    /// The folder of a learned baseline's model under the baselines folder.
+    pub fn baseline_folder(self) -> Option<&'static str> {
+        match self {
+            Method::Curiosity => Some("curiosity"),
+            Method::Diayn => Some("diayn"),
+            _ => None,
+        }
+    }
+
+    /// The key of the method's policy draws: fixed per method (not its place in a run's
+    /// list), so adding a method changes no other method's numbers.
+    fn stream_key(self) -> u64 {
+        match self {
+            Method::Random => 0,
+            Method::ForwardBias => 1,
+            Method::AlwaysForward => 2,
+            Method::SubroutinesUniform => 3,
+            Method::SubroutinesOurs => 4,
+            Method::Curiosity => 5,
+            Method::Diayn => 6,
+        }
     }
 
     fn baseline(self) -> Option<BaselineKind> {
@@ -94,6 +154,10 @@ pub enum ExploreError {
     },
     #[error("model folder {0} does not exist")]
     NoModels(PathBuf),
+    #[error("{method} needs its model {path}, which does not exist (pass --baselines FOLDER, holding curiosity/ and diayn/)")]
+    NoBaseline { method: &'static str, path: PathBuf },
+    #[error("no method to run")]
+    NoMethods,
     #[error(transparent)]
     Net(#[from] NetError),
     #[error(transparent)]
@@ -190,6 +254,20 @@ pub struct ProtocolSettings {
     /// Threads (at least 1).
     pub jobs: usize,
     pub models: PathBuf,
+    /// The methods to run, in table order.
+    pub methods: Vec<Method>,
+    /// Where the learned baselines' models are (`curiosity/`, `diayn/`), if any runs.
+    pub baselines: Option<PathBuf>,
+}
+
+impl ProtocolSettings {
+    /// The model file a learned baseline runs.
+    pub fn baseline_model(&self, method: Method) -> Option<PathBuf> {
+        let folder = method.baseline_folder()?;
+        let [_, _, sub] =
+            nets::model_paths(&self.baselines.clone().unwrap_or_default().join(folder));
+        Some(sub)
+    }
 }
 
 /// One rollout's outcome.
@@ -201,10 +279,14 @@ pub struct RolloutResult {
 }
 
 /// Every rollout of every method: `results[method][start][rollout]`, methods as in
-/// [`Method::ALL`].
+/// `methods`.
 #[derive(Clone, Debug)]
 pub struct ProtocolResults {
     pub protocol: Protocol,
+    /// The methods that ran, in table order.
+    pub methods: Vec<Method>,
+    /// What each method's models were trained on (none for the hand-made baselines).
+    pub samples: Vec<TrainingSamples>,
     pub start_pool: StartPool,
     pub starts: Vec<Pose>,
     pub results: Vec<Vec<Vec<RolloutResult>>>,
@@ -331,8 +413,11 @@ fn robot_seed(seed: u64, start: usize, rollout: usize) -> u64 {
 }
 
 fn policy_rng(seed: u64, method: Method, start: usize, rollout: usize) -> ChaCha8Rng {
-    let m = Method::ALL.iter().position(|&x| x == method).unwrap_or(0) as u64;
-    keyed_rng(seed, STREAM_POLICY, &[m, start as u64, rollout as u64])
+    keyed_rng(
+        seed,
+        STREAM_POLICY,
+        &[method.stream_key(), start as u64, rollout as u64],
+    )
 }
 
 /// Runs a baseline for `steps` steps on `robot`.
@@ -383,9 +468,34 @@ impl BatchedAgent {
         let affordance = Affordance::load(&aff, batch)?;
         let subroutine = Subroutine::load(&sub, batch, MAX_HIDDEN)?;
         let renderer = Renderer::for_config(Arc::clone(building), config)?;
-        let preprocessor = Preprocessor::new(subroutine.model().contract().input);
         let producer = subroutine.model().contract().producer.clone();
         let chooser = ExploreChooser::new(affordance, ZRule::Affordance)?;
+        Self::with_chooser(subroutine, chooser, renderer, config, producer)
+    }
+
+    /// A learned baseline: π alone from `subroutine` at batch `batch`, z uniform every T
+    /// steps (a policy with K = 1 and T beyond the horizon never resets its state).
+    pub fn load_policy(
+        subroutine: &Path,
+        batch: usize,
+        building: &Arc<Building>,
+        config: &Config,
+    ) -> Result<BatchedAgent, ExploreError> {
+        let subroutine = Subroutine::load(subroutine, batch, MAX_HIDDEN)?;
+        let renderer = Renderer::for_config(Arc::clone(building), config)?;
+        let producer = subroutine.model().contract().producer.clone();
+        let chooser = ExploreChooser::uniform(subroutine.num_subroutines());
+        Self::with_chooser(subroutine, chooser, renderer, config, producer)
+    }
+
+    fn with_chooser(
+        subroutine: Subroutine,
+        chooser: ExploreChooser,
+        renderer: Renderer,
+        config: &Config,
+        producer: Option<String>,
+    ) -> Result<BatchedAgent, ExploreError> {
+        let preprocessor = Preprocessor::new(subroutine.model().contract().input);
         Ok(BatchedAgent {
             executor: Executor::new(subroutine, chooser, ActionMode::Sample)?,
             preprocessor,
@@ -393,6 +503,26 @@ impl BatchedAgent {
             frame: RgbImage::new(config.camera.width, config.camera.height),
             producer,
         })
+    }
+
+    /// What the subroutine net was trained on (its metadata).
+    pub fn samples(&self) -> TrainingSamples {
+        self.executor.subroutine().model().contract().samples
+    }
+
+    /// What the subroutine method was trained on: π's counts, or α's where π has none.
+    fn subroutine_samples(&self) -> TrainingSamples {
+        let own = self.samples();
+        let alpha = self
+            .executor
+            .chooser()
+            .affordance()
+            .map(|a| a.net().model().contract().samples)
+            .unwrap_or_default();
+        TrainingSamples {
+            interaction: own.interaction.or(alpha.interaction),
+            video_frames: own.video_frames.or(alpha.video_frames),
+        }
     }
 
     pub fn batch(&self) -> usize {
@@ -427,7 +557,7 @@ impl BatchedAgent {
         let batch = self.batch();
         self.render(poses.iter().copied().take(batch))?;
         let (frames, chooser) = self.executor.frames_and_chooser()?;
-        Ok(chooser.affordance_mut().softmax(frames)?.to_vec())
+        Ok(chooser.affordance_mut()?.softmax(frames)?.to_vec())
     }
 
     /// Runs `robots.len()` (≤ batch) episodes of `steps` steps together, row `b` drawing from
@@ -465,6 +595,83 @@ impl BatchedAgent {
     }
 }
 
+/// The nets a worker runs: α + π for the subroutine methods, a policy per learned baseline.
+struct Agents {
+    subroutines: Option<BatchedAgent>,
+    learned: Vec<(Method, BatchedAgent)>,
+}
+
+impl Agents {
+    fn load(
+        settings: &ProtocolSettings,
+        batch: usize,
+        building: &Arc<Building>,
+        config: &Config,
+    ) -> Result<Agents, ExploreError> {
+        let wants = |m: Method| settings.methods.contains(&m);
+        let subroutines = (wants(Method::SubroutinesOurs) || wants(Method::SubroutinesUniform))
+            .then(|| BatchedAgent::load(&settings.models, batch, building, config))
+            .transpose()?;
+        let learned = settings
+            .methods
+            .iter()
+            .filter_map(|&m| settings.baseline_model(m).map(|path| (m, path)))
+            .map(|(m, path)| {
+                Ok((
+                    m,
+                    BatchedAgent::load_policy(&path, batch, building, config)?,
+                ))
+            })
+            .collect::<Result<Vec<_>, ExploreError>>()?;
+        Ok(Agents {
+            subroutines,
+            learned,
+        })
+    }
+
+    /// The agent that runs `method`, and the z rule it runs with.
+    fn for_method(&mut self, method: Method) -> Option<(&mut BatchedAgent, ZRule)> {
+        match method {
+            Method::SubroutinesOurs => self.subroutines.as_mut().map(|a| (a, ZRule::Affordance)),
+            Method::SubroutinesUniform => self.subroutines.as_mut().map(|a| (a, ZRule::Uniform)),
+            _ => self
+                .learned
+                .iter_mut()
+                .find(|(m, _)| *m == method)
+                .map(|(_, a)| (a, ZRule::Uniform)),
+        }
+    }
+
+    /// (K, T, producer) of the subroutine models, and each method's training samples.
+    fn describe(&self, methods: &[Method]) -> ModelInfo {
+        let (k, t, producer) = self.subroutines.as_ref().map_or((0, 0, None), |a| {
+            (a.num_subroutines(), a.subroutine_length(), a.producer())
+        });
+        let samples = methods
+            .iter()
+            .map(|&m| match m {
+                Method::SubroutinesOurs | Method::SubroutinesUniform => self
+                    .subroutines
+                    .as_ref()
+                    .map(|a| a.subroutine_samples())
+                    .unwrap_or_default(),
+                _ => self
+                    .learned
+                    .iter()
+                    .find(|(x, _)| *x == m)
+                    .map(|(_, a)| a.samples())
+                    .unwrap_or(TrainingSamples {
+                        interaction: Some(0),
+                        video_frames: Some(0),
+                    }),
+            })
+            .collect();
+        (k, t, producer, samples)
+    }
+}
+
+type ModelInfo = (usize, usize, Option<String>, Vec<TrainingSamples>);
+
 /// Runs the whole protocol. `progress` is called with the number of rollouts just finished.
 pub fn run_protocol(
     building: &Arc<Building>,
@@ -481,8 +688,19 @@ pub fn run_protocol(
             return Err(ExploreError::Zero { field });
         }
     }
+    if settings.methods.is_empty() {
+        return Err(ExploreError::NoMethods);
+    }
     if !settings.models.is_dir() {
         return Err(ExploreError::NoModels(settings.models.clone()));
+    }
+    for &m in &settings.methods {
+        if let Some(path) = settings.baseline_model(m).filter(|p| !p.is_file()) {
+            return Err(ExploreError::NoBaseline {
+                method: m.name(),
+                path,
+            });
+        }
     }
     let (starts, start_pool) = choose_starts(
         building,
@@ -495,15 +713,12 @@ pub fn run_protocol(
     let batch = STARTS_PER_UNIT.min(settings.starts) * settings.rollouts;
     let next = AtomicUsize::new(0);
     let slots: Mutex<Vec<Option<UnitOut>>> = Mutex::new(vec![None; units]);
-    let model_info: Mutex<Option<(usize, usize, Option<String>)>> = Mutex::new(None);
+    let model_info: Mutex<Option<ModelInfo>> = Mutex::new(None);
     let jobs = settings.jobs.clamp(1, units.max(1));
     let worker = || -> Result<(), ExploreError> {
-        let mut agent = BatchedAgent::load(&settings.models, batch, building, config)?;
-        *model_info.lock().unwrap_or_else(PoisonError::into_inner) = Some((
-            agent.num_subroutines(),
-            agent.subroutine_length(),
-            agent.producer(),
-        ));
+        let mut agents = Agents::load(settings, batch, building, config)?;
+        *model_info.lock().unwrap_or_else(PoisonError::into_inner) =
+            Some(agents.describe(&settings.methods));
         let mut solver = GeodesicSolver::new(&building.grid);
         loop {
             let u = next.fetch_add(1, Ordering::SeqCst);
@@ -516,7 +731,7 @@ pub fn run_protocol(
                 building,
                 config,
                 settings,
-                &mut agent,
+                &mut agents,
                 &mut solver,
                 progress,
             )?;
@@ -533,8 +748,9 @@ pub fn run_protocol(
     for o in outcomes {
         o?;
     }
-    let mut results: Vec<Vec<Vec<RolloutResult>>> = vec![Vec::new(); Method::ALL.len()];
-    let mut union_adt_m: Vec<Vec<f32>> = vec![Vec::new(); Method::ALL.len()];
+    let n = settings.methods.len();
+    let mut results: Vec<Vec<Vec<RolloutResult>>> = vec![Vec::new(); n];
+    let mut union_adt_m: Vec<Vec<f32>> = vec![Vec::new(); n];
     for unit in slots.into_inner().unwrap_or_else(PoisonError::into_inner) {
         let (unit, unions) = unit.ok_or(ExploreError::Worker)?;
         for (m, per_start) in unit.into_iter().enumerate() {
@@ -544,12 +760,14 @@ pub fn run_protocol(
             union_adt_m[m].extend(per_start);
         }
     }
-    let (k, t, producer) = model_info
+    let (k, t, producer, samples) = model_info
         .into_inner()
         .unwrap_or_else(PoisonError::into_inner)
-        .unwrap_or((0, 0, None));
+        .unwrap_or((0, 0, None, vec![TrainingSamples::default(); n]));
     Ok(ProtocolResults {
         protocol: settings.protocol,
+        methods: settings.methods.clone(),
+        samples,
         start_pool,
         starts,
         results,
@@ -568,7 +786,7 @@ fn run_unit(
     building: &Arc<Building>,
     config: &Config,
     settings: &ProtocolSettings,
-    agent: &mut BatchedAgent,
+    agents: &mut Agents,
     solver: &mut GeodesicSolver,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<UnitOut, ExploreError> {
@@ -591,8 +809,9 @@ fn run_unit(
             .collect()
     };
     let turn_rad = config.robot.turn_deg.to_radians();
-    let mut tracks_per_method: Vec<Vec<EpisodeReport>> = Vec::with_capacity(Method::ALL.len());
-    for method in Method::ALL {
+    let n = settings.methods.len();
+    let mut tracks_per_method: Vec<Vec<EpisodeReport>> = Vec::with_capacity(n);
+    for &method in &settings.methods {
         let mut robots = make_robots();
         let mut rngs: Vec<ChaCha8Rng> = keys
             .iter()
@@ -605,19 +824,15 @@ fn run_unit(
                 .map(|(robot, rng)| run_baseline(kind, robot, turn_rad, settings.steps, rng))
                 .collect(),
             None => {
-                let rule = if method == Method::SubroutinesOurs {
-                    ZRule::Affordance
-                } else {
-                    ZRule::Uniform
-                };
+                let (agent, rule) = agents.for_method(method).ok_or(ExploreError::NoMethods)?;
                 agent.run(&mut robots, &mut rngs, rule, settings.steps)?
             }
         };
         progress(keys.len() as u64);
         tracks_per_method.push(tracks);
     }
-    let mut out: Vec<Vec<Vec<RolloutResult>>> = vec![Vec::new(); Method::ALL.len()];
-    let mut unions: Vec<Vec<f32>> = vec![Vec::new(); Method::ALL.len()];
+    let mut out: Vec<Vec<Vec<RolloutResult>>> = vec![Vec::new(); n];
+    let mut unions: Vec<Vec<f32>> = vec![Vec::new(); n];
     for (s, start) in starts.iter().enumerate().take(last).skip(first) {
         let field = solver.start_field(start);
         for (m, tracks) in tracks_per_method.iter().enumerate() {

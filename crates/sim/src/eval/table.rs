@@ -24,6 +24,11 @@ pub struct MethodSummary {
     pub max_distance_rollout_mean_m: Option<MeanCi>,
     /// Per start: (ADT m, max distance m, collision rate %), by the protocol's rule.
     pub per_start: Vec<[f64; 3]>,
+    /// What the method learned from, as the paper counts it: environment steps of
+    /// interaction and video frames (0 and 0 for the hand-made baselines; `None` where the
+    /// models do not say).
+    pub interaction_samples: Option<u64>,
+    pub video_frames: Option<u64>,
 }
 
 /// A start's (ADT, max distance, collision rate %) and its rollouts' mean max distance.
@@ -62,13 +67,15 @@ fn start_figures(protocol: Protocol, rollouts: &[RolloutResult], union_adt: f32)
     }
 }
 
-/// Summaries in [`Method::ALL`] order; intervals seeded from `seed`.
+/// Summaries in the results' method order; intervals seeded from `seed` and the method.
 pub fn summarise(results: &ProtocolResults, seed: u64) -> Vec<MethodSummary> {
-    Method::ALL
+    results
+        .methods
         .iter()
         .zip(&results.results)
         .enumerate()
         .map(|(m, (method, per_start))| {
+            let samples = results.samples.get(m).copied().unwrap_or_default();
             let unions = results.union_adt_m.get(m);
             let figures: Vec<[f64; 4]> = per_start
                 .iter()
@@ -79,10 +86,11 @@ pub fn summarise(results: &ProtocolResults, seed: u64) -> Vec<MethodSummary> {
                 })
                 .collect();
             let column = |c: usize| -> Vec<f64> { figures.iter().map(|v| v[c]).collect() };
+            let key = bootstrap_key(method.name()).unwrap_or(m as u64);
             let ci = |c: usize| {
                 bootstrap_mean_ci(
                     &column(c),
-                    seed ^ ((m as u64) << 8 | c as u64),
+                    seed ^ (key << 8 | c as u64),
                     BOOTSTRAP_RESAMPLES,
                 )
             };
@@ -94,9 +102,38 @@ pub fn summarise(results: &ProtocolResults, seed: u64) -> Vec<MethodSummary> {
                 max_distance_rollout_mean_m: (results.protocol == Protocol::PaperCode)
                     .then(|| ci(3)),
                 per_start: figures.iter().map(|f| [f[0], f[1], f[2]]).collect(),
+                interaction_samples: samples.interaction,
+                video_frames: samples.video_frames,
             }
         })
         .collect()
+}
+
+/// A method's key in its intervals' seeds: fixed per method (the core five keep the places
+/// they had before the learned baselines joined), so a run of some methods gives each the
+/// intervals it has in a run of all.
+fn bootstrap_key(name: &str) -> Option<u64> {
+    let method = Method::ALL.into_iter().find(|m| m.name() == name)?;
+    Some(match Method::CORE.iter().position(|&x| x == method) {
+        Some(p) => p as u64,
+        None => 16 + Method::ALL.iter().position(|&x| x == method)? as u64,
+    })
+}
+
+/// `1,000,448`; `n/a` when unknown.
+fn count(n: Option<u64>) -> String {
+    let Some(n) = n else {
+        return "n/a".into();
+    };
+    let digits = n.to_string();
+    let mut out = String::new();
+    for (i, ch) in digits.chars().enumerate() {
+        if i > 0 && (digits.len() - i) % 3 == 0 {
+            out.push(',');
+        }
+        out.push(ch);
+    }
+    out
 }
 
 fn cell(v: &MeanCi) -> String {
@@ -104,14 +141,15 @@ fn cell(v: &MeanCi) -> String {
 }
 
 /// The table in Markdown: one row per method, `mean [lo, hi]` cells (and the rollouts' mean
-/// max distance as a fifth column where the protocol has it).
+/// max distance as a fifth column where the protocol has it), then what each method learned
+/// from: interaction samples and video frames, as the paper counts them.
 pub fn markdown(rows: &[MethodSummary]) -> String {
     let extra = rows.iter().any(|r| r.max_distance_rollout_mean_m.is_some());
     let mut s = String::from("| method | ADT (m) ↓ | max distance (m) ↑ | collision rate (%) ↓ |");
     s.push_str(if extra {
-        " max distance, rollout mean (m) ↑ |\n|---|---|---|---|---|\n"
+        " max distance, rollout mean (m) ↑ | interaction samples | video frames |\n|---|---|---|---|---|---|---|\n"
     } else {
-        "\n|---|---|---|---|\n"
+        " interaction samples | video frames |\n|---|---|---|---|---|---|\n"
     });
     for r in rows {
         s.push_str(&format!(
@@ -124,7 +162,11 @@ pub fn markdown(rows: &[MethodSummary]) -> String {
         if let Some(m) = &r.max_distance_rollout_mean_m {
             s.push_str(&format!(" {} |", cell(m)));
         }
-        s.push('\n');
+        s.push_str(&format!(
+            " {} | {} |\n",
+            count(r.interaction_samples),
+            count(r.video_frames)
+        ));
     }
     s
 }
@@ -175,6 +217,7 @@ pub fn paired_differences(rows: &[MethodSummary], seed: u64) -> Vec<PairedDiffer
         .enumerate()
         .filter(|(_, r)| r.method != ours.method && r.per_start.len() == ours.per_start.len())
         .map(|(m, other)| {
+            let m = bootstrap_key(other.method).unwrap_or(m as u64) as usize;
             let diff = |c: usize| {
                 let d: Vec<f64> = ours
                     .per_start
@@ -233,6 +276,8 @@ mod tests {
             collision_rate_pct: ci(coll),
             max_distance_rollout_mean_m: None,
             per_start: vec![],
+            interaction_samples: Some(0),
+            video_frames: None,
         }
     }
 
@@ -245,7 +290,11 @@ mod tests {
             row(Method::SubroutinesOurs, 7.7, 27.8, 12.0),
         ];
         let md = markdown(&rows);
-        assert!(md.contains("| subroutines (ours) | 7.70 [6.70, 8.70] | 27.80 [26.80, 28.80] |"));
+        assert!(md.contains(
+            "| subroutines (ours) | 7.70 [6.70, 8.70] | 27.80 [26.80, 28.80] | 12.00 [11.00, 13.00] | 0 | n/a |"
+        ));
+        assert_eq!(count(Some(1_000_448)), "1,000,448");
+        assert_eq!(count(Some(999)), "999");
         assert_eq!(md.lines().count(), 6);
         assert_eq!(ours_beats_baselines(&rows), [true, true, true]);
         rows[3].collision_rate_pct.mean = 70.0;

@@ -8,7 +8,7 @@
 use crate::render::{CameraModel, Renderer};
 use crate::tasks::error::TaskError;
 use crate::tasks::goal::{Episode, GoalSampler, Task};
-use crate::tasks::scoring::{spl, RewardKind, Scoring};
+use crate::tasks::scoring::{spl, RewardKind, Scoring, Verdict};
 use crate::{Building, GeodesicField, SimRobot};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -257,6 +257,14 @@ impl GoalEnv {
             self.config
                 .scoring
                 .judge(action, self.at_goal(&after), self.info.steps, self.budget);
+        // Explore has no goal to stop at: only the budget ends it.
+        let verdict = match self.config.task {
+            Task::Explore => Verdict {
+                done: self.info.steps >= self.budget,
+                success: false,
+            },
+            _ => verdict,
+        };
         self.info.success = verdict.success;
         self.info.spl = spl(
             verdict.success,
@@ -264,7 +272,10 @@ impl GoalEnv {
             self.info.path_length,
         );
         self.done = verdict.done;
-        let reward = self.config.reward.reward(progress, verdict.success);
+        let reward = match self.config.task {
+            Task::Explore => 0.0,
+            _ => self.config.reward.reward(progress, verdict.success),
+        };
         self.observe(frame, goal)?;
         Ok(Step {
             reward,
@@ -323,8 +334,8 @@ impl GoalEnv {
     }
 
     /// Distance field of the current goal (for oracles and pictures; a PointGoal field is
-    /// finite only within its current bound).
-    pub fn field(&self) -> &GeodesicField {
+    /// finite only within its current bound); none for Explore.
+    pub fn field(&self) -> Option<&GeodesicField> {
         self.sampler.field()
     }
 

@@ -11,6 +11,10 @@
 //! generated buildings have two), the start is 10..=23 steps from the nearest, and the agent
 //! is told nothing (a zero goal vector): it has to find the place from what it sees.
 //!
+//! Explore: no goal at all. A start anywhere the robot fits, a zero goal vector, no reward
+//! (0 every step) and no success; the episode ends when its budget is spent. It is the world
+//! of the skill-learning baselines (DIAYN, curiosity), whose rewards are their own.
+//!
 //! Geodesic fields, the costly part. AreaGoal's goal never changes, so one field over the whole
 //! building is computed once and shared by every environment. PointGoal's goal changes every
 //! episode, so each environment keeps one reusable bucket-queue search (`WeightedSearch`, which
@@ -37,6 +41,8 @@ use vmsr_runtime::pose::Pose;
 pub const FIELD_MARGIN_M: f32 = 2.0;
 /// Poses drawn (AreaGoal starts, PointGoal goals) before an episode is given up.
 const START_TRIES: usize = 500;
+/// Steps of an Explore episode unless a budget is given: ten 10-step subroutines.
+pub const EXPLORE_BUDGET: u32 = 100;
 /// Start cells tried per PointGoal goal (a cell in range may not fit the robot's disc).
 const START_PICKS: usize = 20;
 
@@ -47,17 +53,20 @@ pub enum Task {
     PointGoal,
     /// Go to the nearest region of a kind (paper: the washroom).
     AreaGoal(RegionKind),
+    /// No goal: wander for the budget (rewards are the learner's own).
+    Explore,
 }
 
 impl Task {
     /// Names [`Task::parse`] accepts.
-    pub const NAMES: &'static str = "pointgoal, areagoal";
+    pub const NAMES: &'static str = "pointgoal, areagoal, explore";
 
-    /// `pointgoal` or `areagoal` (the nearest washroom).
+    /// `pointgoal`, `areagoal` (the nearest washroom) or `explore`.
     pub fn parse(name: &str) -> Result<Task, TaskError> {
         match name {
             "pointgoal" => Ok(Task::PointGoal),
             "areagoal" => Ok(Task::AreaGoal(RegionKind::Washroom)),
+            "explore" => Ok(Task::Explore),
             _ => Err(TaskError::UnknownName {
                 what: "task",
                 name: name.to_string(),
@@ -70,23 +79,33 @@ impl Task {
         match self {
             Task::PointGoal => "pointgoal",
             Task::AreaGoal(_) => "areagoal",
+            Task::Explore => "explore",
         }
     }
 
-    /// Geodesic distance of the start from the goal, in forward steps (paper, RL setup).
+    /// Geodesic distance of the start from the goal, in forward steps (paper, RL setup);
+    /// Explore has no goal, so any start.
     pub fn start_steps(self) -> (u32, u32) {
         match self {
             Task::PointGoal => (10, 17),
             Task::AreaGoal(_) => (10, 23),
+            Task::Explore => (0, u32::MAX),
         }
     }
 
-    /// Default step budget (the contract's, [`GoalTask::default_budget`]).
+    /// Default step budget (the contract's, [`GoalTask::default_budget`]; Explore:
+    /// [`EXPLORE_BUDGET`]).
     pub fn default_budget(self) -> u32 {
         match self {
             Task::PointGoal => GoalTask::PointGoal.default_budget(),
             Task::AreaGoal(_) => GoalTask::AreaGoal.default_budget(),
+            Task::Explore => EXPLORE_BUDGET,
         }
+    }
+
+    /// Whether the task tells the agent a goal vector (PointGoal; the others give zeros).
+    pub fn has_goal(self) -> bool {
+        matches!(self, Task::PointGoal)
     }
 }
 
@@ -121,6 +140,8 @@ enum GoalField {
         goal_cell: (i64, i64),
         limit: f32,
     },
+    /// Explore: no goal (every distance 0).
+    None,
 }
 
 /// Draws episodes of one task in one building and answers "how far is the goal from here".
@@ -164,6 +185,7 @@ impl GoalSampler {
                 goal_cell: (0, 0),
                 limit: 0.0,
             },
+            Task::Explore => GoalField::None,
         };
         Ok(GoalSampler {
             task,
@@ -179,11 +201,12 @@ impl GoalSampler {
     }
 
     /// The distance field of the current episode's goal (for PointGoal, finite only within
-    /// its current bound).
-    pub fn field(&self) -> &GeodesicField {
+    /// its current bound); none for Explore.
+    pub fn field(&self) -> Option<&GeodesicField> {
         match &self.field {
-            GoalField::Shared(f) => f,
-            GoalField::Bounded { search, .. } => search.field(),
+            GoalField::Shared(f) => Some(f),
+            GoalField::Bounded { search, .. } => Some(search.field()),
+            GoalField::None => None,
         }
     }
 
@@ -198,12 +221,20 @@ impl GoalSampler {
     pub fn sample(&mut self, rng: &mut ChaCha8Rng) -> Result<Episode, TaskError> {
         let (lo, hi) = self.range_m();
         let building = Arc::clone(&self.building);
+        if matches!(self.field, GoalField::None) {
+            return Ok(Episode {
+                start: random_free_pose(&building, self.radius_m, rng)?,
+                goal: None,
+                geodesic_start: 0.0,
+            });
+        }
         let g = &building.grid;
         for _ in 0..START_TRIES {
             // AreaGoal: the start; PointGoal: the goal.
             let drawn = random_free_pose(&building, self.radius_m, rng)?;
             let drawn_cell = g.cell_of(drawn.x, drawn.y);
             match &mut self.field {
+                GoalField::None => unreachable!("an Explore start returned above"),
                 GoalField::Shared(field) => {
                     let d = field.distance(drawn_cell.0, drawn_cell.1);
                     if d >= lo && d <= hi {
@@ -276,6 +307,7 @@ impl GoalSampler {
     pub fn distance(&mut self, x: f32, y: f32) -> f32 {
         let (i, j) = self.building.grid.cell_of(x, y);
         match &mut self.field {
+            GoalField::None => 0.0,
             GoalField::Shared(field) => field.distance(i, j),
             GoalField::Bounded {
                 search,

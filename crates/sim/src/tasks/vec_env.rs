@@ -46,6 +46,7 @@ pub struct VecEnv {
     seeds: Vec<u64>,
     frame_len: usize,
     scoring: Scoring,
+    task: Task,
     own: OwnBatch,
     last_episode: Vec<Option<EpisodeInfo>>,
     /// `[N, H, W, 3]`: each environment's last finished episode's last frame.
@@ -82,6 +83,25 @@ impl VecEnv {
         n: usize,
         seed: u64,
     ) -> Result<VecEnv, TaskError> {
+        VecEnv::across(&[building], config, n, seed)
+    }
+
+    /// `n` environments spread over `buildings` (environment `i` in building `i % len`, so
+    /// a training split's floors take turns), seeded `seed + i`; each building's scene and
+    /// AreaGoal field are computed once. At least one building.
+    pub fn across(
+        buildings: &[Arc<Building>],
+        config: GoalEnvConfig,
+        n: usize,
+        seed: u64,
+    ) -> Result<VecEnv, TaskError> {
+        if buildings.is_empty() {
+            return Err(TaskError::Setting {
+                key: "buildings",
+                value: "none".into(),
+                expected: "at least one building",
+            });
+        }
         if n == 0 || n > MAX_ENVS {
             return Err(TaskError::Setting {
                 key: "n",
@@ -90,19 +110,26 @@ impl VecEnv {
             });
         }
         config.validate()?;
-        let renderer = Renderer::new(Arc::clone(&building), config.camera)?;
-        let shared = match config.task {
-            Task::AreaGoal(kind) => Some(area_field(&building, kind)?),
-            Task::PointGoal => None,
-        };
+        let parts = buildings
+            .iter()
+            .map(|building| {
+                let renderer = Renderer::new(Arc::clone(building), config.camera)?;
+                let shared = match config.task {
+                    Task::AreaGoal(kind) => Some(area_field(building, kind)?),
+                    Task::PointGoal | Task::Explore => None,
+                };
+                Ok((renderer, shared))
+            })
+            .collect::<Result<Vec<_>, TaskError>>()?;
         let envs = (0..n)
             .map(|i| {
+                let b = i % buildings.len();
                 GoalEnv::with_parts(
-                    Arc::clone(&building),
+                    Arc::clone(&buildings[b]),
                     config.clone(),
                     seed.wrapping_add(i as u64),
-                    renderer.clone(),
-                    shared.clone(),
+                    parts[b].0.clone(),
+                    parts[b].1.clone(),
                 )
             })
             .collect::<Result<Vec<_>, _>>()?;
@@ -112,6 +139,7 @@ impl VecEnv {
             seeds: (0..n).map(|i| seed.wrapping_add(i as u64)).collect(),
             frame_len,
             scoring: config.scoring,
+            task: config.task,
             own: OwnBatch {
                 frames: vec![0; n * frame_len],
                 goals: vec![0.0; n * 2],
@@ -248,7 +276,8 @@ impl VecEnv {
             let step = env.step(action, frame, goal)?;
             out.rewards[i] = step.reward;
             out.dones[i] = u8::from(step.done);
-            let terminated = step.done && ended_by_task(self.scoring, action, &step.info);
+            let terminated =
+                step.done && ended_by_task(self.task, self.scoring, action, &step.info);
             self.terminated[i] = terminated;
             self.truncated[i] = step.done && !terminated;
             if step.done {
@@ -337,9 +366,11 @@ impl VecEnv {
 }
 
 /// Whether a step that ended its episode ended it through the task rather than the budget
-/// (the two ways [`Scoring::judge`] ends one): success, or habitat's STOP.
-fn ended_by_task(scoring: Scoring, action: Action, info: &EpisodeInfo) -> bool {
-    info.success || (scoring == Scoring::Habitat && action == Action::Stay)
+/// (the two ways [`Scoring::judge`] ends one): success, or habitat's STOP. Explore ends only
+/// with its budget.
+fn ended_by_task(task: Task, scoring: Scoring, action: Action, info: &EpisodeInfo) -> bool {
+    task != Task::Explore
+        && (info.success || (scoring == Scoring::Habitat && action == Action::Stay))
 }
 
 #[cfg(test)]
