@@ -64,10 +64,6 @@ struct Finished {
     truncated: bool,
 }
 
-/// N PointGoal / AreaGoal environments in one building, stepped together (gym vector-env
-/// convention: a finished environment is reset at once; its frame is the new episode's first,
-/// its finished episode is reported in `infos` and its last frame and goal are kept in
-/// `final_frames` / `final_goals`).
 /// The buildings of `building` (one named building, or every floor of a split such as
 /// `train-inverse`), or the ROS map `map` (its YAML file) instead, and the name to report.
 fn load_buildings(
@@ -97,6 +93,10 @@ fn load_buildings(
     Ok((buildings, building.to_string()))
 }
 
+/// N PointGoal / AreaGoal / Explore environments in one building (or across a split's floors),
+/// stepped together (gym vector-env convention: a finished environment is reset at once; its
+/// frame is the new episode's first, its finished episode is reported in `infos` and its last
+/// frame and goal are kept in `final_frames` / `final_goals`).
 #[pyclass(module = "vmsr_env", name = "VecEnv")]
 struct VecEnv {
     env: vmsr_sim::tasks::VecEnv,
@@ -185,7 +185,7 @@ impl VecEnv {
         self.env.len()
     }
 
-    /// The task's name: `pointgoal` or `areagoal`.
+    /// The task's name: `pointgoal`, `areagoal` or `explore`.
     #[getter]
     fn task(&self) -> &'static str {
         self.task.name()

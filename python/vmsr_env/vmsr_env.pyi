@@ -1,5 +1,6 @@
 """Type stubs of the Rust extension module (python/src/lib.rs)."""
 
+import os
 from typing import Sequence
 
 import numpy as np
@@ -25,6 +26,7 @@ class VecEnv:
         reward: str = "dense",
         scoring: str = "paper",
         budget: int | None = None,
+        map: str | os.PathLike | None = None,
     ) -> None: ...
     @property
     def n(self) -> int: ...

@@ -117,3 +117,23 @@ def test_exported_baselines_run_in_the_exploration_table(psi, tmp_path, vmsr_bin
                           "--baselines", str(tmp_path / "nothing-here"), "--out", str(tmp_path / "e2")],
                          cwd=REPO, capture_output=True, text=True)
     assert bad.returncode != 0 and "nothing-here" in bad.stderr
+
+
+def test_the_checkpoint_is_picked_on_val_and_exported(psi, tmp_path, vmsr_binary):
+    from vmsr_train.export import read_metadata
+    from vmsr_train.select_baseline import main as select
+    from vmsr_train.train_curiosity import main as curiosity
+
+    run = tmp_path / "cur"
+    curiosity(["--out", str(run), "--psi", str(psi), "--envs", "4", "--rollout", "8", "--steps", "64",
+               "--checkpoint-every", "32"])
+    out = tmp_path / "picked"
+    summary = select(["--run", str(run), "--method", "curiosity", "--out", str(out), "--vmsr", str(vmsr_binary),
+                      "--starts", "2", "--rollouts", "1"])
+    assert [r["env_steps"] for r in summary["checkpoints"]] == [32, 64]
+    best = min(summary["checkpoints"], key=lambda r: r["adt_m"])
+    assert summary["chosen"] == best and "val" in summary["rule"]
+    assert read_metadata(out / "subroutine.onnx")["vmsr.interaction_samples"] == str(best["env_steps"])
+    assert json.loads((out / "selection.json").read_text())["chosen"] == best
+    with pytest.raises(SystemExit, match="no checkpoints"):
+        select(["--run", str(tmp_path / "empty"), "--method", "diayn", "--out", str(tmp_path / "x")])
