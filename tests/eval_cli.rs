@@ -227,5 +227,22 @@ fn bad_input_is_refused_with_a_clear_message() {
         &eval(&map, &out, &["--protocol", "paper-noise"]),
         "invalid value 'paper-noise'",
     );
+    refused(
+        &eval(&map, &out, &["--methods", "random,telepathy"]),
+        "unknown method `telepathy`",
+    );
+    refused(
+        &eval(
+            &map,
+            &out,
+            &[
+                "--methods",
+                "diayn",
+                "--baselines",
+                "/nonexistent/baselines",
+            ],
+        ),
+        "/nonexistent/baselines",
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
