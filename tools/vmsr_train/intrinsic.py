@@ -1,8 +1,9 @@
 """Skills from interaction alone: PPO on an intrinsic reward in the goal-free Explore task,
 shared by the two learned baselines of Table 1 (`train_diayn`, `train_curiosity`).
 
-PPO is the goal tasks' (`train_hrl.ppo_update`, the same settings). The policy has π's architecture (image trunk, z, previous action, GRU, action head) and its
-image trunk is the inverse model ψ's, frozen: these methods learn from interaction only, and
+PPO is the goal tasks' (`train_hrl.ppo_update`, the same settings). The policy has π's
+architecture (image trunk, z, previous action, GRU, action head) and its image trunk is the
+inverse model ψ's, frozen: these methods learn from interaction only, and
 ψ is the one net trained on interaction alone (π's and α's trunks have seen the videos). ψ's
 6-channel trunk sees a frame as both o_t and o_t+1 (`train_hrl.trunk_from_inverse`) and its
 features are rescaled once to unit RMS (ReLU features of ψ are ~20x what a fresh GRU likes).
@@ -228,7 +229,7 @@ def train(args: IntrinsicArgs, reward_model, name: str) -> dict:
         (out / "curves.jsonl").write_text("".join(line + "\n" for line in kept))
     env = make_env(args, spec, args.envs, args.seed + env_steps)
     roll = Rollouts(env, pi, value, spec, args.skill_length, gen)
-    curves = open(out / "curves.jsonl", "a")
+    curves = open(out / "curves.jsonl", "a" if env_steps else "w")  # a fresh run starts a fresh log
     t0 = time.time()
     per_update = args.envs * args.rollout
     next_checkpoint = (env_steps // args.checkpoint_every + 1) * args.checkpoint_every

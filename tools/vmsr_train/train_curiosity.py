@@ -10,7 +10,7 @@ method must). An inverse head g(φ_t, φ_t+1) -> a_t is trained beside it, as in
 (loss (1 - β) inverse + β forward, β = 0.2); with the features frozen it shapes nothing and
 its accuracy is reported as a check that the features carry the action. Rewards reach PPO
 divided by their running standard deviation (`intrinsic.py`).
-Export a checkpoint with `python -m vmsr_train.export_baseline`.
+Pick and export a checkpoint with `python -m vmsr_train.select_baseline` (on `val`).
 """
 
 from __future__ import annotations

@@ -7,7 +7,7 @@ on the frozen image features of each next frame, and the reward log q(z | s) - l
 (p uniform) for PPO (`intrinsic.py`: π's architecture, ψ's frozen trunk, z drawn every 10
 steps as the exploration protocol runs skills). `curves.jsonl` logs the discriminator's
 accuracy on each rollout before it is fitted on it (held out: those frames are new to it).
-Export a checkpoint with `python -m vmsr_train.export_baseline`.
+Pick and export a checkpoint with `python -m vmsr_train.select_baseline` (on `val`).
 """
 
 from __future__ import annotations
