@@ -191,12 +191,12 @@ fn explore(args: ExploreArgs) -> anyhow::Result<()> {
             .collect(),
         None => Method::ALL
             .into_iter()
-            .filter(|m| match m.baseline_folder() {
-                None => true,
-                Some(folder) => baselines
-                    .as_ref()
-                    .is_some_and(|b| vmsr_runtime::nets::model_paths(&b.join(folder))[2].is_file()),
-            })
+            .filter(
+                |m| match m.baseline_model(baselines.as_deref().unwrap_or(Path::new(""))) {
+                    None => true,
+                    Some(path) => baselines.is_some() && path.is_file(),
+                },
+            )
             .collect(),
     };
     let mut outputs = output::Outputs::new(inputs);

@@ -28,15 +28,21 @@ ROLES = {
 }
 
 
-def save_checkpoint(path: str | os.PathLike, net: torch.nn.Module, spec: ModelSpec, info: dict) -> None:
-    """Write atomically (temp name + rename) so a killed run never leaves half a file."""
+def save_atomically(obj, path: str | os.PathLike) -> None:
+    """`torch.save` to a temp name, then rename: a killed run never leaves half a file."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+def save_checkpoint(path: str | os.PathLike, net: torch.nn.Module, spec: ModelSpec, info: dict) -> None:
+    """A net's weights with its spec and provenance, written atomically."""
     state = {k: v.detach().cpu() for k, v in net.state_dict().items()}
     # config: the constructor's options beyond the spec (e.g. f's encoder), so loading rebuilds the same net
-    torch.save({"state_dict": state, "spec": spec.to_dict(), "config": getattr(net, "config", {}), "info": info}, tmp)
-    os.replace(tmp, path)
+    save_atomically({"state_dict": state, "spec": spec.to_dict(), "config": getattr(net, "config", {}), "info": info},
+                    path)
 
 
 def load_checkpoint(path: str | os.PathLike, cls: type[torch.nn.Module]) -> tuple[torch.nn.Module, ModelSpec, dict]:

@@ -82,10 +82,14 @@ def contract_metadata(
         meta["vmsr.task"] = task
     if producer:
         meta["vmsr.producer"] = producer
-    for key, name in (("interaction", "vmsr.interaction_samples"), ("video_frames", "vmsr.video_frames")):
-        if (samples or {}).get(key) is not None:
-            meta[name] = str(int(samples[key]))
-    return meta
+    return {**meta, **sample_metadata(samples)}
+
+
+def sample_metadata(samples: dict | None) -> dict[str, str]:
+    """`vmsr.interaction_samples` / `vmsr.video_frames` for the counts given in `samples`
+    ({"interaction": n, "video_frames": n}, either optional)."""
+    keys = (("interaction", "vmsr.interaction_samples"), ("video_frames", "vmsr.video_frames"))
+    return {name: str(int(samples[key])) for key, name in keys if (samples or {}).get(key) is not None}
 
 
 def example_inputs(role: str, spec: ModelSpec, n: int, seed: int) -> dict[str, np.ndarray]:
@@ -237,8 +241,7 @@ def annotate(folder: str | os.PathLike, samples: dict) -> list[Path]:
         if not path.is_file():
             continue
         model = onnx.load(str(path))
-        counts = {k: v for k, v in contract_metadata("inverse", ModelSpec(), None, samples=samples).items()
-                  if k in ("vmsr.interaction_samples", "vmsr.video_frames")}
+        counts = sample_metadata(samples)
         keep = [(p.key, p.value) for p in model.metadata_props if p.key not in counts]
         del model.metadata_props[:]
         for key, value in keep + list(counts.items()):

@@ -27,7 +27,6 @@ resume point. Same seed and no interruption, same run.
 from __future__ import annotations
 
 import json
-import os
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -37,7 +36,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from .checkpoints import load_checkpoint, save_checkpoint
+from .checkpoints import load_checkpoint, save_atomically, save_checkpoint
 from .nets import NUM_ACTIONS, STAY, InverseModel, ModelSpec, SubroutinePolicy, normalise
 from .train_hrl import Ppo, finished_episodes, gae, ppo_update, scale_features, trunk_from_inverse
 
@@ -187,12 +186,6 @@ class RunningStd:
 
     def load_state_dict(self, d: dict) -> None:
         self.n, self.mean, self.m2 = d["n"], d["mean"], d["m2"]
-
-
-def save_atomically(obj, path: Path) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(obj, tmp)
-    os.replace(tmp, path)
 
 
 def train(args: IntrinsicArgs, reward_model, name: str) -> dict:

@@ -103,13 +103,16 @@ impl Method {
         self.name().replace(['(', ')'], "").replace(' ', "-")
     }
 
-    /// The folder of a learned baseline's model under the baselines folder.
-    pub fn baseline_folder(self) -> Option<&'static str> {
-        match self {
-            Method::Curiosity => Some("curiosity"),
-            Method::Diayn => Some("diayn"),
-            _ => None,
-        }
+    /// The model a learned baseline runs, under the baselines folder (`curiosity/` or
+    /// `diayn/`); none for the other methods.
+    pub fn baseline_model(self, baselines: &Path) -> Option<PathBuf> {
+        let folder = match self {
+            Method::Curiosity => "curiosity",
+            Method::Diayn => "diayn",
+            _ => return None,
+        };
+        let [_, _, sub] = nets::model_paths(&baselines.join(folder));
+        Some(sub)
     }
 
     /// The key of the method's policy draws: fixed per method (not its place in a run's
@@ -263,10 +266,7 @@ pub struct ProtocolSettings {
 impl ProtocolSettings {
     /// The model file a learned baseline runs.
     pub fn baseline_model(&self, method: Method) -> Option<PathBuf> {
-        let folder = method.baseline_folder()?;
-        let [_, _, sub] =
-            nets::model_paths(&self.baselines.clone().unwrap_or_default().join(folder));
-        Some(sub)
+        method.baseline_model(self.baselines.as_deref().unwrap_or(Path::new("")))
     }
 }
 
@@ -449,7 +449,6 @@ pub struct BatchedAgent {
     preprocessor: Preprocessor,
     renderer: Renderer,
     frame: RgbImage,
-    producer: Option<String>,
 }
 
 impl BatchedAgent {
@@ -467,10 +466,8 @@ impl BatchedAgent {
         let [_, aff, sub] = nets::model_paths(models);
         let affordance = Affordance::load(&aff, batch)?;
         let subroutine = Subroutine::load(&sub, batch, MAX_HIDDEN)?;
-        let renderer = Renderer::for_config(Arc::clone(building), config)?;
-        let producer = subroutine.model().contract().producer.clone();
         let chooser = ExploreChooser::new(affordance, ZRule::Affordance)?;
-        Self::with_chooser(subroutine, chooser, renderer, config, producer)
+        Self::with_chooser(subroutine, chooser, building, config)
     }
 
     /// A learned baseline: π alone from `subroutine` at batch `batch`, z uniform every T
@@ -482,26 +479,23 @@ impl BatchedAgent {
         config: &Config,
     ) -> Result<BatchedAgent, ExploreError> {
         let subroutine = Subroutine::load(subroutine, batch, MAX_HIDDEN)?;
-        let renderer = Renderer::for_config(Arc::clone(building), config)?;
-        let producer = subroutine.model().contract().producer.clone();
         let chooser = ExploreChooser::uniform(subroutine.num_subroutines());
-        Self::with_chooser(subroutine, chooser, renderer, config, producer)
+        Self::with_chooser(subroutine, chooser, building, config)
     }
 
     fn with_chooser(
         subroutine: Subroutine,
         chooser: ExploreChooser,
-        renderer: Renderer,
+        building: &Arc<Building>,
         config: &Config,
-        producer: Option<String>,
     ) -> Result<BatchedAgent, ExploreError> {
+        let renderer = Renderer::for_config(Arc::clone(building), config)?;
         let preprocessor = Preprocessor::new(subroutine.model().contract().input);
         Ok(BatchedAgent {
             executor: Executor::new(subroutine, chooser, ActionMode::Sample)?,
             preprocessor,
             renderer,
             frame: RgbImage::new(config.camera.width, config.camera.height),
-            producer,
         })
     }
 
@@ -535,7 +529,12 @@ impl BatchedAgent {
         self.executor.period()
     }
     pub fn producer(&self) -> Option<String> {
-        self.producer.clone()
+        self.executor
+            .subroutine()
+            .model()
+            .contract()
+            .producer
+            .clone()
     }
 
     /// Renders each pose into row `b` of the frames; rows past `poses.len()` keep whatever

@@ -253,17 +253,18 @@ impl GoalEnv {
         self.info.distance_left = distance;
         self.info.steps += 1;
         self.info.collisions = (self.robot.collisions() - self.collisions_before) as u32;
-        let verdict =
-            self.config
-                .scoring
-                .judge(action, self.at_goal(&after), self.info.steps, self.budget);
-        // Explore has no goal to stop at: only the budget ends it.
         let verdict = match self.config.task {
+            // No goal to reach or stop at: only the budget ends it.
             Task::Explore => Verdict {
                 done: self.info.steps >= self.budget,
                 success: false,
             },
-            _ => verdict,
+            _ => self.config.scoring.judge(
+                action,
+                self.at_goal(&after),
+                self.info.steps,
+                self.budget,
+            ),
         };
         self.info.success = verdict.success;
         self.info.spl = spl(

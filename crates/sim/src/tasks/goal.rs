@@ -221,20 +221,19 @@ impl GoalSampler {
     pub fn sample(&mut self, rng: &mut ChaCha8Rng) -> Result<Episode, TaskError> {
         let (lo, hi) = self.range_m();
         let building = Arc::clone(&self.building);
-        if matches!(self.field, GoalField::None) {
-            return Ok(Episode {
-                start: random_free_pose(&building, self.radius_m, rng)?,
-                goal: None,
-                geodesic_start: 0.0,
-            });
-        }
         let g = &building.grid;
         for _ in 0..START_TRIES {
-            // AreaGoal: the start; PointGoal: the goal.
+            // AreaGoal and Explore: the start; PointGoal: the goal.
             let drawn = random_free_pose(&building, self.radius_m, rng)?;
             let drawn_cell = g.cell_of(drawn.x, drawn.y);
             match &mut self.field {
-                GoalField::None => unreachable!("an Explore start returned above"),
+                GoalField::None => {
+                    return Ok(Episode {
+                        start: drawn,
+                        goal: None,
+                        geodesic_start: 0.0,
+                    })
+                }
                 GoalField::Shared(field) => {
                     let d = field.distance(drawn_cell.0, drawn_cell.1);
                     if d >= lo && d <= hi {
