@@ -199,3 +199,55 @@ fn a_frame_from_during_the_move_is_never_decided_on() {
     drop(control);
     producer.join().unwrap();
 }
+
+#[test]
+fn a_collision_straight_after_a_collision_is_counted_as_a_repeat() {
+    use vmsr_runtime::control::EpisodeReport;
+    let mut report = EpisodeReport::starting_at(None, 8);
+    let steps = [
+        (Action::Forward, Outcome::Collided), // first
+        (Action::Forward, Outcome::Collided), // repeat
+        (Action::Forward, Outcome::Collided), // repeat
+        (Action::Left, Outcome::Turned),
+        (Action::Forward, Outcome::Collided), // first again: it turned in between
+        (Action::Forward, Outcome::Moved),
+        (Action::Forward, Outcome::Collided), // first
+    ];
+    for (action, outcome) in steps {
+        report.record(action, outcome, None);
+    }
+    assert_eq!(report.forward_collisions, 5);
+    assert_eq!(report.repeat_forward_collisions, 2);
+}
+
+#[test]
+fn a_blocked_forward_reads_stay_only_when_the_move_that_happened_is_shown() {
+    use vmsr_runtime::config::PrevAction;
+    for rule in [PrevAction::Chosen, PrevAction::Happened] {
+        let mut agent = agent(4);
+        agent.executor_mut().set_prev_action(rule);
+        let base = MockBase::responding(|action, _| {
+            Ok(if action == Action::Forward {
+                Outcome::Collided
+            } else {
+                obedient_outcome(action)
+            })
+        });
+        let mut control = ControlLoop::new(MockCamera::changing(), base, &agent, (64, 48), 1.0);
+        let mut blocked = 0;
+        for _ in 0..40 {
+            let tick = control.tick(&mut agent).unwrap();
+            let shown = agent.episode().prev_action();
+            match (tick.decision.action, rule) {
+                (Action::Forward, PrevAction::Happened) => {
+                    blocked += 1;
+                    assert_eq!(shown, Action::Stay, "nothing moved");
+                }
+                (a, _) => assert_eq!(shown, a, "{rule:?}: the chosen action"),
+            }
+        }
+        if rule == PrevAction::Happened {
+            assert!(blocked > 0, "some forward was tried");
+        }
+    }
+}

@@ -5,7 +5,7 @@
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use vmsr_runtime::config::Config;
+use vmsr_runtime::config::{Config, PrevAction};
 use vmsr_sim::building::generate;
 use vmsr_sim::eval::explore::{
     paper_horizon, run_protocol, ExploreError, Method, Protocol, ProtocolSettings, StartPool,
@@ -39,6 +39,7 @@ fn settings(starts: usize, jobs: usize) -> ProtocolSettings {
         models: tiny(),
         methods: Method::CORE.to_vec(),
         baselines: None,
+        prev_action: PrevAction::Chosen,
     }
 }
 
@@ -299,4 +300,52 @@ fn places_are_rooms_corridors_junctions_and_doors() {
         samples.len()
     );
     assert!(by_place.iter().all(|p| (p.mean - 0.5).abs() < 1e-9));
+}
+
+#[test]
+fn showing_the_move_that_happened_changes_only_the_subroutine_rows_and_counts_repeats() {
+    let (b, c) = (small_floor(), config());
+    let mut s = settings(6, 1);
+    s.steps = 80;
+    let chosen = run_protocol(&b, &c, &s, &|_| {}).unwrap();
+    s.prev_action = PrevAction::Happened;
+    let happened = run_protocol(&b, &c, &s, &|_| {}).unwrap();
+    let mut changed = false;
+    for (m, method) in chosen.methods.iter().enumerate() {
+        let same = chosen.results[m]
+            .iter()
+            .flatten()
+            .zip(happened.results[m].iter().flatten())
+            .all(|(a, b)| a.poses == b.poses);
+        match method {
+            Method::Random | Method::ForwardBias | Method::AlwaysForward => {
+                assert!(same, "{method:?} has no previous-action input")
+            }
+            _ => changed |= !same,
+        }
+        for r in chosen.results[m].iter().flatten() {
+            assert!(r.metrics.repeat_collisions <= r.metrics.collisions);
+        }
+    }
+    let collided = |m: usize| {
+        chosen.results[m]
+            .iter()
+            .flatten()
+            .map(|r| r.metrics.collisions)
+            .sum::<u32>()
+    };
+    let ours = chosen
+        .methods
+        .iter()
+        .position(|&m| m == Method::SubroutinesOurs)
+        .unwrap();
+    assert!(collided(ours) > 0, "the test needs π to bump");
+    assert!(
+        changed,
+        "a blocked forward read as stay changes some subroutine rollout"
+    );
+    // Forward bias bumps into walls and tries again: some of its collisions are repeats.
+    let rows = table::summarise(&chosen, 9);
+    let fb = rows.iter().find(|r| r.method == "forward-bias").unwrap();
+    assert!(fb.repeat_collisions_pct > 0.0 && fb.repeat_collisions_pct <= 100.0);
 }

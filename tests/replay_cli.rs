@@ -133,3 +133,49 @@ fn what_is_not_a_recorded_run_is_refused_and_nothing_is_lost() {
     assert!(text(&o).1.contains("nothing"), "{:?}", text(&o));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_run_that_showed_pi_the_move_that_happened_replays_the_same_way() {
+    let dir = scratch("happened");
+    let config = dir.join("happened.toml");
+    let text_in = std::fs::read_to_string(root().join("firmware_config/sim.toml")).unwrap();
+    let models = root().join("models");
+    let text_out = text_in
+        .replace("prev_action = \"chosen\"", "prev_action = \"happened\"")
+        .replace(
+            "\"../models\"",
+            &format!("{:?}", models.display().to_string()),
+        );
+    assert_ne!(text_in, text_out);
+    std::fs::write(&config, text_out).unwrap();
+    let run = dir.join("run");
+    let o = vmsr()
+        .args([
+            "run",
+            "--quiet",
+            "--steps",
+            "80",
+            "--seed",
+            "5",
+            "--record-frames",
+        ])
+        .arg("--config")
+        .arg(&config)
+        .arg("--out")
+        .arg(&run)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{:?}", text(&o));
+    let summary = read_json(&run.join("summary.json"));
+    assert_eq!(summary["agent"]["prev_action"], "happened");
+    assert!(
+        summary["forward_collisions"].as_u64().unwrap() > 0,
+        "the run must bump for the rule to matter: {summary}"
+    );
+    let json = dir.join("same.json");
+    let o = replay(&run, &models, &json);
+    let (stdout, stderr) = text(&o);
+    assert!(o.status.success(), "{stdout}\n{stderr}");
+    assert!(stdout.contains("same action 80"), "{stdout}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -336,11 +336,15 @@ pub(crate) fn load_agent(
         action: config.agent.action,
         seed,
     };
-    ExploreAgent::new(affordance, subroutine, settings).map_err(|e| match e {
+    let mut agent = ExploreAgent::new(affordance, subroutine, settings).map_err(|e| match e {
         // z comes from the config here: name the key.
         vmsr_runtime::executor::AgentError::FixedZOutOfRange { .. } => {
             anyhow::anyhow!("config key `agent.z`: {e} (models: {})", models.display())
         }
         e => e.into(),
-    })
+    })?;
+    agent
+        .executor_mut()
+        .set_prev_action(config.agent.prev_action);
+    Ok(agent)
 }

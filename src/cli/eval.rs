@@ -10,7 +10,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
-use vmsr_runtime::config::{Backend, Config};
+use vmsr_runtime::config::{Backend, Config, PrevAction};
 use vmsr_sim::eval::consistency;
 use vmsr_sim::eval::explore::{
     paper_horizon, run_protocol, BatchedAgent, Method, Protocol, ProtocolSettings, StartPool,
@@ -79,6 +79,11 @@ pub struct ExploreArgs {
     /// diayn, uniform, ours; default: all whose models are there.
     #[arg(long, value_delimiter = ',', value_parser = method_name)]
     pub methods: Option<Vec<Method>>,
+    /// What π is shown as its previous action after a collision: `chosen` (forward, the
+    /// paper's code) or `happened` (stay: nothing moved); default: the config's `[agent]
+    /// prev_action`.
+    #[arg(long, value_enum)]
+    pub prev_action: Option<PrevActionArg>,
     /// Also write the results JSON here.
     #[arg(long)]
     pub json: Option<PathBuf>,
@@ -108,6 +113,24 @@ fn method_name(s: &str) -> Result<Method, String> {
         let known: Vec<&str> = Method::ALL.iter().map(|m| m.flag()).collect();
         format!("unknown method `{s}`: expected one of {}", known.join(", "))
     })
+}
+
+/// `--prev-action`.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum PrevActionArg {
+    /// The action π chose (the paper's code).
+    Chosen,
+    /// The move that happened: a blocked forward reads "stay".
+    Happened,
+}
+
+impl From<PrevActionArg> for PrevAction {
+    fn from(p: PrevActionArg) -> PrevAction {
+        match p {
+            PrevActionArg::Chosen => PrevAction::Chosen,
+            PrevActionArg::Happened => PrevAction::Happened,
+        }
+    }
 }
 
 /// `--protocol`.
@@ -228,6 +251,9 @@ fn explore(args: ExploreArgs) -> anyhow::Result<()> {
         building.name,
         horizon.traversable_cells
     );
+    let prev_action = args
+        .prev_action
+        .map_or(config.agent.prev_action, PrevAction::from);
     let settings = ProtocolSettings {
         protocol,
         starts: args.starts,
@@ -238,6 +264,7 @@ fn explore(args: ExploreArgs) -> anyhow::Result<()> {
         models: models.clone(),
         methods: methods.clone(),
         baselines: baselines.clone(),
+        prev_action,
     };
 
     let total = (args.starts * args.rollouts * methods.len()) as u64;
@@ -284,6 +311,7 @@ fn explore(args: ExploreArgs) -> anyhow::Result<()> {
         "map": args.map,
         "seed": args.seed,
         "protocol": protocol,
+        "prev_action": prev_action,
         "style": config.sim.style,
         "start_pool": results.start_pool,
         "starts": args.starts,
@@ -404,6 +432,13 @@ fn explore(args: ExploreArgs) -> anyhow::Result<()> {
         }
     )?;
     print!("{md}");
+    outln!(
+        "\ncollisions straight after a collision (the same forward into the same obstacle): {}",
+        rows.iter()
+            .map(|r| format!("{} {:.0} %", r.method, r.repeat_collisions_pct))
+            .collect::<Vec<_>>()
+            .join(", ")
+    )?;
     outln!("\nours minus each other method, start by start (paired bootstrap 95 %):\n")?;
     print!("{}", table::paired_markdown(&paired));
     for r in [&one_subroutine, &report] {

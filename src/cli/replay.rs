@@ -15,7 +15,7 @@ use super::report::{text, BACKGROUND, INK, LABEL_H};
 use anyhow::{bail, Context};
 use image::{Rgb, RgbImage};
 use std::path::{Path, PathBuf};
-use vmsr_runtime::config::{ActionMode, Config, ZMode};
+use vmsr_runtime::config::{ActionMode, Config, PrevAction, ZMode};
 use vmsr_runtime::control::{FrameSink, Preprocessor, StepEntry};
 use vmsr_runtime::draw::{fill, palette};
 use vmsr_runtime::executor::{AgentSettings, ExploreAgent, MAX_HIDDEN};
@@ -161,6 +161,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let summary = read_summary(&summary_path)?;
     let settings = agent_settings(&summary, &summary_path)?;
+    // Absent from summaries written before the rule existed: the paper's, the only one then.
+    let prev_action: PrevAction = match summary["agent"].get("prev_action") {
+        None => PrevAction::Chosen,
+        Some(v) => serde_json::from_value(v.clone()).with_context(|| {
+            format!(
+                "{}: `agent.prev_action` is not \"chosen\" or \"happened\"",
+                summary_path.display()
+            )
+        })?,
+    };
     let frames_dir = dir.join(FRAMES);
     if !frames_dir.is_dir() {
         bail!(
@@ -180,6 +190,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Subroutine::load(&sub_path, 1, MAX_HIDDEN)?,
         settings.clone(),
     )?;
+    agent.executor_mut().set_prev_action(prev_action);
     let pre = Preprocessor::new(agent.input_spec());
     agent.reset();
     let mut compared = Vec::with_capacity(log.entries.len());
@@ -196,6 +207,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         pre.write(&frame, agent.frame_mut()?)?;
         let d = agent.step()?;
         compared.push(compare(entry, &d, agent.chooser_probs()));
+        // What the robot's move did, as the run's agent was told.
+        agent.observe(entry.outcome);
     }
     let totals = totals(&compared);
     report(&args, &totals, compared.len())?;

@@ -136,7 +136,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "ended": "done",
         "exit_status": exit::SUCCESS,
         // What `vmsr replay` needs to decide as this run did.
-        "agent": { "z": config.agent.z, "action": config.agent.action },
+        "agent": {
+            "z": config.agent.z,
+            "action": config.agent.action,
+            "prev_action": config.agent.prev_action,
+        },
     });
     if args.record_frames {
         summary["frames"] = super::replay::FRAMES.into();

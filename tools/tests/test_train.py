@@ -92,13 +92,13 @@ def test_a_recording_that_says_drop_collided_leaves_its_bumps_out_of_psi(tmp_pat
 
 def test_augmented_pairs_mirror_with_their_turns_swapped_and_keep_both_frames_alike():
     import torch
-    from vmsr_train.train_inverse import augment
+    from vmsr_train.train_inverse import mirror_and_recolour
 
     rng = np.random.default_rng(0)
     a = torch.rand(64, 3, 6, 8)
     b = a.roll(1, -1)  # a shift to the right: one direction of turning
     y = torch.tensor([1, 2, 3, 0] * 16)
-    a2, b2, y2 = augment(a, b, y, rng)
+    a2, b2, y2 = mirror_and_recolour(a, b, y, rng)
     mirrored = ~torch.isclose(a2.sort(1).values, a.sort(1).values).all(dim=(1, 2, 3))
     assert 10 < int(mirrored.sum()) < 54
     for i in range(64):
@@ -107,3 +107,42 @@ def test_augmented_pairs_mirror_with_their_turns_swapped_and_keep_both_frames_al
         # The same channel order for both frames: b2 is still a2 shifted (mirrored: the other way).
         shift = -1 if mirrored[i] else 1
         assert torch.allclose(b2[i], a2[i].roll(shift, -1))
+
+
+def test_reversed_turns_swap_their_frames_and_their_direction_and_forwards_stay():
+    import torch
+    from vmsr_train.train_inverse import reverse_turns
+
+    rng = np.random.default_rng(1)
+    a, b = torch.rand(64, 3, 6, 8), torch.rand(64, 3, 6, 8)
+    y = torch.tensor([1, 2, 3, 0] * 16)
+    a2, b2, y2 = reverse_turns(a, b, y, rng)
+    swapped = torch.isclose(a2, b).all(dim=(1, 2, 3)) & torch.isclose(b2, a).all(dim=(1, 2, 3))
+    assert 10 < int(swapped.sum()) < 22, "about half of the 32 turns"
+    for i in range(64):
+        if int(y[i]) in (0, 3):
+            assert not swapped[i] and int(y2[i]) == int(y[i])
+        else:
+            assert int(y2[i]) == ({1: 2, 2: 1}[int(y[i])] if swapped[i] else int(y[i]))
+
+
+def test_a_shifted_pair_moves_both_frames_alike_and_keeps_its_label():
+    import torch
+    from vmsr_train.train_inverse import SHIFT_PX, augment, shift_both
+
+    rng = np.random.default_rng(2)
+    a = torch.rand(16, 3, 12, 16)
+    b = a.roll(1, -1)
+    y = torch.tensor([1, 2, 3, 0] * 4)
+    a2, b2, y2 = shift_both(a, b, y, rng)
+    assert a2.shape == a.shape and torch.equal(y2, y)
+    moved = 0
+    for i in range(16):
+        # Away from the repeated edges, b2 is still a2 shifted by one pixel.
+        inner = slice(SHIFT_PX + 1, -SHIFT_PX - 1)
+        assert torch.allclose(b2[i][..., inner, inner], a2[i].roll(1, -1)[..., inner, inner])
+        moved += int(not torch.equal(a2[i], a[i]))
+    assert moved > 8
+    a3, b3, y3 = augment(a, b, y, rng)
+    assert a3.shape == a.shape and b3.shape == b.shape and y3.shape == y.shape
+

@@ -42,9 +42,11 @@ class InverseArgs:
     backbone: str = "small"
     feature_size: int = 128
     device: str = "auto"
-    # Mirror a pair left-right (a left turn becomes a right one) half the time, and permute
-    # its colour channels: for small recorded datasets, whose few rooms ψ would otherwise learn
-    # by their colours. Off for the simulator's (its buildings have palettes of their own).
+    # For small recorded datasets, which ψ would otherwise learn by heart: a pair mirrored
+    # left-right (a left turn becomes a right one) half the time, its colour channels permuted
+    # (a few rooms' colours), half the turns played backwards (the other turn), and both
+    # frames shifted a few pixels. Off for the simulator's (its buildings have palettes of
+    # their own, and 30K samples).
     augment: bool = False
 
 
@@ -67,11 +69,13 @@ def pair_batch(frames: EpisodeFrames, eps, ts, spec: ModelSpec, device) -> tuple
     return x[:, 0], x[:, 1]
 
 
-# A mirrored pair: left (1) and right (2) swap, stay and forward stay.
+# A mirrored or reversed pair: left (1) and right (2) swap, stay and forward stay.
 MIRRORED = torch.tensor([0, 2, 1, 3])
+# How far (pixels) `shift_both` moves a pair.
+SHIFT_PX = 4
 
 
-def augment(a: torch.Tensor, b: torch.Tensor, y: torch.Tensor, rng) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+def mirror_and_recolour(a, b, y, rng):
     """Half the pairs mirrored left-right with their turn swapped; every pair's colour
     channels in a random order (the same for both frames). a, b: [B, 3, H, W]."""
     flip = torch.from_numpy(rng.random(len(y)) < 0.5).to(a.device)
@@ -81,6 +85,38 @@ def augment(a: torch.Tensor, b: torch.Tensor, y: torch.Tensor, rng) -> tuple[tor
     perm = torch.from_numpy(np.argsort(rng.random((len(y), 3)), axis=1)).to(a.device)
     index = perm[:, :, None, None].expand_as(a)
     return a.gather(1, index), b.gather(1, index), y
+
+
+def reverse_turns(a, b, y, rng):
+    """Half the turns played backwards: (o_t+1, o_t) is the other turn, exactly (a forward
+    step backwards is no move the robot makes, so forwards stay as they are)."""
+    turn = (y == 1) | (y == 2)
+    rev = torch.from_numpy(rng.random(len(y)) < 0.5).to(a.device) & turn
+    a2 = torch.where(rev[:, None, None, None], b, a)
+    b2 = torch.where(rev[:, None, None, None], a, b)
+    return a2, b2, torch.where(rev, MIRRORED.to(y.device)[y], y)
+
+
+def shift_both(a, b, y, rng):
+    """Both frames of a pair moved by the same random offset of up to SHIFT_PX pixels (edges
+    repeated): the camera a little off its mount, the move the same."""
+    n, _, h, w = a.shape
+    pad = (SHIFT_PX,) * 4
+    ap = F.pad(a, pad, mode="replicate")
+    bp = F.pad(b, pad, mode="replicate")
+    dx = rng.integers(0, 2 * SHIFT_PX + 1, n)
+    dy = rng.integers(0, 2 * SHIFT_PX + 1, n)
+    a = torch.stack([ap[i, :, dy[i] : dy[i] + h, dx[i] : dx[i] + w] for i in range(n)])
+    b = torch.stack([bp[i, :, dy[i] : dy[i] + h, dx[i] : dx[i] + w] for i in range(n)])
+    return a, b, y
+
+
+def augment(a: torch.Tensor, b: torch.Tensor, y: torch.Tensor, rng) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Every augmentation a small recording needs, in turn: mirrored and recoloured, turns
+    reversed, both frames shifted."""
+    for step in (mirror_and_recolour, reverse_turns, shift_both):
+        a, b, y = step(a, b, y, rng)
+    return a, b, y
 
 
 @torch.no_grad()

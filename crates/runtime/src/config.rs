@@ -280,6 +280,18 @@ pub enum ActionMode {
     Argmax,
 }
 
+/// The previous action π is shown after a move. Its training clips show it the walker's
+/// moves, and a walker is never blocked; a robot is.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PrevAction {
+    /// The action π chose, whatever happened (the paper's code).
+    #[default]
+    Chosen,
+    /// The move that happened: a forward step that collided moved nothing and reads "stay".
+    Happened,
+}
+
 /// The subroutine executor.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -288,6 +300,10 @@ pub struct AgentConfig {
     pub models: PathBuf,
     pub z: ZMode,
     pub action: ActionMode,
+    /// What π is shown as its previous action after a collision (`chosen`, the paper's, or
+    /// `happened`).
+    #[serde(default)]
+    pub prev_action: PrevAction,
     /// Steps per episode for `vmsr explore`.
     pub steps: u32,
     /// Seed for z and action sampling and the start pose.
@@ -300,6 +316,7 @@ impl Default for AgentConfig {
             models: "models".into(),
             z: ZMode::Affordance,
             action: ActionMode::Sample,
+            prev_action: PrevAction::Chosen,
             steps: 408,
             seed: 0,
         }

@@ -13,7 +13,8 @@
 //! randomness is seeded ChaCha8; nothing is allocated per step.
 
 use crate::action::Action;
-use crate::config::{ActionMode, ZMode};
+use crate::config::{ActionMode, PrevAction, ZMode};
+use crate::hal::Outcome;
 use crate::nets::{self, Affordance, GoalTask, InputSpec, Meta, NetError, Subroutine};
 use crate::ring::{HiddenRing, RingError};
 use rand::{Rng, SeedableRng};
@@ -434,6 +435,7 @@ pub struct Executor<C: Chooser> {
     /// Rows whose z was due at the last step (and so drawn then).
     due: Vec<bool>,
     z: Vec<usize>,
+    prev_rule: PrevAction,
 }
 
 impl<C: Chooser> Executor<C> {
@@ -464,7 +466,25 @@ impl<C: Chooser> Executor<C> {
             k,
             due: vec![false; batch],
             z: vec![0; batch],
+            prev_rule: PrevAction::Chosen,
         })
+    }
+
+    /// What π is shown as its previous action after a collision, from the next
+    /// [`Executor::observe`] on.
+    pub fn set_prev_action(&mut self, rule: PrevAction) {
+        self.prev_rule = rule;
+    }
+
+    /// Tells `episode` how its last move ended: under [`PrevAction::Happened`] a forward step
+    /// that collided becomes "stay" for π's next step; under `Chosen` nothing changes.
+    pub fn observe(&self, episode: &mut EpisodeState, outcome: Outcome) {
+        if self.prev_rule == PrevAction::Happened
+            && episode.prev_action == Action::Forward
+            && outcome.is_collision()
+        {
+            episode.prev_action = Action::Stay;
+        }
     }
 
     /// A fresh episode for this executor's π.
@@ -695,6 +715,11 @@ impl<C: Chooser> Agent<C> {
             &mut decision,
         )?;
         Ok(decision[0])
+    }
+
+    /// How the last move ended (see [`Executor::observe`]).
+    pub fn observe(&mut self, outcome: Outcome) {
+        self.executor.observe(&mut self.episode, outcome);
     }
 
     /// The chooser's softmax, on the step that drew z, if a net drew it.

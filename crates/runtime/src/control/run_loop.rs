@@ -131,11 +131,17 @@ pub struct EpisodeReport {
     /// Forward steps that collided: the paper's collision rate is these over `forwards` (the
     /// same as `collisions` in the simulator; on a robot a bump while turning is not one).
     pub forward_collisions: u32,
+    /// Forward steps that collided straight after a step that collided: the same move into
+    /// the same obstacle, nothing having moved in between (the view is the one that misled).
+    pub repeat_forward_collisions: u32,
     /// Start pose then the pose after every step, where the base knows it.
     pub poses: Vec<Pose>,
     /// The loop's time cap ended the episode before its steps were done.
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub time_capped: bool,
+    /// The last step collided.
+    #[serde(skip)]
+    last_collided: bool,
 }
 
 impl EpisodeReport {
@@ -166,7 +172,9 @@ impl EpisodeReport {
         if action == Action::Forward {
             self.forwards += 1;
             self.forward_collisions += u32::from(collided);
+            self.repeat_forward_collisions += u32::from(collided && self.last_collided);
         }
+        self.last_collided = collided;
         self.poses.extend(pose);
     }
 }
@@ -399,6 +407,7 @@ impl<C: Camera, B: Base> ControlLoop<C, B> {
         preprocessor.write(&self.frame, agent.frame_mut()?)?;
         let decision = agent.step()?;
         let outcome = self.execute(decision.action)?;
+        agent.observe(outcome);
         Ok(Tick {
             decision,
             outcome,

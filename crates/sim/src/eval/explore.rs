@@ -20,7 +20,7 @@ use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};
-use vmsr_runtime::config::{ActionMode, Config};
+use vmsr_runtime::config::{ActionMode, Config, PrevAction};
 use vmsr_runtime::control::preprocess::{PreprocessError, Preprocessor};
 use vmsr_runtime::control::EpisodeReport;
 use vmsr_runtime::executor::{AgentError, Decision, Executor, ExploreChooser, ZRule, MAX_HIDDEN};
@@ -261,6 +261,9 @@ pub struct ProtocolSettings {
     pub methods: Vec<Method>,
     /// Where the learned baselines' models are (`curiosity/`, `diayn/`), if any runs.
     pub baselines: Option<PathBuf>,
+    /// What π (and a learned baseline's policy) is shown as its previous action after a
+    /// collision.
+    pub prev_action: PrevAction,
 }
 
 impl ProtocolSettings {
@@ -582,11 +585,13 @@ impl BatchedAgent {
         for _ in 0..steps {
             self.render(robots.iter().map(|r| r.current_pose()))?;
             self.executor.step(&mut episodes, rngs, &mut decisions)?;
-            for ((robot, track), d) in robots.iter_mut().zip(&mut tracks).zip(&decisions) {
+            let rows = robots.iter_mut().zip(&mut tracks).zip(&decisions);
+            for (((robot, track), d), episode) in rows.zip(episodes.iter_mut()) {
                 let outcome = match robot.execute(d.action) {
                     Ok(o) => o,
                     Err(never) => match never {},
                 };
+                self.executor.observe(episode, outcome);
                 track.record(d.action, outcome, Some(robot.current_pose()));
             }
         }
@@ -622,10 +627,18 @@ impl Agents {
                 ))
             })
             .collect::<Result<Vec<_>, ExploreError>>()?;
-        Ok(Agents {
+        let mut agents = Agents {
             subroutines,
             learned,
-        })
+        };
+        for agent in agents
+            .subroutines
+            .iter_mut()
+            .chain(agents.learned.iter_mut().map(|(_, a)| a))
+        {
+            agent.executor.set_prev_action(settings.prev_action);
+        }
+        Ok(agents)
     }
 
     /// The agent that runs `method`, and the z rule it runs with.
@@ -840,13 +853,15 @@ fn run_unit(
                 .zip(tracks)
                 .filter(|((ks, _), _)| *ks == s)
                 .map(|(_, t)| RolloutResult {
-                    metrics: solver.metrics(
-                        &field,
-                        &t.poses,
-                        settings.steps,
-                        t.forwards,
-                        t.forward_collisions,
-                    ),
+                    metrics: solver
+                        .metrics(
+                            &field,
+                            &t.poses,
+                            settings.steps,
+                            t.forwards,
+                            t.forward_collisions,
+                        )
+                        .with_repeat_collisions(t.repeat_forward_collisions),
                     poses: t.poses.clone(),
                 })
                 .collect::<Vec<RolloutResult>>();

@@ -14,6 +14,10 @@ pub struct ExplorationMetrics {
     pub collisions: u32,
     /// Colliding forwards / forwards (0 with no forwards); lower is better.
     pub collision_rate: f32,
+    /// Of `collisions`, those straight after a collision: the same forward into the same
+    /// obstacle, the view unchanged (what a policy that cannot tell it was blocked does).
+    #[serde(default)]
+    pub repeat_collisions: u32,
     /// Largest geodesic distance from the start reached, metres; higher is better.
     pub max_geodesic_m: f32,
     /// Mean geodesic distance from every free cell to the nearest visited cell, metres; lower
@@ -22,6 +26,14 @@ pub struct ExplorationMetrics {
 }
 
 impl ExplorationMetrics {
+    /// The same figures, with `n` of the collisions repeats of the one before.
+    pub fn with_repeat_collisions(self, n: u32) -> ExplorationMetrics {
+        ExplorationMetrics {
+            repeat_collisions: n.min(self.collisions),
+            ..self
+        }
+    }
+
     /// Metrics of an episode whose track is `poses` (start first). Uses the fast
     /// [`GeodesicSolver`]; the free functions below are the reference it is tested against.
     pub fn compute(
@@ -37,6 +49,7 @@ impl ExplorationMetrics {
             forwards,
             collisions,
             collision_rate: collision_rate(forwards, collisions),
+            repeat_collisions: 0,
             max_geodesic_m: solver.max_geodesic_from_start(poses),
             adt_m: solver.average_distance_to_trajectory(poses),
         }
@@ -297,6 +310,7 @@ impl GeodesicSolver {
             forwards,
             collisions,
             collision_rate: collision_rate(forwards, collisions),
+            repeat_collisions: 0,
             max_geodesic_m: self.max_at(start, poses),
             adt_m: self.average_distance_to_trajectory(poses),
         }

@@ -57,6 +57,7 @@ impl Rollout {
             self.report.forwards,
             self.report.forward_collisions,
         )
+        .with_repeat_collisions(self.report.repeat_forward_collisions)
     }
 }
 

@@ -22,6 +22,9 @@ pub struct MethodSummary {
     /// Paper code: the rollouts' mean max distance (the paper text's figure), beside.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub max_distance_rollout_mean_m: Option<MeanCi>,
+    /// Of all its colliding forwards, the percentage straight after a collision (pooled over
+    /// every rollout): the same move into the same obstacle, nothing in view having changed.
+    pub repeat_collisions_pct: f64,
     /// Per start: (ADT m, max distance m, collision rate %), by the protocol's rule.
     pub per_start: Vec<[f64; 3]>,
     /// What the method learned from, as the paper counts it: environment steps of
@@ -87,6 +90,13 @@ pub fn summarise(results: &ProtocolResults, seed: u64) -> Vec<MethodSummary> {
                 .collect();
             let column = |c: usize| -> Vec<f64> { figures.iter().map(|v| v[c]).collect() };
             let key = bootstrap_key(method.name()).unwrap_or(m as u64);
+            let (repeats, collisions) =
+                per_start.iter().flatten().fold((0u64, 0u64), |(r, c), x| {
+                    (
+                        r + u64::from(x.metrics.repeat_collisions),
+                        c + u64::from(x.metrics.collisions),
+                    )
+                });
             let ci = |c: usize| {
                 bootstrap_mean_ci(
                     &column(c),
@@ -101,6 +111,11 @@ pub fn summarise(results: &ProtocolResults, seed: u64) -> Vec<MethodSummary> {
                 collision_rate_pct: ci(2),
                 max_distance_rollout_mean_m: (results.protocol == Protocol::PaperCode)
                     .then(|| ci(3)),
+                repeat_collisions_pct: if collisions == 0 {
+                    0.0
+                } else {
+                    100.0 * repeats as f64 / collisions as f64
+                },
                 per_start: figures.iter().map(|f| [f[0], f[1], f[2]]).collect(),
                 interaction_samples: samples.interaction,
                 video_frames: samples.video_frames,
@@ -275,6 +290,7 @@ mod tests {
             max_distance_m: ci(max),
             collision_rate_pct: ci(coll),
             max_distance_rollout_mean_m: None,
+            repeat_collisions_pct: 0.0,
             per_start: vec![],
             interaction_samples: Some(0),
             video_frames: None,
