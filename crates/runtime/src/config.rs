@@ -288,7 +288,8 @@ pub enum PrevAction {
     /// The action π chose, whatever happened (the paper's code).
     #[default]
     Chosen,
-    /// The move that happened: a forward step that collided moved nothing and reads "stay".
+    /// The move that happened: a forward step that collided reads "stay" (in the simulator it
+    /// moved nothing; a Create 2 backs off about 5 cm, and "stay" is the nearest move π knows).
     Happened,
 }
 
