@@ -3,7 +3,7 @@
 //! a seed fixes the run.
 
 use std::path::{Path, PathBuf};
-use vmsr_runtime::config::{ActionMode, ZMode};
+use vmsr_runtime::config::{ActionMode, PrevAction, ZMode};
 use vmsr_runtime::executor::{AgentError, AgentSettings, Decision, ExploreAgent};
 use vmsr_runtime::nets::{Affordance, Subroutine};
 
@@ -24,7 +24,16 @@ fn agent_with(
         batch,
         vmsr_runtime::executor::MAX_HIDDEN,
     )?;
-    ExploreAgent::new(aff, sub, AgentSettings { z, action, seed })
+    ExploreAgent::new(
+        aff,
+        sub,
+        AgentSettings {
+            z,
+            action,
+            prev_action: PrevAction::Chosen,
+            seed,
+        },
+    )
 }
 
 fn agent(z: ZMode, action: ActionMode, seed: u64) -> ExploreAgent {

@@ -8,7 +8,7 @@ use std::cell::Cell;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use tract_onnx::prelude::*;
-use vmsr_runtime::config::{ActionMode, ZMode};
+use vmsr_runtime::config::{ActionMode, PrevAction, ZMode};
 use vmsr_runtime::control::{ControlLoop, RunLog};
 use vmsr_runtime::executor::{AgentSettings, ExploreAgent};
 use vmsr_runtime::mock::{CameraTx, MockBase, MockCamera};
@@ -132,6 +132,7 @@ fn a_tick_allocates_only_inside_tract_run() {
     let settings = AgentSettings {
         z: ZMode::Affordance,
         action: ActionMode::Sample,
+        prev_action: PrevAction::Chosen,
         seed: 1,
     };
     let mut agent = ExploreAgent::new(aff, sub, settings).unwrap();

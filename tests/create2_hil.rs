@@ -537,7 +537,7 @@ fn vmsr_run_hardware_in_the_loop() {
 
 /// The shipped models' agent (the closed loop needs real nets).
 fn agent() -> vmsr_runtime::executor::ExploreAgent {
-    use vmsr_runtime::config::{ActionMode, ZMode};
+    use vmsr_runtime::config::{ActionMode, PrevAction, ZMode};
     use vmsr_runtime::executor::{AgentSettings, ExploreAgent, MAX_HIDDEN};
     use vmsr_runtime::nets::{model_paths, Affordance, Subroutine};
     let models = Path::new(env!("CARGO_MANIFEST_DIR")).join("models");
@@ -545,6 +545,7 @@ fn agent() -> vmsr_runtime::executor::ExploreAgent {
     let settings = AgentSettings {
         z: ZMode::Affordance,
         action: ActionMode::Sample,
+        prev_action: PrevAction::Chosen,
         seed: 0,
     };
     ExploreAgent::new(

@@ -5,7 +5,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use vmsr_runtime::config::{ActionMode, Config, ZMode};
+use vmsr_runtime::config::{ActionMode, Config, PrevAction, ZMode};
 use vmsr_runtime::control::RunLog;
 use vmsr_runtime::executor::{AgentSettings, ExploreAgent};
 use vmsr_runtime::hal::Base;
@@ -27,6 +27,7 @@ fn agent(models: &Path, seed: u64) -> ExploreAgent {
     let settings = AgentSettings {
         z: ZMode::Affordance,
         action: ActionMode::Sample,
+        prev_action: PrevAction::Chosen,
         seed,
     };
     ExploreAgent::new(
@@ -62,7 +63,7 @@ fn random_baseline(
         }
         poses.extend(robot.pose());
     }
-    ExplorationMetrics::compute(&building.grid, &poses, steps, forwards, collisions)
+    ExplorationMetrics::compute(&building.grid, &poses, steps, forwards, collisions, 0)
 }
 
 #[test]

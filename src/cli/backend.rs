@@ -334,17 +334,14 @@ pub(crate) fn load_agent(
     let settings = AgentSettings {
         z: config.agent.z.clone(),
         action: config.agent.action,
+        prev_action: config.agent.prev_action,
         seed,
     };
-    let mut agent = ExploreAgent::new(affordance, subroutine, settings).map_err(|e| match e {
+    ExploreAgent::new(affordance, subroutine, settings).map_err(|e| match e {
         // z comes from the config here: name the key.
         vmsr_runtime::executor::AgentError::FixedZOutOfRange { .. } => {
             anyhow::anyhow!("config key `agent.z`: {e} (models: {})", models.display())
         }
         e => e.into(),
-    })?;
-    agent
-        .executor_mut()
-        .set_prev_action(config.agent.prev_action);
-    Ok(agent)
+    })
 }

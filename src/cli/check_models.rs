@@ -138,6 +138,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let settings = vmsr_runtime::executor::AgentSettings {
             z: vmsr_runtime::config::ZMode::Affordance,
             action: ActionMode::Sample,
+            prev_action: vmsr_runtime::config::PrevAction::Chosen,
             seed: 0,
         };
         let mut agent = ExploreAgent::new(affordance, subroutine, settings)

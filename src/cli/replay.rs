@@ -161,16 +161,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let summary = read_summary(&summary_path)?;
     let settings = agent_settings(&summary, &summary_path)?;
-    // Absent from summaries written before the rule existed: the paper's, the only one then.
-    let prev_action: PrevAction = match summary["agent"].get("prev_action") {
-        None => PrevAction::Chosen,
-        Some(v) => serde_json::from_value(v.clone()).with_context(|| {
-            format!(
-                "{}: `agent.prev_action` is not \"chosen\" or \"happened\"",
-                summary_path.display()
-            )
-        })?,
-    };
     let frames_dir = dir.join(FRAMES);
     if !frames_dir.is_dir() {
         bail!(
@@ -190,7 +180,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Subroutine::load(&sub_path, 1, MAX_HIDDEN)?,
         settings.clone(),
     )?;
-    agent.executor_mut().set_prev_action(prev_action);
     let pre = Preprocessor::new(agent.input_spec());
     agent.reset();
     let mut compared = Vec::with_capacity(log.entries.len());
@@ -241,7 +230,7 @@ fn read_summary(path: &Path) -> anyhow::Result<serde_json::Value> {
         .with_context(|| format!("{}: not a JSON run summary", path.display()))
 }
 
-/// The run's seed, z rule and action rule, from its summary.
+/// The run's seed, z rule, action rule and previous-action rule, from its summary.
 fn agent_settings(summary: &serde_json::Value, path: &Path) -> anyhow::Result<AgentSettings> {
     let seed = summary
         .get("seed")
@@ -257,7 +246,22 @@ fn agent_settings(summary: &serde_json::Value, path: &Path) -> anyhow::Result<Ag
         .with_context(|| format!("{}: `agent.z` is not a z rule", path.display()))?;
     let action: ActionMode = serde_json::from_value(agent["action"].clone())
         .with_context(|| format!("{}: `agent.action` is not an action rule", path.display()))?;
-    Ok(AgentSettings { z, action, seed })
+    // Absent from summaries written before the rule existed: the paper's, the only one then.
+    let prev_action: PrevAction = match agent.get("prev_action") {
+        None => PrevAction::Chosen,
+        Some(v) => serde_json::from_value(v.clone()).with_context(|| {
+            format!(
+                "{}: `agent.prev_action` is not \"chosen\" or \"happened\"",
+                path.display()
+            )
+        })?,
+    };
+    Ok(AgentSettings {
+        z,
+        action,
+        prev_action,
+        seed,
+    })
 }
 
 fn read_frame(path: &Path) -> anyhow::Result<RgbImage> {

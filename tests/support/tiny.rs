@@ -2,7 +2,7 @@
 //! tests. Included with `#[path = "support/tiny.rs"] mod tiny;`.
 
 use std::path::Path;
-use vmsr_runtime::config::{ActionMode, ZMode};
+use vmsr_runtime::config::{ActionMode, PrevAction, ZMode};
 use vmsr_runtime::executor::{AgentSettings, ExploreAgent, MAX_HIDDEN};
 use vmsr_runtime::nets::{Affordance, Subroutine};
 
@@ -14,6 +14,7 @@ pub fn agent(seed: u64) -> ExploreAgent {
     let settings = AgentSettings {
         z: ZMode::Affordance,
         action: ActionMode::Sample,
+        prev_action: PrevAction::Chosen,
         seed,
     };
     ExploreAgent::new(aff, sub, settings).unwrap()

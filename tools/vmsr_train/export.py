@@ -162,10 +162,7 @@ def export_role(
             dynamo=False,
         )
     model = onnx.load(str(tmp))
-    del model.metadata_props[:]
-    for key, value in contract_metadata(role, spec, producer, task, samples).items():
-        entry = model.metadata_props.add()
-        entry.key, entry.value = key, value
+    set_metadata(model, contract_metadata(role, spec, producer, task, samples).items())
     model.producer_name = "vmsr_train"
     onnx.checker.check_model(model)
     onnx.save(model, str(tmp))
@@ -231,22 +228,27 @@ def export_fresh(
     return errs
 
 
+def set_metadata(model, items) -> None:
+    """Replace a model's `metadata_props` with the (key, value) pairs of `items`."""
+    del model.metadata_props[:]
+    for key, value in items:
+        entry = model.metadata_props.add()
+        entry.key, entry.value = key, value
+
+
 def annotate(folder: str | os.PathLike, samples: dict) -> list[Path]:
     """Write the training-sample counts given (`interaction`, `video_frames`) into the models of
     `folder` (models made before the counts were recorded): only those metadata keys change,
     each file replaced atomically."""
     done = []
+    counts = sample_metadata(samples)
     for name in ("inverse.onnx", "affordance.onnx", "subroutine.onnx"):
         path = Path(folder) / name
         if not path.is_file():
             continue
         model = onnx.load(str(path))
-        counts = sample_metadata(samples)
         keep = [(p.key, p.value) for p in model.metadata_props if p.key not in counts]
-        del model.metadata_props[:]
-        for key, value in keep + list(counts.items()):
-            entry = model.metadata_props.add()
-            entry.key, entry.value = key, value
+        set_metadata(model, keep + list(counts.items()))
         onnx.checker.check_model(model)
         tmp = path.with_name(path.name + ".tmp")
         onnx.save(model, str(tmp))
@@ -284,8 +286,9 @@ def main(argv: list[str] | None = None) -> None:
     a = p.parse_args(argv)
     if a.annotate:
         for path in annotate(a.annotate, {"interaction": a.interaction_samples, "video_frames": a.video_frames}):
-            print(f"{path}: {read_metadata(path).get('vmsr.interaction_samples')} interaction samples, "
-                  f"{read_metadata(path).get('vmsr.video_frames')} video frames")
+            meta = read_metadata(path)
+            print(f"{path}: {meta.get('vmsr.interaction_samples')} interaction samples, "
+                  f"{meta.get('vmsr.video_frames')} video frames")
         return
     if not a.out:
         p.error("--out is required (but with --annotate)")

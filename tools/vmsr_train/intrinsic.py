@@ -188,15 +188,48 @@ class RunningStd:
         self.n, self.mean, self.m2 = d["n"], d["mean"], d["m2"]
 
 
-def train(args: IntrinsicArgs, reward_model, name: str) -> dict:
-    """PPO on `reward_model`'s reward. The model has `reward(feats, action, next_feats, z) -> [n]`
-    (no gradient), `update(batch) -> dict` (fit on a rollout; returns its figures, measured on
-    the rollout before fitting it, so they are held out), `parameters()`, `state_dict()` and
-    `load_state_dict()`."""
+class FittedReward:
+    """A reward model fitted on every rollout: a module, its Adam, and the generator that
+    draws its minibatches; the base of the DIAYN and curiosity rewards. `key` names the module
+    in `state.pt`."""
+
+    key = "module"
+
+    def __init__(self, make_module, lr: float, epochs: int, batch: int, seed: int):
+        torch.manual_seed(seed)  # the module's initial weights
+        self.epochs, self.batch = epochs, batch
+        self.module = make_module()
+        self.opt = torch.optim.Adam(self.module.parameters(), lr=lr)
+        self.gen = torch.Generator().manual_seed(seed + 1)
+
+    def fit(self, n: int, loss) -> None:
+        """`epochs` passes over n samples in shuffled minibatches; `loss(idx)` is a minibatch's."""
+        for _ in range(self.epochs):
+            for idx in torch.randperm(n, generator=self.gen).split(self.batch):
+                value = loss(idx)
+                self.opt.zero_grad()
+                value.backward()
+                self.opt.step()
+
+    def state_dict(self) -> dict:
+        return {self.key: self.module.state_dict(), "opt": self.opt.state_dict(), "gen": self.gen.get_state()}
+
+    def load_state_dict(self, d: dict) -> None:
+        self.module.load_state_dict(d[self.key])
+        self.opt.load_state_dict(d["opt"])
+        self.gen.set_state(d["gen"])
+
+
+def train(args: IntrinsicArgs, make_reward_model, name: str) -> dict:
+    """PPO on the reward of `make_reward_model(feature_size)` (ψ's features, which it reads).
+    The model has `reward(feats, action, next_feats, z) -> [n]` (no gradient), `update(batch) ->
+    dict` (fit on a rollout; returns its figures, measured on the rollout before fitting it, so
+    they are held out), `state_dict()` and `load_state_dict()` (a `FittedReward`)."""
     torch.set_num_threads(args.threads)
     out = Path(args.out)
     (out / "checkpoints").mkdir(parents=True, exist_ok=True)
     psi, psi_spec, _ = load_checkpoint(args.psi, InverseModel)
+    reward_model = make_reward_model(psi_spec.feature_size)
     probe = make_env(args, psi_spec, 16, args.seed + 20_000).reset()[0].copy()
     pi, spec, source = build_policy(args, psi, psi_spec, probe)
     value = ValueHead(spec)

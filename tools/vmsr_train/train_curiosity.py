@@ -20,7 +20,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from . import cliargs
-from .intrinsic import IntrinsicArgs, train
+from .intrinsic import FittedReward, IntrinsicArgs, train
 from .nets import NUM_ACTIONS
 
 
@@ -39,54 +39,40 @@ class Icm(nn.Module):
         return 0.5 * (pred - next_feats).pow(2).mean(1)
 
 
-class CuriosityReward:
+class CuriosityReward(FittedReward):
     """The reward model of `intrinsic.train`: the forward model's error, ICM fitted on every rollout."""
+
+    key = "icm"
 
     def __init__(self, feature_size: int, beta: float = 0.2, lr: float = 1e-3, epochs: int = 2,
                  batch: int = 256, seed: int = 0):
-        torch.manual_seed(seed)
-        self.beta, self.epochs, self.batch = beta, epochs, batch
-        self.icm = Icm(feature_size)
-        self.opt = torch.optim.Adam(self.icm.parameters(), lr=lr)
-        self.gen = torch.Generator().manual_seed(seed + 1)
+        super().__init__(lambda: Icm(feature_size), lr, epochs, batch, seed)
+        self.beta = beta
 
     @torch.no_grad()
     def reward(self, feats, action, next_feats, z) -> torch.Tensor:
-        return self.icm.forward_error(feats, action, next_feats)
+        return self.module.forward_error(feats, action, next_feats)
 
     def update(self, batch: dict) -> dict:
+        icm = self.module
         f, a, nf = (batch[k].flatten(0, 1) for k in ("feats", "action", "next_feats"))
         with torch.no_grad():
-            held_out = {"forward_error": float(self.icm.forward_error(f, a, nf).mean()),
-                        "inverse_accuracy": float((self.icm.inverse(torch.cat([f, nf], 1)).argmax(1) == a)
+            held_out = {"forward_error": float(icm.forward_error(f, a, nf).mean()),
+                        "inverse_accuracy": float((icm.inverse(torch.cat([f, nf], 1)).argmax(1) == a)
                                                   .float().mean())}
-        for _ in range(self.epochs):
-            for idx in torch.randperm(len(f), generator=self.gen).split(self.batch):
-                inv = F.cross_entropy(self.icm.inverse(torch.cat([f[idx], nf[idx]], 1)), a[idx])
-                fwd = self.icm.forward_error(f[idx], a[idx], nf[idx]).mean()
-                loss = (1 - self.beta) * inv + self.beta * fwd
-                self.opt.zero_grad()
-                loss.backward()
-                self.opt.step()
+
+        def loss(idx):
+            inv = F.cross_entropy(icm.inverse(torch.cat([f[idx], nf[idx]], 1)), a[idx])
+            return (1 - self.beta) * inv + self.beta * icm.forward_error(f[idx], a[idx], nf[idx]).mean()
+
+        self.fit(len(f), loss)
         return held_out
-
-    def state_dict(self) -> dict:
-        return {"icm": self.icm.state_dict(), "opt": self.opt.state_dict(), "gen": self.gen.get_state()}
-
-    def load_state_dict(self, d: dict) -> None:
-        self.icm.load_state_dict(d["icm"])
-        self.opt.load_state_dict(d["opt"])
-        self.gen.set_state(d["gen"])
 
 
 def main(argv: list[str] | None = None) -> dict:
     args = cliargs.parse(IntrinsicArgs, argv, __doc__)
     args.num_skills, args.skill_length = 1, 0  # one flat policy, h reset only at an episode's start
-    from .checkpoints import load_checkpoint
-    from .nets import InverseModel
-
-    feature_size = load_checkpoint(args.psi, InverseModel)[1].feature_size
-    return train(args, CuriosityReward(feature_size, seed=args.seed), "train_curiosity")
+    return train(args, lambda features: CuriosityReward(features, seed=args.seed), "train_curiosity")
 
 
 if __name__ == "__main__":

@@ -117,7 +117,7 @@ def ppo_update(args: Ppo, opt, params: list, batch: dict, adv: torch.Tensor, ret
 class HrlArgs(Ppo):
     out: str
     task: str = "pointgoal"  # pointgoal | areagoal
-    init: str = "ours"  # ours | inverse | random
+    init: str = "ours"  # one of INITS
     checkpoints: str = "../runs/ship/checkpoints"  # psi.pt, alpha.pt, pi.pt
     baselines: str = "../models/baselines"  # diayn/, curiosity/ (--init diayn | curiosity)
     building: str = "test"  # the paper trains goal tasks in E_test

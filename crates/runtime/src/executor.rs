@@ -634,6 +634,8 @@ impl<C: Chooser> Executor<C> {
 pub struct AgentSettings {
     pub z: ZMode,
     pub action: ActionMode,
+    /// What π is shown as its previous action after a collision.
+    pub prev_action: PrevAction,
     pub seed: u64,
 }
 
@@ -768,7 +770,9 @@ impl ExploreAgent {
         settings: AgentSettings,
     ) -> Result<ExploreAgent, AgentError> {
         let chooser = ExploreChooser::new(affordance, ZRule::from(&settings.z))?;
-        Agent::with_chooser(subroutine, chooser, settings.action, settings.seed)
+        let mut agent = Agent::with_chooser(subroutine, chooser, settings.action, settings.seed)?;
+        agent.executor.set_prev_action(settings.prev_action);
+        Ok(agent)
     }
 
     /// α's softmax on the step that drew z (not for uniform or fixed z).

@@ -10,7 +10,7 @@
 
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
-use vmsr_runtime::config::{ActionMode, ZMode};
+use vmsr_runtime::config::{ActionMode, PrevAction, ZMode};
 use vmsr_runtime::control::Preprocessor;
 use vmsr_runtime::executor::{AgentSettings, ExploreAgent, MAX_HIDDEN};
 use vmsr_runtime::nets::{self, Affordance, Subroutine};
@@ -39,6 +39,7 @@ fn trace() -> Vec<Step> {
     let settings = AgentSettings {
         z: ZMode::Affordance,
         action: ActionMode::Sample,
+        prev_action: PrevAction::Chosen,
         seed: 7,
     };
     let mut agent = ExploreAgent::new(

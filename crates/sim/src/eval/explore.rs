@@ -853,15 +853,14 @@ fn run_unit(
                 .zip(tracks)
                 .filter(|((ks, _), _)| *ks == s)
                 .map(|(_, t)| RolloutResult {
-                    metrics: solver
-                        .metrics(
-                            &field,
-                            &t.poses,
-                            settings.steps,
-                            t.forwards,
-                            t.forward_collisions,
-                        )
-                        .with_repeat_collisions(t.repeat_forward_collisions),
+                    metrics: solver.metrics(
+                        &field,
+                        &t.poses,
+                        settings.steps,
+                        t.forwards,
+                        t.forward_collisions,
+                        t.repeat_forward_collisions,
+                    ),
                     poses: t.poses.clone(),
                 })
                 .collect::<Vec<RolloutResult>>();

@@ -26,22 +26,16 @@ pub struct ExplorationMetrics {
 }
 
 impl ExplorationMetrics {
-    /// The same figures, with `n` of the collisions repeats of the one before.
-    pub fn with_repeat_collisions(self, n: u32) -> ExplorationMetrics {
-        ExplorationMetrics {
-            repeat_collisions: n.min(self.collisions),
-            ..self
-        }
-    }
-
-    /// Metrics of an episode whose track is `poses` (start first). Uses the fast
-    /// [`GeodesicSolver`]; the free functions below are the reference it is tested against.
+    /// Metrics of an episode whose track is `poses` (start first), `repeats` of its
+    /// `collisions` straight after a collision. Uses the fast [`GeodesicSolver`]; the free
+    /// functions below are the reference it is tested against.
     pub fn compute(
         grid: &OccupancyGrid,
         poses: &[Pose],
         steps: u32,
         forwards: u32,
         collisions: u32,
+        repeats: u32,
     ) -> ExplorationMetrics {
         let mut solver = GeodesicSolver::new(grid);
         ExplorationMetrics {
@@ -49,7 +43,7 @@ impl ExplorationMetrics {
             forwards,
             collisions,
             collision_rate: collision_rate(forwards, collisions),
-            repeat_collisions: 0,
+            repeat_collisions: repeats,
             max_geodesic_m: solver.max_geodesic_from_start(poses),
             adt_m: solver.average_distance_to_trajectory(poses),
         }
@@ -296,7 +290,8 @@ impl GeodesicSolver {
         mean_finite(&self.values)
     }
 
-    /// The metrics of one episode; `start` is [`Self::start_field`] of its first pose.
+    /// The metrics of one episode (as [`ExplorationMetrics::compute`]); `start` is
+    /// [`Self::start_field`] of its first pose.
     pub fn metrics(
         &mut self,
         start: &StartField,
@@ -304,13 +299,14 @@ impl GeodesicSolver {
         steps: u32,
         forwards: u32,
         collisions: u32,
+        repeats: u32,
     ) -> ExplorationMetrics {
         ExplorationMetrics {
             steps,
             forwards,
             collisions,
             collision_rate: collision_rate(forwards, collisions),
-            repeat_collisions: 0,
+            repeat_collisions: repeats,
             max_geodesic_m: self.max_at(start, poses),
             adt_m: self.average_distance_to_trajectory(poses),
         }
@@ -379,10 +375,10 @@ mod tests {
         assert!((average_distance_to_trajectory(&g, &track) - 2.8).abs() < 1e-5);
         assert_eq!(collision_rate(0, 0), 0.0);
         assert!((collision_rate(8, 2) - 0.25).abs() < 1e-6);
-        let m = ExplorationMetrics::compute(&g, &track, 2, 2, 0);
+        let m = ExplorationMetrics::compute(&g, &track, 2, 2, 0, 0);
         let mut solver = GeodesicSolver::new(&g);
         let start = solver.start_field(&track[0]);
-        assert_eq!(solver.metrics(&start, &track, 2, 2, 0), m);
+        assert_eq!(solver.metrics(&start, &track, 2, 2, 0, 0), m);
         assert_eq!(m.collision_rate, 0.0);
         assert_eq!(max_geodesic_from_start(&g, &[]), 0.0);
     }

@@ -56,8 +56,8 @@ impl Rollout {
             self.report.steps,
             self.report.forwards,
             self.report.forward_collisions,
+            self.report.repeat_forward_collisions,
         )
-        .with_repeat_collisions(self.report.repeat_forward_collisions)
     }
 }
 

@@ -253,18 +253,29 @@ impl GoalEnv {
         self.info.distance_left = distance;
         self.info.steps += 1;
         self.info.collisions = (self.robot.collisions() - self.collisions_before) as u32;
-        let verdict = match self.config.task {
-            // No goal to reach or stop at: only the budget ends it.
-            Task::Explore => Verdict {
-                done: self.info.steps >= self.budget,
-                success: false,
-            },
-            _ => self.config.scoring.judge(
-                action,
-                self.at_goal(&after),
-                self.info.steps,
-                self.budget,
-            ),
+        let (verdict, reward) = match self.config.task {
+            // No goal to reach or stop at, no reward but the learner's own: only the budget
+            // ends it.
+            Task::Explore => {
+                let done = self.info.steps >= self.budget;
+                let verdict = Verdict {
+                    done,
+                    success: false,
+                };
+                (verdict, 0.0)
+            }
+            _ => {
+                let verdict = self.config.scoring.judge(
+                    action,
+                    self.at_goal(&after),
+                    self.info.steps,
+                    self.budget,
+                );
+                (
+                    verdict,
+                    self.config.reward.reward(progress, verdict.success),
+                )
+            }
         };
         self.info.success = verdict.success;
         self.info.spl = spl(
@@ -273,10 +284,6 @@ impl GoalEnv {
             self.info.path_length,
         );
         self.done = verdict.done;
-        let reward = match self.config.task {
-            Task::Explore => 0.0,
-            _ => self.config.reward.reward(progress, verdict.success),
-        };
         self.observe(frame, goal)?;
         Ok(Step {
             reward,
