@@ -108,6 +108,25 @@ fn random_interaction_over_hil_is_an_interaction_dataset_and_resumes() {
         std::fs::read(out.join("shard-00000-frames.npy")).unwrap(),
         first
     );
+    // Within a session the robot goes on from where the last episode ended; a resumed session
+    // starts elsewhere (on the emulator: a new free pose, as if carried to another room).
+    let poses = |k: usize| -> Vec<f32> {
+        npy(&out.join(format!("shard-0000{k}-poses.npy")))
+            .1
+            .into_vec()
+            .unwrap()
+    };
+    let (p0, p1, p2) = (poses(0), poses(1), poses(2));
+    assert_eq!(
+        p1[..3],
+        p0[p0.len() - 3..],
+        "episode 1 starts where 0 ended"
+    );
+    let apart = ((p2[0] - p0[0]).powi(2) + (p2[1] - p0[1]).powi(2)).sqrt();
+    assert!(
+        apart > 0.5,
+        "the resumed session starts {apart} m from the first"
+    );
     // Done already: nothing moves.
     let o = bounded(record(&out, 25, 10), Duration::from_secs(60));
     assert!(o.status.success());

@@ -13,7 +13,10 @@
 //! temporary names, synced and renamed, then `manifest.json` rewritten to list the shard. A
 //! recording cut short (Ctrl-C, SIGTERM, the stop button, a low battery, a power loss) keeps
 //! every finished episode and loses the one under way; the same command goes on where it
-//! stopped, until `--steps` moves are recorded (rounded up to whole episodes).
+//! stopped, until `--steps` moves are recorded (rounded up to whole episodes). Sessions are
+//! also how a recording covers a floor: a random walk from one place sees a few rooms, so
+//! raise `--steps` and run again from another room (a resumed session on the emulator or in
+//! the simulator starts at a new free pose).
 //!
 //! Bumps: where the simulator's robot stays put, a Create 2 that bumps stops and backs off
 //! about 5 cm, so the pair shows a short move backwards under a "forward" label. Such a step
@@ -36,6 +39,15 @@ use vmsr_runtime::shards::{
     self, shard_name, DatasetKind, FormatError, ImageSize, Manifest, NpyOut, ShardEntry, MANIFEST,
 };
 use vmsr_runtime::Action;
+
+/// The seed of a simulated robot's start pose (simulator, emulator) for a session that finds
+/// `done` episodes recorded: a resumed recording starts at a new free pose, as a person
+/// carries a real robot to another room between sessions, so that a recording made in several
+/// sessions sees more of the floor than one random walk does. A first session starts where
+/// it always did.
+fn session_seed(seed: u64, done: usize) -> u64 {
+    seed.wrapping_add((done as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15))
+}
 
 /// What the move after a bump is drawn from (unless `--uniform-after-bump`).
 const TURNS: [Action; 2] = [Action::Left, Action::Right];
@@ -174,7 +186,7 @@ fn interact(args: InteractArgs) -> anyhow::Result<()> {
         &config,
         &args.config,
         args.seed,
-        backend::random_start(&config, args.seed),
+        backend::random_start(&config, session_seed(args.seed, done)),
         vmsr_runtime::Pose::default(),
         &mut recorder,
     )?;

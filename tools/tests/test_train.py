@@ -88,6 +88,11 @@ def test_a_recording_that_says_drop_collided_leaves_its_bumps_out_of_psi(tmp_pat
     assert len(eps) == 3 * 5 - 2
     assert (0, 1) not in set(zip(eps.tolist(), ts.tolist())) and (1, 4) not in set(zip(eps.tolist(), ts.tolist()))
     assert (0, 0) in set(zip(eps.tolist(), ts.tolist()))
+    # Scored on such a recording, ψ is reported on all its moves and on those it would train on.
+    r = train_psi(InverseArgs(data=str(root), val_data=str(root), out=str(tmp_path / "psi.pt"), steps=2,
+                              feature_size=8))
+    assert r["val"]["n"] == 15 and r["val_usable"]["n"] == 13
+    assert np.sum(r["val"]["confusion"]) == 15 and np.sum(r["val_usable"]["confusion"]) == 13
 
 
 def test_augmented_pairs_mirror_with_their_turns_swapped_and_keep_both_frames_alike():
@@ -145,4 +150,5 @@ def test_a_shifted_pair_moves_both_frames_alike_and_keeps_its_label():
     assert moved > 8
     a3, b3, y3 = augment(a, b, y, rng)
     assert a3.shape == a.shape and b3.shape == b.shape and y3.shape == y.shape
+
 

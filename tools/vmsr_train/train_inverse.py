@@ -50,17 +50,22 @@ class InverseArgs:
     augment: bool = False
 
 
-def pair_index(ds: Dataset) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(episode, t, action) for every transition ψ trains on, episodes in manifest order.
+def usable(ds: Dataset) -> np.ndarray:
+    """[E, L] mask of the transitions whose label is the move the pair shows.
 
     A dataset whose manifest says `drop_collided` (`vmsr record interact`: a Create 2 that
     bumps backs off, so the pair shows a short move backwards under a "forward" label) leaves
     its collided steps out; simulated ones keep them (the robot stays put there)."""
+    if ds.manifest.get("settings", {}).get("drop_collided"):
+        return ds.concat("collided") == 0
+    return np.ones((ds.episodes, ds.steps), dtype=bool)
+
+
+def pair_index(ds: Dataset) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(episode, t, action) for every transition ψ trains on, episodes in manifest order."""
     actions = ds.concat("actions").astype(np.int64)  # [E, L]
     e, t = np.meshgrid(np.arange(actions.shape[0]), np.arange(ds.steps), indexing="ij")
-    keep = np.ones(actions.shape, dtype=bool)
-    if ds.manifest.get("settings", {}).get("drop_collided"):
-        keep = ds.concat("collided") == 0
+    keep = usable(ds)
     return e[keep], t[keep], actions[keep]
 
 
@@ -121,8 +126,9 @@ def augment(a: torch.Tensor, b: torch.Tensor, y: torch.Tensor, rng) -> tuple[tor
 
 @torch.no_grad()
 def evaluate(psi, ds: Dataset, labels: np.ndarray, spec: ModelSpec, device, limit: int = 0, seed: int = 0,
-             batch: int = 256, progress: str | None = None) -> dict:
-    """Accuracy of ψ on consecutive-frame pairs of `ds` against `labels` [E, L] (robot actions).
+             batch: int = 256, progress: str | None = None, keep: np.ndarray | None = None) -> dict:
+    """Accuracy of ψ on consecutive-frame pairs of `ds` against `labels` [E, L] (robot actions),
+    on the pairs `keep` [E, L] marks (all by default).
 
     Returns overall and per-class accuracy (left/right/forward), the confusion matrix
     (rows true, columns predicted) and the predictions.
@@ -130,7 +136,8 @@ def evaluate(psi, ds: Dataset, labels: np.ndarray, spec: ModelSpec, device, limi
     psi.eval()
     frames = EpisodeFrames(ds)
     e, t = np.meshgrid(np.arange(labels.shape[0]), np.arange(labels.shape[1]), indexing="ij")
-    e, t, y = e.ravel(), t.ravel(), labels.astype(np.int64).ravel()
+    keep = np.ones(labels.shape, dtype=bool) if keep is None else keep
+    e, t, y = e[keep], t[keep], labels.astype(np.int64)[keep]
     if limit and len(y) > limit:
         pick = np.sort(np.random.default_rng(seed).choice(len(y), limit, replace=False))
         e, t, y = e[pick], t[pick], y[pick]
@@ -208,6 +215,9 @@ def train(args: InverseArgs) -> dict:
     if proc.main:
         if val is not None:
             result["val"] = evaluate(net, val, val.concat("actions"), spec, proc.device, progress="ψ on val")
+            clean = usable(val)
+            if not clean.all():  # a recording: also the moves that did not bump, as ψ trains on
+                result["val_usable"] = evaluate(net, val, val.concat("actions"), spec, proc.device, keep=clean)
         producer = (f"train_inverse seed={args.seed} steps={args.steps} batch={args.batch} "
                     f"data={ds.manifest.get('split')}:{ds.episodes}x{ds.steps}")
         save_checkpoint(args.out, net, spec, {"producer": producer, "result": result})
@@ -222,8 +232,9 @@ def main(argv: list[str] | None = None) -> None:
         r = train(cliargs.parse(InverseArgs, argv, __doc__))
     except DatasetError as e:
         sys.exit(f"error: {e}")
-    if "val" in r:
-        print(f"ψ val accuracy {r['val']['accuracy']:.3f} per class {r['val']['per_class']}")
+    for key, what in (("val", "ψ val accuracy"), ("val_usable", "ψ val accuracy, moves that did not bump")):
+        if key in r:
+            print(f"{what} {r[key]['accuracy']:.3f} per class {r[key]['per_class']}")
     print(f"ψ training: {r['pairs_per_s']:.1f} pairs/s ({2 * r['pairs_per_s']:.1f} images/s)")
 
 
