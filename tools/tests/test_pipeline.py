@@ -15,7 +15,7 @@ import sys
 import numpy as np
 import pytest
 
-from conftest import TOOLS
+from conftest import REPO, TOOLS
 from vmsr_train.export import read_metadata
 
 UPSTREAM = ["interact", "interact-val", "inverse", "walks", "label"]
@@ -87,7 +87,7 @@ def test_pipeline_lists_the_options_and_refuses_a_joint_alpha_without_its_prior(
     text = capsys.readouterr().out
     for flag in ("--z-prior {balance,alpha,none}", "--encoder {positional,pooled}", "--f-input {onehot,probs}",
                  "--clip-start-prev {stay,episode}", "--alpha-init {pi_trunk,joint,scratch}", "--alpha-stride",
-                 "--alpha-patience", "--clip-stride", "fast", "--randomise", "--interact", "--videos",
+                 "--alpha-patience", "--clip-stride", "fast", "--randomise", "--interact", "--interact-val", "--videos",
                  "--video-every"):
         assert flag in text, flag
     with pytest.raises(SystemExit, match="--alpha-init joint starts α from the prior trained with --z-prior alpha"):
@@ -117,37 +117,44 @@ def test_shipping_keeps_the_hand_written_ablations_section(tmp_path):
 
 
 def test_the_pipeline_trains_on_recorded_interaction_and_a_folder_of_videos(tmp_path, vmsr_binary):
-    """`--interact DIR` and `--videos DIR` in place of the simulator's data: ψ on the recorded
-    interaction, the walks the frames `vmsr label` picked from real video files (here filmed
-    by `vmsr sim video`), and the labels judged on the simulated `val` walks."""
-    rec, videos = tmp_path / "rec", tmp_path / "videos"
+    """`--interact DIR`, `--interact-val DIR` and `--videos DIR` in place of the simulator's data:
+    ψ trained and scored on recorded interaction, the walks the frames `vmsr label` picked from
+    real video files (here filmed by `vmsr sim video`), and the labels judged on the simulated
+    `val` walks."""
+    rec, rec_val, videos = tmp_path / "rec", tmp_path / "rec-val", tmp_path / "videos"
     videos.mkdir()
     subprocess.run([str(vmsr_binary), "dataset", "interact", "--split", "train-inverse", "--starts", "6",
                     "--steps", "10", "--out", str(rec), "--quiet"], check=True, capture_output=True)
+    subprocess.run([str(vmsr_binary), "record", "interact", "--config", str(REPO / "firmware_config" / "sim.toml"),
+                    "--steps", "20", "--episode-steps", "10", "--out", str(rec_val), "--quiet"],
+                   check=True, capture_output=True)
+    sources = ("--interact", str(rec), "--interact-val", str(rec_val), "--videos", str(videos), "--video-every", "10")
     for seed, moves in ((0, 45), (1, 25)):
         subprocess.run([str(vmsr_binary), "sim", "video", "--seed", str(seed), "--moves", str(moves),
                         "--width", "160", "--height", "90", "--out", str(videos / f"walk{seed}.mp4"),
                         "--truth", str(tmp_path / f"walk{seed}-moves.npy")], check=True, capture_output=True)
     out = tmp_path / "run"
-    log = _pipeline(out, vmsr_binary, "--interact", str(rec), "--videos", str(videos), "--video-every", "10")
-    assert not (out / "interact").exists(), "the recorded interaction is read in place"
+    log = _pipeline(out, vmsr_binary, *sources)
+    assert not (out / "interact").exists() and not (out / "interact-val").exists(), "recordings are read in place"
     manifest = json.loads((out / "walks" / "manifest.json").read_text())
     # Toy episodes are 20 moves: 45 moves make 2 episodes, 25 make 1.
     assert manifest["kind"] == "videos" and manifest["episodes"] == 3 and manifest["steps"] == 20
     assert manifest["buildings"] == ["walk0.mp4", "walk1.mp4"]
     assert np.load(out / "labels.npy").shape == (3, 20)
     psi = json.loads((out / "checkpoints" / "psi.json").read_text())
-    assert psi["train_samples"] == 60
+    assert psi["train_samples"] == 60 and psi["args"]["val_data"] == str(rec_val.resolve())
     report = json.loads((out / "report.json").read_text())
     assert report["pseudo_labels"]["judged_on"] == "walks-val"
-    assert report["sources"] == {"interact": str(rec), "videos": str(videos)}
+    assert report["sources"] == {"interact": str(rec), "interact_val": str(rec_val), "videos": str(videos)}
+    assert report["summary"]["data"]["interact_val_samples"] == psi.get("val_usable", psi["val"])["n"] > 0
     note = (out / "models" / "README.md").read_text()
     assert f"recorded, `{rec}`" in note and f"frames of videos (`{videos}`)" in note
+    assert f"recorded, `{rec_val}`" in note and "ψ accuracy, recorded val interaction, moves that did not bump" in note
     # A new video re-runs everything from the labels on; nothing upstream of them.
     subprocess.run([str(vmsr_binary), "sim", "video", "--seed", "2", "--moves", "21", "--width", "160",
                     "--height", "90", "--out", str(videos / "walk2.mp4"), "--truth", str(tmp_path / "m2.npy")],
                    check=True, capture_output=True)
-    log = _pipeline(out, vmsr_binary, "--interact", str(rec), "--videos", str(videos), "--video-every", "10")
+    log = _pipeline(out, vmsr_binary, *sources)
     for stage in ("interact", "interact-val", "inverse"):
         assert f"== {stage}: up to date, skipped" in log, log
     for stage in ("walks", "label", *DOWNSTREAM):
@@ -168,5 +175,7 @@ def test_recorded_sources_that_cannot_train_are_refused_up_front(tmp_path, vmsr_
     assert r.returncode != 0 and "no video files" in r.stderr, r.stderr[-2000:]
     r = run("--interact", str(tmp_path / "empty"))
     assert r.returncode != 0 and "--interact" in r.stderr and "manifest.json" in r.stderr, r.stderr[-2000:]
+    r = run("--interact-val", str(tmp_path / "empty"))
+    assert r.returncode != 0 and "--interact-val" in r.stderr and "manifest.json" in r.stderr, r.stderr[-2000:]
     r = run("--video-every", "10")
     assert r.returncode != 0 and "no --videos was given" in r.stderr, r.stderr[-2000:]

@@ -8,10 +8,11 @@
     cd tools && python -m vmsr_train.pipeline --interact REC --videos VIDS --out ../runs/mine  # your own data
 
 `--interact DIR` trains ψ on recorded interaction (a `vmsr dataset interact` or `vmsr record
-interact` folder) instead of simulated; `--videos DIR` takes the walks from a folder of video
-files (`vmsr label DIR --frames RUN/walks`, picked with `--video-every` or `--video-fps`,
-cropped from `--video-hfov`) instead of the simulator's walker. The `val` building's simulated
-interaction and walks still measure ψ, the labels and α.
+interact` folder) instead of simulated, and `--interact-val DIR` scores it on a recording
+made elsewhere (else on the `val` building's simulated interaction); `--videos DIR` takes the
+walks from a folder of video files (`vmsr label DIR --frames RUN/walks`, picked with
+`--video-every` or `--video-fps`, cropped from `--video-hfov`) instead of the simulator's
+walker. The `val` building's simulated walks still measure the labels and α.
 
 Stages, in order (each writes RUN/stamps/<stage>.json):
     build        cargo build --release (cargo itself decides whether anything changed)
@@ -238,6 +239,9 @@ class Sources:
     """Recorded data in place of the simulator's (None: simulate)."""
 
     interact: Path | None = None
+    # Recorded interaction ψ is scored on (somewhere --interact did not drive): the simulated
+    # `val` interaction draws another robot each episode, which a recording never shows.
+    interact_val: Path | None = None
     videos: Path | None = None
     video_every: int | None = None
     video_fps: float | None = None
@@ -250,14 +254,14 @@ class Sources:
         return ["--fps", self.video_fps if self.video_fps is not None else 3.0]
 
 
-def _recorded(path: Path, kind: str, s: Settings) -> dict:
+def _recorded(path: Path, kind: str, s: Settings, flag: str = "--interact") -> dict:
     """A recorded dataset checked now (shape, size, kind), and what identifies it for stamps."""
     from .data import DatasetError, dataset_fingerprint, open_dataset
 
     try:
         return dataset_fingerprint(open_dataset(path, kind=kind, image_size=(s.height, s.width)))
     except DatasetError as e:
-        raise StageFailed(f"--interact {path}: {e}") from e
+        raise StageFailed(f"{flag} {path}: {e}") from e
 
 
 def _videos_in(path: Path) -> dict:
@@ -311,10 +315,15 @@ def run_pipeline(out: Path, s: Settings, vmsr: Path | None, nproc: int, force: s
             "--steps", s.interact_steps, "--out", interact, "--seed", s.seed, "--jobs", s.data_jobs, *image,
             *randomise])))
     stages.update(1)
-    cfg = {"starts": s.val_starts, "steps": s.interact_steps, "seed": s.seed + 1, "w": s.width, "h": s.height}
-    run.stage("interact-val", cfg, ["build"], [interact_val], [], lambda: (fresh_dir(interact_val), run.sh([
-        vmsr, "dataset", "interact", "--split", "val", "--starts", s.val_starts,
-        "--steps", s.interact_steps, "--out", interact_val, "--seed", s.seed + 1, "--jobs", s.data_jobs, *image])))
+    if sources.interact_val is not None:
+        interact_val = sources.interact_val.resolve()
+        cfg = {"recorded": str(interact_val), "data": _recorded(interact_val, "interact", s, "--interact-val")}
+        run.stage("interact-val", cfg, [], [], [], lambda: None)
+    else:
+        cfg = {"starts": s.val_starts, "steps": s.interact_steps, "seed": s.seed + 1, "w": s.width, "h": s.height}
+        run.stage("interact-val", cfg, ["build"], [interact_val], [], lambda: (fresh_dir(interact_val), run.sh([
+            vmsr, "dataset", "interact", "--split", "val", "--starts", s.val_starts,
+            "--steps", s.interact_steps, "--out", interact_val, "--seed", s.seed + 1, "--jobs", s.data_jobs, *image])))
     stages.update(1)
 
     psi = ck / "psi.pt"
@@ -443,7 +452,8 @@ def run_pipeline(out: Path, s: Settings, vmsr: Path | None, nproc: int, force: s
         from .report import write_report
 
         write_report(out, s, command_line, run.timings, vmsr,
-                     {"interact": str(sources.interact or ""), "videos": str(sources.videos or "")})
+                     {"interact": str(sources.interact or ""), "interact_val": str(sources.interact_val or ""),
+                      "videos": str(sources.videos or "")})
 
     run.stage("report", asdict(s), ["export", "label", "interact-val", "heldout"], [report_path], ["report"], report)
     stages.update(1)
@@ -483,6 +493,8 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--force", default="", help="comma-separated stages to re-run even if up to date")
     p.add_argument("--ship", type=Path, help="copy the verified models and their note here (e.g. ../models)")
     p.add_argument("--interact", type=Path, help="recorded interaction (a dataset folder) to train ψ on")
+    p.add_argument("--interact-val", type=Path,
+                   help="recorded interaction to score ψ on (somewhere --interact was not recorded)")
     p.add_argument("--videos", type=Path, help="a folder of video files to take the walks from")
     pick = p.add_mutually_exclusive_group()
     pick.add_argument("--video-every", type=int, help="with --videos: every N-th frame (30 fps: 10 is 3 a second)")
@@ -504,7 +516,7 @@ def main(argv: list[str] | None = None) -> None:
     try:
         if a.videos is None and (a.video_every is not None or a.video_fps is not None):
             raise StageFailed("--video-every and --video-fps pick frames of --videos; no --videos was given")
-        sources = Sources(a.interact, a.videos, a.video_every, a.video_fps, a.video_hfov)
+        sources = Sources(a.interact, a.interact_val, a.videos, a.video_every, a.video_fps, a.video_hfov)
         r = run_pipeline(a.out, s, a.vmsr, a.nproc, force, a.ship, command_line, sources)
     except StageFailed as e:
         sys.exit(f"pipeline: {e}")

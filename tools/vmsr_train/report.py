@@ -127,8 +127,9 @@ def write_report(run: Path, settings, command_line: str, timings: dict, vmsr: Pa
         stage_seconds[stamp.stem] = round(json.loads(stamp.read_text()).get("seconds", 0.0), 1)
 
     summary = {
-        "inverse_val_accuracy": psi.get("val", {}).get("accuracy"),
-        "inverse_val_per_class": psi.get("val", {}).get("per_class"),
+        # A recorded val: the moves that did not bump, as ψ trains (`train_inverse.usable`).
+        "inverse_val_accuracy": psi.get("val_usable", psi.get("val", {})).get("accuracy"),
+        "inverse_val_per_class": psi.get("val_usable", psi.get("val", {})).get("per_class"),
         "pseudo_label_accuracy_vs_expert": quality["accuracy"],
         "pseudo_label_per_class_vs_expert": quality["per_class"],
         "runtime_vs_pytorch_label_agreement": sample["accuracy"],
@@ -157,6 +158,7 @@ def write_report(run: Path, settings, command_line: str, timings: dict, vmsr: Pa
         "stage_seconds": stage_seconds,
         "data": {
             "interact_samples": psi["train_samples"],
+            "interact_val_samples": psi.get("val_usable", psi.get("val", {})).get("n"),
             "walk_episodes": walks.episodes,
             "walk_source": walks.kind,
             "walk_steps": walks.steps,
@@ -198,6 +200,10 @@ def model_note(r: dict) -> str:
     sources = {
         "interact": f"recorded, `{recorded['interact']}`" if recorded.get("interact")
         else f"train-inverse, {s['interact_starts']} starts x {s['interact_steps']} steps",
+        "interact_val": f"recorded, `{recorded['interact_val']}`" if recorded.get("interact_val")
+        else f"val building, {s['val_starts']} starts x {s['interact_steps']} steps",
+        "psi_val": "recorded val interaction, moves that did not bump" if recorded.get("interact_val")
+        else "val building, a robot drawn per episode (step, turn, camera)",
         "walks": f"frames of videos (`{recorded['videos']}`)" if recorded.get("videos") else "walks (train-video)",
     }
     return f"""# Shipped models
@@ -215,7 +221,7 @@ Seed {s['seed']}; images {s['height']}x{s['width']} (HxW); backbone `{s['backbon
 | data | size |
 |---|---|
 | interaction ({sources['interact']}) | {m['data']['interact_samples']} samples |
-| interaction (val building) | {s['val_starts']} starts x {s['interact_steps']} steps |
+| interaction, to score ψ on ({sources['interact_val']}) | {m['data'].get('interact_val_samples', 'n/a')} samples |
 | {sources['walks']} | {m['data']['walk_episodes']} walks x {m['data']['walk_steps']} steps; {m['data']['clips_train']} train / {m['data']['clips_val']} held-out clips (T {s['clip_length']}, stride {s['clip_stride']}) |
 
 Training: ψ {s['inverse_steps']} steps x batch {s['inverse_batch']}; f + π {s['subroutine_steps']} x {s['subroutine_batch']} clips
@@ -228,7 +234,7 @@ Adam lr {s['lr']}.
 
 | measure | value |
 |---|---|
-| ψ accuracy, val building, robot's own settings | {_pct(m['inverse_val_accuracy'])} ({pc(m['inverse_val_per_class'])}) |
+| ψ accuracy, {sources['psi_val']} | {_pct(m['inverse_val_accuracy'])} ({pc(m['inverse_val_per_class'])}) |
 | pseudo-labels (`vmsr label`) vs expert's true moves{'' if r['pseudo_labels'].get('judged_on', 'walks') == 'walks' else ', `val` walks'} | {_pct(m['pseudo_label_accuracy_vs_expert'])} ({pc(m['pseudo_label_per_class_vs_expert'])}) |
 | `vmsr label` vs PyTorch ψ on the same pairs | {_pct(m['runtime_vs_pytorch_label_agreement'])} agreement |
 | π action accuracy, held-out walks, z = argmax f | {_pct(m['subroutine_action_accuracy'])} ({pc(m['subroutine_per_class'])}) |
