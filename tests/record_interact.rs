@@ -41,6 +41,35 @@ fn npy(path: &Path) -> (Vec<u64>, npyz::NpyFile<std::fs::File>) {
     (f.shape().to_vec(), f)
 }
 
+/// Each odometry pose follows its move: a turn turns by about `turn_deg`, a forward move that
+/// did not bump goes about `step_m`.
+fn moves_follow(poses: &[f32], actions: &[u8], collided: &[u8], step_m: f32, turn_deg: f32) {
+    for t in 0..actions.len() {
+        let (a, b) = (&poses[3 * t..3 * t + 3], &poses[3 * t + 3..3 * t + 6]);
+        let moved = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
+        let turned = (b[2] - a[2]).sin().asin().abs().to_degrees();
+        match (actions[t], collided[t]) {
+            (1 | 2, _) => assert!(
+                (turned - turn_deg).abs() < 3.0,
+                "step {t}: {turned}° of {turn_deg}°"
+            ),
+            (3, 0) => assert!(
+                (moved - step_m).abs() < 0.03,
+                "step {t}: {moved} m of {step_m} m"
+            ),
+            _ => {}
+        }
+    }
+}
+
+/// The command exits 1 with `says` in its error.
+fn refused(cmd: std::process::Command, says: &str) {
+    let o = bounded(cmd, Duration::from_secs(60));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains(says), "{err}");
+}
+
 fn hidden_files(dir: &Path) -> Vec<String> {
     std::fs::read_dir(dir)
         .unwrap()
@@ -87,16 +116,7 @@ fn random_interaction_over_hil_is_an_interaction_dataset_and_resumes() {
         // Each pose follows its move (odometry of the real driver): a turn turns by about
         // 30°, a forward move that did not bump goes about 0.4 m.
         let poses: Vec<f32> = npy(&file("poses")).1.into_vec().unwrap();
-        for t in 0..10 {
-            let (a, b) = (&poses[3 * t..3 * t + 3], &poses[3 * t + 3..3 * t + 6]);
-            let moved = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
-            let turned = (b[2] - a[2]).sin().asin().abs().to_degrees();
-            match (actions[t], collided[t]) {
-                (1 | 2, _) => assert!((turned - 30.0).abs() < 3.0, "step {t}: {turned}°"),
-                (3, 0) => assert!((moved - 0.4).abs() < 0.03, "step {t}: {moved} m"),
-                _ => {}
-            }
-        }
+        moves_follow(&poses, &actions, &collided, 0.4, 30.0);
     }
     let first = std::fs::read(out.join("shard-00000-frames.npy")).unwrap();
     // The same command with more steps goes on: the episodes so far are kept as they are.
@@ -132,12 +152,9 @@ fn random_interaction_over_hil_is_an_interaction_dataset_and_resumes() {
     assert!(o.status.success());
     assert!(String::from_utf8_lossy(&o.stdout).contains("already holds 3 episodes"));
     // Another episode length, or a folder with another kind of dataset, is refused.
-    let o = bounded(record(&out, 40, 20), Duration::from_secs(60));
-    assert_eq!(o.status.code(), Some(1));
-    assert!(
-        String::from_utf8_lossy(&o.stderr).contains("--episode-steps 10, and this one wants 20"),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
+    refused(
+        record(&out, 40, 20),
+        "--episode-steps 10, and this one wants 20",
     );
     assert_eq!(manifest(&out)["episodes"], 3);
     assert!(hidden_files(&out).is_empty(), "{:?}", hidden_files(&out));
@@ -220,4 +237,37 @@ fn ctrl_c_keeps_every_finished_episode_whole_and_the_same_command_goes_on() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(manifest(&out)["episodes"].as_u64(), Some(n as u64 + 1));
     let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn drawn_moves_give_each_episode_a_step_and_a_turn_of_its_own() {
+    let out = scratch("draw");
+    let mut draw = record(&out, 24, 6);
+    draw.arg("--draw-moves");
+    let o = bounded(draw, Duration::from_secs(120));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let m = manifest(&out);
+    assert_eq!(m["settings"]["moves"]["turn_deg_choices"][0], 18.0);
+    let mut sizes = Vec::new();
+    for k in 0..4 {
+        let file = |s: &str| out.join(format!("shard-0000{k}-{s}.npy"));
+        let (shape, moves) = npy(&file("moves"));
+        assert_eq!(shape, [1, 2]);
+        let moves: Vec<f32> = moves.into_vec().unwrap();
+        let (step, turn) = (moves[0], moves[1]);
+        assert!([0.2, 0.4, 0.6, 0.8].contains(&step), "{step}");
+        assert!([18.0, 24.0, 30.0, 36.0].contains(&turn), "{turn}");
+        sizes.push((step.to_bits(), turn.to_bits()));
+        // The driver moved by the episode's sizes (its odometry says so).
+        let actions: Vec<u8> = npy(&file("actions")).1.into_vec().unwrap();
+        let collided: Vec<u8> = npy(&file("collided")).1.into_vec().unwrap();
+        let poses: Vec<f32> = npy(&file("poses")).1.into_vec().unwrap();
+        moves_follow(&poses, &actions, &collided, step, turn);
+    }
+    sizes.sort_unstable();
+    sizes.dedup();
+    assert!(sizes.len() > 1, "four episodes, one size: {sizes:?}");
+    // Resumed without drawing: refused, the recording's moves would mix.
+    refused(record(&out, 30, 6), "moves");
+    assert_eq!(manifest(&out)["episodes"], 4);
 }

@@ -266,6 +266,9 @@ impl<B: Base> Base for StopOnSignal<B> {
     fn telemetry(&self) -> Option<Telemetry> {
         self.0.telemetry()
     }
+    fn set_move_sizes(&mut self, step_m: f32, turn_deg: f32) -> bool {
+        self.0.set_move_sizes(step_m, turn_deg)
+    }
 }
 
 #[cfg(feature = "lab")]

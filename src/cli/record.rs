@@ -49,6 +49,19 @@ fn session_seed(seed: u64, done: usize) -> u64 {
     seed.wrapping_add((done as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15))
 }
 
+/// `--draw-moves`: an episode's step (m) and turn (degrees) are drawn from these.
+const STEPS_M: [f32; 4] = [0.2, 0.4, 0.6, 0.8];
+const TURNS_DEG: [f32; 4] = [18.0, 24.0, 30.0, 36.0];
+
+/// How big a recording's moves are.
+#[derive(Clone, Copy)]
+enum MoveSizes {
+    /// The config's [step m, turn °], every episode.
+    Config([f32; 2]),
+    /// Drawn per episode from [`STEPS_M`] and [`TURNS_DEG`].
+    Drawn,
+}
+
 /// What the move after a bump is drawn from (unless `--uniform-after-bump`).
 const TURNS: [Action; 2] = [Action::Left, Action::Right];
 /// The manifest's `split` of a recorded dataset.
@@ -85,6 +98,12 @@ pub struct InteractArgs {
     /// driving at it again teaches ψ nothing (uniform moves bumped on 2 of 3 forward moves).
     #[arg(long)]
     pub uniform_after_bump: bool,
+    /// Each episode moves by a step and a turn of its own (drawn from its stream: a step of
+    /// 0.2, 0.4, 0.6 or 0.8 m, a turn of 18, 24, 30 or 36°) instead of the config's: the videos
+    /// ψ labels are walked by people with other strides and turns than the robot's. Each
+    /// shard's `moves` array holds the episode's [step m, turn °].
+    #[arg(long)]
+    pub draw_moves: bool,
     /// Frame size kept, pixels (the models' input: 80x60); camera frames are resized to it.
     #[arg(long, default_value_t = 80, value_parser = super::arg::count::<u32>(shards::MAX_IMAGE_SIDE as u64))]
     pub width: u32,
@@ -126,6 +145,11 @@ fn interact(args: InteractArgs) -> anyhow::Result<()> {
              episode e draws from ChaCha8 stream e"
         },
         "turn_after_bump": !args.uniform_after_bump,
+        "moves": if args.draw_moves {
+            serde_json::json!({"step_m_choices": STEPS_M, "turn_deg_choices": TURNS_DEG})
+        } else {
+            serde_json::json!("the config's step and turn")
+        },
         "frames": "each captured after the move before it ended; resized to the image size",
         "poses": "the driver's odometry, from the session's start pose (the origin on a \
                   robot, the simulated start in the simulator and the emulator)",
@@ -174,6 +198,11 @@ fn interact(args: InteractArgs) -> anyhow::Result<()> {
         frame: (config.camera.width, config.camera.height),
         seed: args.seed,
         turn_after_bump: !args.uniform_after_bump,
+        moves: if args.draw_moves {
+            MoveSizes::Drawn
+        } else {
+            MoveSizes::Config([config.robot.step_m, config.robot.turn_deg])
+        },
         done,
         target,
         settings,
@@ -252,7 +281,7 @@ fn resumable(
             args.episode_steps.to_string(),
         ));
     }
-    for key in ["robot", "seed", "turn_after_bump"] {
+    for key in ["robot", "seed", "turn_after_bump", "moves"] {
         if m.settings.get(key) != settings.get(key) {
             let text = |v: Option<&serde_json::Value>| v.map_or("none".into(), |v| v.to_string());
             return Err(differs(
@@ -355,6 +384,7 @@ struct Recorder<'a> {
     seed: u64,
     /// After a bump, draw a turn.
     turn_after_bump: bool,
+    moves: MoveSizes,
     done: usize,
     target: usize,
     settings: serde_json::Value,
@@ -374,6 +404,8 @@ struct Recorded {
 
 /// One episode in memory until it is written.
 struct Episode {
+    /// The episode's [step m, turn °].
+    moves: [f32; 2],
     frames: Vec<u8>,
     poses: Vec<f32>,
     actions: Vec<u8>,
@@ -417,20 +449,24 @@ impl Recorder<'_> {
         let mut frames = NpyOut::create_bytes(self.out, file("frames"), vec![1, l + 1, h, w, 3])?;
         let mut poses = NpyOut::<f32>::create(self.out, file("poses"), vec![1, l + 1, 3])?;
         let mut camera = NpyOut::<f32>::create(self.out, file("camera"), vec![1, 2])?;
+        let mut moves = NpyOut::<f32>::create(self.out, file("moves"), vec![1, 2])?;
         let mut actions = NpyOut::<u8>::create(self.out, file("actions"), vec![1, l])?;
         let mut collided = NpyOut::<u8>::create(self.out, file("collided"), vec![1, l])?;
         frames.extend_bytes(&e.frames)?;
         poses.extend(e.poses.iter().copied())?;
         camera.extend(self.camera)?;
+        moves.extend(e.moves)?;
         actions.extend(e.actions.iter().copied())?;
         collided.extend(e.collided.iter().copied())?;
         frames.finish()?;
         poses.finish()?;
         camera.finish()?;
+        moves.finish()?;
         actions.finish()?;
         collided.finish()?;
         poses.commit(self.out)?;
         camera.commit(self.out)?;
+        moves.commit(self.out)?;
         actions.commit(self.out)?;
         collided.commit(self.out)?;
         frames.commit(self.out)?;
@@ -524,7 +560,21 @@ impl Recorder<'_> {
         for k in self.done..self.target {
             let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
             rng.set_stream(k as u64);
+            let moves = match self.moves {
+                MoveSizes::Config(sizes) => sizes,
+                MoveSizes::Drawn => {
+                    let sizes = [
+                        STEPS_M[rng.random_range(0..STEPS_M.len())],
+                        TURNS_DEG[rng.random_range(0..TURNS_DEG.len())],
+                    ];
+                    if !control.base_mut().set_move_sizes(sizes[0], sizes[1]) {
+                        bail!("--draw-moves: this base's moves are fixed (the config's step and turn)");
+                    }
+                    sizes
+                }
+            };
             let mut e = Episode {
+                moves,
                 frames: Vec::with_capacity(
                     (l + 1) * 3 * self.image.width as usize * self.image.height as usize,
                 ),

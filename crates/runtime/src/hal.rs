@@ -123,6 +123,13 @@ pub trait Base: ErrorType {
     fn telemetry(&self) -> Option<Telemetry> {
         None
     }
+    /// Sets the size of the moves that follow (a forward step, m; a turn, degrees), so that
+    /// recorded interaction shows ψ more moves than the configured ones (`vmsr record
+    /// interact --draw-moves`). `false`, the default: this base's moves are fixed.
+    fn set_move_sizes(&mut self, step_m: f32, turn_deg: f32) -> bool {
+        let _ = (step_m, turn_deg);
+        false
+    }
 }
 
 impl<T: Base + ?Sized> Base for &mut T {
@@ -137,6 +144,9 @@ impl<T: Base + ?Sized> Base for &mut T {
     }
     fn telemetry(&self) -> Option<Telemetry> {
         T::telemetry(self)
+    }
+    fn set_move_sizes(&mut self, step_m: f32, turn_deg: f32) -> bool {
+        T::set_move_sizes(self, step_m, turn_deg)
     }
 }
 

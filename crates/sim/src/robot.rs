@@ -149,6 +149,12 @@ impl Base for SimRobot {
     fn stop(&mut self) -> Result<(), Self::Error> {
         Ok(())
     }
+
+    fn set_move_sizes(&mut self, step_m: f32, turn_deg: f32) -> bool {
+        self.step_m = step_m;
+        self.turn_rad = turn_deg.to_radians();
+        true
+    }
 }
 
 /// Tries before [`random_free_pose`] gives up on uniform sampling and scans the grid.

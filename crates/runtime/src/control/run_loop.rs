@@ -339,6 +339,10 @@ impl<C: Camera, B: Base> ControlLoop<C, B> {
         &self.base
     }
 
+    pub fn base_mut(&mut self) -> &mut B {
+        &mut self.base
+    }
+
     /// Tells the base to stop now (best effort is the caller's choice).
     pub fn stop(&mut self) -> Result<(), B::Error> {
         self.base.stop()

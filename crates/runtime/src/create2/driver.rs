@@ -796,6 +796,12 @@ impl<C: Connector, K: Clock> Base for Create2<C, K> {
         self.drive((0, 0))
     }
 
+    fn set_move_sizes(&mut self, step_m: f32, turn_deg: f32) -> bool {
+        self.settings.step_mm = f64::from(step_m) * 1000.0;
+        self.settings.turn_rad = f64::from(turn_deg).to_radians();
+        true
+    }
+
     /// Always known: the driver's event counters since it connected and the newest battery
     /// reading (none until a frame brought one), as they stand now, a failed action's
     /// included (what it went through is what its log and summary need most).
