@@ -152,3 +152,27 @@ def test_a_shifted_pair_moves_both_frames_alike_and_keeps_its_label():
     assert a3.shape == a.shape and b3.shape == b.shape and y3.shape == y.shape
 
 
+
+
+def test_a_pitch_shift_moves_both_frames_alike_further_up_or_down():
+    import torch
+    import torch.nn.functional as F
+    from vmsr_train.train_inverse import SHIFT_PX, shift_both
+
+    rng = np.random.default_rng(4)
+    a = torch.rand(32, 3, 40, 16)
+    b = a.roll(1, -1)
+    y = torch.tensor([1, 2, 3, 0] * 8)
+    a2, b2, y2 = shift_both(a, b, y, rng, up_down=12)
+    assert a2.shape == a.shape and torch.equal(y2, y)
+    ap = F.pad(a, (SHIFT_PX, SHIFT_PX, 12, 12), mode="replicate")
+    bp = F.pad(b, (SHIFT_PX, SHIFT_PX, 12, 12), mode="replicate")
+    offsets = []
+    for i in range(32):
+        found = [(dy, dx) for dy in range(25) for dx in range(2 * SHIFT_PX + 1)
+                 if torch.equal(a2[i], ap[i, :, dy : dy + 40, dx : dx + 16])]
+        assert found, i
+        dy, dx = found[0]
+        assert torch.equal(b2[i], bp[i, :, dy : dy + 40, dx : dx + 16]), "the same offset for both frames"
+        offsets.append(abs(dy - 12))
+    assert max(offsets) > SHIFT_PX and max(offsets) <= 12

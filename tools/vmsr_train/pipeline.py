@@ -76,6 +76,7 @@ class Settings:
     inverse_steps: int = 4000
     inverse_batch: int = 64
     inverse_augment: bool = False  # ψ's pairs mirrored (turns swapped) and colour-permuted: for small recordings
+    inverse_pitch_shift: int = 4  # with --inverse-augment: how far both frames may move up or down (pixels)
     # f + π
     subroutines: int = 4  # K
     clip_length: int = 10  # T
@@ -330,12 +331,14 @@ def run_pipeline(out: Path, s: Settings, vmsr: Path | None, nproc: int, force: s
     cfg = {k: getattr(s, k) for k in ("inverse_steps", "inverse_batch", "lr", "seed", "backbone", "feature_size")}
     if s.inverse_augment:
         cfg["augment"] = True
+        if s.inverse_pitch_shift != Settings.inverse_pitch_shift:
+            cfg["pitch_shift"] = s.inverse_pitch_shift
     run.stage("inverse", cfg, ["interact", "interact-val"], [psi], ["train_inverse", "nets", "data"],
               lambda: run.python_stage("train_inverse", [
                   "--data", interact, "--val-data", interact_val, "--out", psi, "--steps", s.inverse_steps,
                   "--batch", s.inverse_batch, "--lr", s.lr, "--seed", s.seed, "--threads", s.threads,
                   "--backbone", s.backbone, "--feature-size", s.feature_size, "--device", s.device,
-                  *(["--augment"] if s.inverse_augment else [])]))
+                  *(["--augment", "--pitch-shift", s.inverse_pitch_shift] if s.inverse_augment else [])]))
     stages.update(1)
 
     walks = out / "walks"

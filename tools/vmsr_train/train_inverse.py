@@ -27,6 +27,10 @@ from .data import DatasetError, Dataset, EpisodeFrames, open_dataset
 from .nets import NUM_ACTIONS, InverseModel, ModelSpec, channel_stats, normalise
 
 
+# How far (pixels) `shift_both` moves a pair.
+SHIFT_PX = 4
+
+
 @dataclass
 class InverseArgs:
     data: str  # interact dataset (train-inverse buildings)
@@ -48,6 +52,10 @@ class InverseArgs:
     # frames shifted a few pixels. Off for the simulator's (its buildings have palettes of
     # their own, and 30K samples).
     augment: bool = False
+    # With --augment, how far both frames may move up or down (pixels, at least SHIFT_PX): the
+    # videos ψ labels are filmed pitched otherwise than the robot's camera (-35° to -5°
+    # against -15°), which a robot cannot record; at 60 px, 12 px is about 9° of pitch.
+    pitch_shift: int = SHIFT_PX
 
 
 def usable(ds: Dataset) -> np.ndarray:
@@ -76,8 +84,6 @@ def pair_batch(frames: EpisodeFrames, eps, ts, spec: ModelSpec, device) -> tuple
 
 # A mirrored or reversed pair: left (1) and right (2) swap, stay and forward stay.
 MIRRORED = torch.tensor([0, 2, 1, 3])
-# How far (pixels) `shift_both` moves a pair.
-SHIFT_PX = 4
 
 
 def mirror_and_recolour(a, b, y, rng):
@@ -102,26 +108,28 @@ def reverse_turns(a, b, y, rng):
     return a2, b2, torch.where(rev, MIRRORED.to(y.device)[y], y)
 
 
-def shift_both(a, b, y, rng):
-    """Both frames of a pair moved by the same random offset of up to SHIFT_PX pixels (edges
-    repeated): the camera a little off its mount, the move the same."""
+def shift_both(a, b, y, rng, up_down: int = SHIFT_PX):
+    """Both frames of a pair moved by the same random offset of up to SHIFT_PX pixels across
+    and `up_down` pixels up or down (edges repeated): the camera a little off its mount, or
+    pitched otherwise (a small pitch change is nearly a vertical shift); the move the same."""
     n, _, h, w = a.shape
-    pad = (SHIFT_PX,) * 4
+    pad = (SHIFT_PX, SHIFT_PX, up_down, up_down)
     ap = F.pad(a, pad, mode="replicate")
     bp = F.pad(b, pad, mode="replicate")
     dx = rng.integers(0, 2 * SHIFT_PX + 1, n)
-    dy = rng.integers(0, 2 * SHIFT_PX + 1, n)
+    dy = rng.integers(0, 2 * up_down + 1, n)
     a = torch.stack([ap[i, :, dy[i] : dy[i] + h, dx[i] : dx[i] + w] for i in range(n)])
     b = torch.stack([bp[i, :, dy[i] : dy[i] + h, dx[i] : dx[i] + w] for i in range(n)])
     return a, b, y
 
 
-def augment(a: torch.Tensor, b: torch.Tensor, y: torch.Tensor, rng) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+def augment(a: torch.Tensor, b: torch.Tensor, y: torch.Tensor, rng,
+            up_down: int = SHIFT_PX) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Every augmentation a small recording needs, in turn: mirrored and recoloured, turns
-    reversed, both frames shifted."""
-    for step in (mirror_and_recolour, reverse_turns, shift_both):
-        a, b, y = step(a, b, y, rng)
-    return a, b, y
+    reversed, both frames shifted (up to `up_down` pixels vertically)."""
+    a, b, y = mirror_and_recolour(a, b, y, rng)
+    a, b, y = reverse_turns(a, b, y, rng)
+    return shift_both(a, b, y, rng, up_down)
 
 
 @torch.no_grad()
@@ -185,7 +193,7 @@ def train(args: InverseArgs) -> dict:
         a, b = pair_batch(frames, eps[idx], ts[idx], spec, proc.device)
         y = torch.from_numpy(ys[idx]).to(proc.device)
         if args.augment:
-            a, b, y = augment(a, b, y, rng)
+            a, b, y = augment(a, b, y, rng, max(SHIFT_PX, args.pitch_shift))
         logits = psi(a, b)
         loss = F.cross_entropy(logits, y)
         opt.zero_grad(set_to_none=True)
