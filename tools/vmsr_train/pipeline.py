@@ -75,7 +75,7 @@ class Settings:
     # ψ
     inverse_steps: int = 4000
     inverse_batch: int = 64
-    inverse_augment: bool = False  # ψ's pairs mirrored (turns swapped) and colour-permuted: for small recordings
+    inverse_augment: bool = False  # ψ's pairs mirrored, recoloured, turns reversed, shifted: for small recordings
     inverse_pitch_shift: int = 4  # with --inverse-augment: how far both frames may move up or down (pixels)
     # f + π
     subroutines: int = 4  # K

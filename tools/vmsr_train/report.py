@@ -126,10 +126,11 @@ def write_report(run: Path, settings, command_line: str, timings: dict, vmsr: Pa
     for stamp in sorted((run / "stamps").glob("*.json")):
         stage_seconds[stamp.stem] = round(json.loads(stamp.read_text()).get("seconds", 0.0), 1)
 
+    # A recorded val: the moves that did not bump, as ψ trains (`train_inverse.usable`).
+    psi_val = psi.get("val_usable", psi.get("val", {}))
     summary = {
-        # A recorded val: the moves that did not bump, as ψ trains (`train_inverse.usable`).
-        "inverse_val_accuracy": psi.get("val_usable", psi.get("val", {})).get("accuracy"),
-        "inverse_val_per_class": psi.get("val_usable", psi.get("val", {})).get("per_class"),
+        "inverse_val_accuracy": psi_val.get("accuracy"),
+        "inverse_val_per_class": psi_val.get("per_class"),
         "pseudo_label_accuracy_vs_expert": quality["accuracy"],
         "pseudo_label_per_class_vs_expert": quality["per_class"],
         "runtime_vs_pytorch_label_agreement": sample["accuracy"],
@@ -158,7 +159,7 @@ def write_report(run: Path, settings, command_line: str, timings: dict, vmsr: Pa
         "stage_seconds": stage_seconds,
         "data": {
             "interact_samples": psi["train_samples"],
-            "interact_val_samples": psi.get("val_usable", psi.get("val", {})).get("n"),
+            "interact_val_samples": psi_val.get("n"),
             "walk_episodes": walks.episodes,
             "walk_source": walks.kind,
             "walk_steps": walks.steps,
