@@ -53,6 +53,24 @@ thread_local! {
     static LAST_PANIC: RefCell<Option<String>> = const { RefCell::new(None) };
 }
 
+/// Clears the upper halves of the vector registers before each of tract's ops and after a run.
+///
+/// tract's x86-64 matrix kernels are AVX and AVX-512 assembly that return with those halves
+/// in use. Code built for baseline x86-64 is SSE, and each SSE instruction then waits on the
+/// upper state: tract's own code between its kernels and our frame preprocessing ran several
+/// times slower after a run (the preprocess 28 µs instead of 5 on an AMD EPYC). Builds with AVX
+/// enabled (`-C target-cpu=native`, the robot build) emit VEX code, which does not wait, and
+/// clear the state themselves, so there this is nothing.
+#[inline]
+fn clear_upper_vector_state() {
+    #[cfg(all(target_arch = "x86_64", not(target_feature = "avx")))]
+    if std::arch::is_x86_feature_detected!("avx") {
+        // SAFETY: the CPU has AVX (checked above), and code compiled without AVX keeps no
+        // value in the upper halves that `vzeroupper` clears; the low 128 bits stay.
+        unsafe { std::arch::asm!("vzeroupper", options(nomem, nostack, preserves_flags)) }
+    }
+}
+
 /// Runs `f`, turning a panic inside it (tract on a hostile graph, an image decoder on hostile
 /// bytes) into an error message. The process's panic hook still prints panics outside a
 /// guarded call.
@@ -351,7 +369,15 @@ impl Model {
             .map(|t| TValue::from_const(Arc::clone(t)))
             .collect();
         let state = &mut self.state;
-        let outputs = guarded(|| state.run(inputs).map_err(|e| format!("{e:#}"))).and_then(|r| r);
+        let outputs = guarded(|| {
+            let outputs = state.run_plan_with_eval(inputs, |ctx, op_state, node, values| {
+                clear_upper_vector_state();
+                tract_onnx::tract_core::plan::eval(ctx, op_state, node, values)
+            });
+            clear_upper_vector_state();
+            outputs.map_err(|e| format!("{e:#}"))
+        })
+        .and_then(|r| r);
         // tract keeps the value of an input no output needs until the next run (and the
         // whole turn after a failed run): dropped now, so the input tensors are ours again.
         for &node in &self.input_nodes {
