@@ -60,7 +60,7 @@ thread_local! {
 /// upper state: tract's own code between its kernels and our frame preprocessing ran several
 /// times slower after a run (the preprocess 28 µs instead of 5 on an AMD EPYC). Builds with AVX
 /// enabled (`-C target-cpu=native`, the robot build) emit VEX code, which does not wait, and
-/// clear the state themselves, so there this is nothing.
+/// clear the state themselves, so there this compiles to nothing.
 #[inline]
 fn clear_upper_vector_state() {
     #[cfg(all(target_arch = "x86_64", not(target_feature = "avx")))]
