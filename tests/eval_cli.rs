@@ -95,6 +95,7 @@ fn writes_table_json_pictures_and_consistency_deterministically() {
         "random",
         "forward-bias",
         "always-forward",
+        "always-forward (paper code)",
         "subroutines (uniform z)",
         "subroutines (ours)",
     ] {
@@ -120,7 +121,7 @@ fn writes_table_json_pictures_and_consistency_deterministically() {
         std::fs::read(b.join("table.md")).unwrap()
     );
     let results: serde_json::Value = serde_json::from_slice(&ra).unwrap();
-    assert_eq!(results["table"].as_array().unwrap().len(), 5);
+    assert_eq!(results["table"].as_array().unwrap().len(), 6);
     assert_eq!(results["starts"], 3);
     assert_eq!(results["protocol"], "paper-code", "the default protocol");
     assert_eq!(results["start_pool"], "rooms");
@@ -132,7 +133,7 @@ fn writes_table_json_pictures_and_consistency_deterministically() {
     assert_eq!(results["steps"], 15, "--steps overrides the horizon");
     assert!(results["table"][0]["max_distance_rollout_mean_m"].is_object());
     assert!(stdout.contains("horizon floor(sqrt("), "{stdout}");
-    let adt = results["table"][4]["adt_m"]["mean"].as_f64().unwrap();
+    let adt = results["table"][5]["adt_m"]["mean"].as_f64().unwrap();
     assert!(adt > 0.0 && adt < 5.0, "{adt}");
     for png in [
         "coverage-random.png",
@@ -165,6 +166,27 @@ fn refused(output: &Output, needle: &str) {
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(!output.status.success(), "should fail: {stderr}");
     assert!(stderr.contains(needle), "expected `{needle}` in: {stderr}");
+}
+
+#[test]
+fn without_a_subroutine_method_the_study_still_takes_the_models_period() {
+    let dir = scratch("period");
+    let map = room_map(&dir);
+    let mut args = small();
+    args.extend(["--methods", "always-forward-paper-code"]);
+    let run = eval(&map, &dir.join("out"), &args);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let c: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("out/consistency.json")).unwrap()).unwrap();
+    assert_eq!(c["consistency_one_subroutine"]["steps"], 3);
+    let results: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("out/results.json")).unwrap()).unwrap();
+    assert_eq!(results["table"][0]["method"], "always-forward (paper code)");
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]

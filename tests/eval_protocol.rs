@@ -65,7 +65,7 @@ fn a_learned_baseline_joins_the_table_and_changes_no_other_method() {
         .collect();
     s.baselines = Some(dir.clone());
     let all = run_protocol(&b, &c, &s, &|_| {}).unwrap();
-    assert_eq!(all.methods.len(), 6);
+    assert_eq!(all.methods.len(), 7);
     let d = all
         .methods
         .iter()
@@ -142,6 +142,48 @@ fn same_seed_same_results_whatever_the_thread_count() {
         table::markdown(&rows),
         table::markdown(&table::summarise(&two, 9))
     );
+}
+
+#[test]
+fn the_paper_codes_always_forward_turns_apart_then_rotates_only_when_all_are_blocked() {
+    let (b, c) = (small_floor(), config());
+    let mut s = settings(5, 1);
+    s.protocol = Protocol::PaperCode;
+    s.rollouts = 5;
+    s.steps = 120;
+    s.methods = vec![Method::AlwaysForward, Method::AlwaysForwardPaperCode];
+    let r = run_protocol(&b, &c, &s, &|_| {}).unwrap();
+    let turn = c.robot.turn_deg.to_radians();
+    let heading = |p: &vmsr_runtime::Pose| p.heading;
+    let turned = |a: f32, b: f32| (b - a).sin().atan2((b - a).cos());
+    // Rollout i of 5 first turns 0, 3 left, 6 left, 3 right, 0 (30° each, on a 30° robot);
+    // all start at the start's shared pose.
+    assert!((turn - 30f32.to_radians()).abs() < 1e-6);
+    for start in &r.results[1] {
+        let p0 = start[1].poses[0];
+        for (i, want) in [(1usize, 3i32), (2, 6), (3, -3)] {
+            let poses = &start[i].poses;
+            let n = want.unsigned_abs() as usize;
+            let total = turned(heading(&poses[0]), heading(&poses[n]));
+            assert!((poses[n].x - p0.x).abs() < 1e-4 && (poses[n].y - p0.y).abs() < 1e-4);
+            let want_rad = want as f32 * turn;
+            assert!(
+                turned(total, want_rad).abs() < 1e-3,
+                "rollout {i}: {total} vs {want_rad}"
+            );
+        }
+    }
+    // A rollout blocked alone is not told: the batch's bump flag needs every rollout blocked
+    // on the same step, so the paper code's walker collides more.
+    let rate = |m: usize| {
+        let (c, f) = r.results[m].iter().flatten().fold((0, 0), |(c, f), x| {
+            (c + x.metrics.collisions, f + x.metrics.forwards)
+        });
+        c as f64 / f.max(1) as f64
+    };
+    assert!(rate(1) > rate(0) + 0.1, "{} vs {}", rate(1), rate(0));
+    let rows = table::summarise(&r, 9);
+    assert_eq!(rows[1].method, "always-forward (paper code)");
 }
 
 #[test]

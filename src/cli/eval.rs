@@ -375,7 +375,9 @@ fn explore(args: ExploreArgs) -> anyhow::Result<()> {
     )?;
     let by_place = pictures::entropy_by_place(&building, &samples);
     let consistency_starts = &results.starts[..args.consistency_starts.min(results.starts.len())];
-    // The study over one subroutine period (T steps) and over --consistency-steps.
+    // The study over one subroutine period (T steps: the models' own, as the results hold none
+    // when no subroutine method ran) and over --consistency-steps.
+    let period = agent.subroutine_length().max(1) as u32;
     let mut study = |steps: u32| -> anyhow::Result<consistency::ConsistencyReport> {
         let tracks = consistency::run_study(
             &mut agent,
@@ -388,7 +390,7 @@ fn explore(args: ExploreArgs) -> anyhow::Result<()> {
         )?;
         Ok(consistency::score(&tracks, steps))
     };
-    let one_subroutine = study(results.subroutine_length.max(1) as u32)?;
+    let one_subroutine = study(period)?;
     let report = study(args.consistency_steps)?;
     let consistency_json = serde_json::json!({
         "consistency": report,

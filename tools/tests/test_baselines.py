@@ -109,8 +109,8 @@ def test_exported_baselines_run_in_the_exploration_table(psi, tmp_path, vmsr_bin
                     "--consistency-starts", "1", "--consistency-rollouts", "2", "--consistency-steps", "10"],
                    check=True, cwd=REPO, stdout=subprocess.DEVNULL)
     table = {r["method"]: r for r in json.loads((out / "results.json").read_text())["table"]}
-    assert list(table) == ["random", "forward-bias", "always-forward", "curiosity", "skills (DIAYN)",
-                           "subroutines (uniform z)", "subroutines (ours)"]
+    assert list(table) == ["random", "forward-bias", "always-forward", "always-forward (paper code)", "curiosity",
+                           "skills (DIAYN)", "subroutines (uniform z)", "subroutines (ours)"]
     assert table["curiosity"]["interaction_samples"] == 64 and table["random"]["interaction_samples"] == 0
     assert "| curiosity |" in (out / "table.md").read_text()
     bad = subprocess.run([str(vmsr_binary), "eval", "explore", "--building", "val", "--methods", "diayn",

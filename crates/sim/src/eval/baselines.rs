@@ -7,6 +7,13 @@
 //! - `always-forward`: forward until a forward step collides, then rotate by an angle drawn
 //!   uniformly from (-π, π], executed as a run of the robot's discrete θ turns (the angle
 //!   divided by θ, rounded; left for positive angles), then forward again.
+//!
+//! The paper's code ran always-forward differently, and its published 72 % collision rate
+//! comes from that: the rollouts of a start ran as one batch, each first turned by its own
+//! multiple of 30° ([`opening_turns`]) and rotating 1 to 6 turns of 30° either way, and the
+//! bump flag a rollout was given was the whole batch's (every rollout's pose unchanged by its
+//! last move), so a rollout rotated only when all of them were blocked at once
+//! ([`BaselinePolicy::paper_code`], [`BaselinePolicy::act_after`]).
 
 use rand::Rng;
 use std::f32::consts::PI;
@@ -33,6 +40,9 @@ pub struct BaselinePolicy {
     /// Turns left to make before going forward again (always-forward), and their direction.
     pending_turns: u32,
     turn: Action,
+    /// Rotations as the paper's code drew them (1 to 6 turns of 30°, either way), not the
+    /// text's uniform angle.
+    code_rotation: bool,
 }
 
 impl BaselinePolicy {
@@ -43,11 +53,29 @@ impl BaselinePolicy {
             turn_rad,
             pending_turns: 0,
             turn: Action::Left,
+            code_rotation: false,
+        }
+    }
+
+    /// Always-forward as the paper's code ran rollout `index` of a batch of `batch`: its
+    /// [`opening_turns`] first, and rotations of 1 to 6 turns of 30° either way.
+    pub fn paper_code(turn_rad: f32, index: usize, batch: usize) -> BaselinePolicy {
+        let (turn, count) = opening_turns(index, batch, turn_rad);
+        BaselinePolicy {
+            pending_turns: count,
+            turn,
+            code_rotation: true,
+            ..BaselinePolicy::new(BaselineKind::AlwaysForward, turn_rad)
         }
     }
 
     /// The next action, given the outcome of the previous one (`None` at the first step).
     pub fn act(&mut self, last: Option<Outcome>, rng: &mut impl Rng) -> Action {
+        self.act_after(last.is_some_and(Outcome::is_collision), rng)
+    }
+
+    /// The next action, told whether to react to a bump (always-forward rotates).
+    pub fn act_after(&mut self, bumped: bool, rng: &mut impl Rng) -> Action {
         match self.kind {
             BaselineKind::Random => Action::ALL[rng.random_range(0..Action::COUNT)],
             BaselineKind::ForwardBias => {
@@ -55,7 +83,7 @@ impl BaselinePolicy {
                 Action::from_index(i).unwrap_or(Action::Forward)
             }
             BaselineKind::AlwaysForward => {
-                if last.is_some_and(Outcome::is_collision) {
+                if bumped {
                     self.draw_rotation(rng);
                 }
                 if self.pending_turns > 0 {
@@ -68,10 +96,16 @@ impl BaselinePolicy {
         }
     }
 
-    /// A uniform angle in (-π, π] as a run of discrete turns.
+    /// A uniform angle in (-π, π] (the paper's code: 30° to 180° either way) as a run of
+    /// discrete turns.
     fn draw_rotation(&mut self, rng: &mut impl Rng) {
-        // random_range(-π..π) is [-π, π); negate it for (-π, π].
-        let angle = -rng.random_range(-PI..PI);
+        let angle = if self.code_rotation {
+            let sign = if rng.random_bool(0.5) { 1.0 } else { -1.0 };
+            sign * (rng.random_range(1..=6) as f32) * 30f32.to_radians()
+        } else {
+            // random_range(-π..π) is [-π, π); negate it for (-π, π].
+            -rng.random_range(-PI..PI)
+        };
         let turns = if self.turn_rad > 0.0 {
             (angle / self.turn_rad).round()
         } else {
@@ -84,6 +118,28 @@ impl BaselinePolicy {
         };
         self.pending_turns = turns.abs() as u32;
     }
+}
+
+/// The turns rollout `index` of a batch of `batch` makes before its first forward in the
+/// paper's code: multiples of 30° spaced by `ceil(12 / batch)`, left up to 180°, right past
+/// it, as a run of the robot's `turn_rad` turns. A batch of 5: 0°, 90° left, 180°, 90° right,
+/// 0°.
+pub fn opening_turns(index: usize, batch: usize, turn_rad: f32) -> (Action, u32) {
+    let step = 12usize.div_ceil(batch.max(1));
+    let r = step * index;
+    let (turn, thirties) = if r > 6 {
+        (Action::Right, 12i64 - r as i64)
+    } else {
+        (Action::Left, r as i64)
+    };
+    // The paper's code turns nothing for a negative count (a batch of more than 12).
+    let angle = (thirties.max(0) as f32) * 30f32.to_radians();
+    let count = if turn_rad > 0.0 {
+        (angle / turn_rad).round() as u32
+    } else {
+        0
+    };
+    (turn, count)
 }
 
 #[cfg(test)]
@@ -137,5 +193,53 @@ mod tests {
         assert!(runs.iter().all(|r| r.abs() <= 6), "{runs:?}");
         assert!(runs.iter().any(|&r| r > 0) && runs.iter().any(|&r| r < 0));
         assert!(runs.contains(&0));
+    }
+
+    #[test]
+    fn opening_turns_spread_a_batch_as_the_paper_code_did() {
+        let t = 30f32.to_radians();
+        let got: Vec<(Action, u32)> = (0..5).map(|i| opening_turns(i, 5, t)).collect();
+        assert_eq!(
+            got,
+            [
+                (Action::Left, 0),
+                (Action::Left, 3),
+                (Action::Left, 6),
+                (Action::Right, 3),
+                (Action::Right, 0)
+            ]
+        );
+        // A batch of 8 (the paper code's default): 0, 60, 120, 180° left, 120, 60, 0° right,
+        // and nothing for the eighth (its count is negative there).
+        let counts: Vec<u32> = (0..8).map(|i| opening_turns(i, 8, t).1).collect();
+        assert_eq!(counts, [0, 2, 4, 6, 4, 2, 0, 0]);
+        // 45° turns: 90° is two of them.
+        assert_eq!(opening_turns(1, 5, 45f32.to_radians()), (Action::Left, 2));
+    }
+
+    #[test]
+    fn paper_code_always_forward_turns_first_then_only_when_told() {
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        let mut p = BaselinePolicy::paper_code(30f32.to_radians(), 3, 5);
+        for _ in 0..3 {
+            assert_eq!(p.act_after(false, &mut rng), Action::Right);
+        }
+        // Blocked but not told: it goes on forward.
+        for _ in 0..5 {
+            assert_eq!(p.act_after(false, &mut rng), Action::Forward);
+        }
+        // Told: 1 to 6 turns, never none, both ways over many bumps.
+        let mut runs = Vec::new();
+        for _ in 0..300 {
+            let mut a = p.act_after(true, &mut rng);
+            let mut run = 0i32;
+            while a != Action::Forward {
+                run += if a == Action::Left { 1 } else { -1 };
+                a = p.act_after(false, &mut rng);
+            }
+            runs.push(run);
+        }
+        assert!(runs.iter().all(|r| (1..=6).contains(&r.abs())), "{runs:?}");
+        assert!(runs.iter().any(|&r| r > 0) && runs.iter().any(|&r| r < 0));
     }
 }

@@ -38,6 +38,10 @@ pub enum Method {
     Random,
     ForwardBias,
     AlwaysForward,
+    /// Always-forward as the paper's code ran it: the rollouts of a start as one batch, each
+    /// first turned its own way, rotating only when all of them are blocked at once
+    /// ([`super::baselines`]). Not one of the three baselines ours is judged against.
+    AlwaysForwardPaperCode,
     /// A flat policy trained on curiosity (Pathak et al. 2017): `curiosity/subroutine.onnx`.
     Curiosity,
     /// Skills trained on diversity (DIAYN, Eysenbach et al. 2018), z uniform every T steps:
@@ -48,10 +52,11 @@ pub enum Method {
 }
 
 impl Method {
-    pub const ALL: [Method; 7] = [
+    pub const ALL: [Method; 8] = [
         Method::Random,
         Method::ForwardBias,
         Method::AlwaysForward,
+        Method::AlwaysForwardPaperCode,
         Method::Curiosity,
         Method::Diayn,
         Method::SubroutinesUniform,
@@ -73,6 +78,7 @@ impl Method {
             Method::Random => "random",
             Method::ForwardBias => "forward-bias",
             Method::AlwaysForward => "always-forward",
+            Method::AlwaysForwardPaperCode => "always-forward (paper code)",
             Method::Curiosity => "curiosity",
             Method::Diayn => "skills (DIAYN)",
             Method::SubroutinesUniform => "subroutines (uniform z)",
@@ -86,6 +92,7 @@ impl Method {
             Method::Random => "random",
             Method::ForwardBias => "forward-bias",
             Method::AlwaysForward => "always-forward",
+            Method::AlwaysForwardPaperCode => "always-forward-paper-code",
             Method::Curiosity => "curiosity",
             Method::Diayn => "diayn",
             Method::SubroutinesUniform => "uniform",
@@ -126,6 +133,7 @@ impl Method {
             Method::SubroutinesOurs => 4,
             Method::Curiosity => 5,
             Method::Diayn => 6,
+            Method::AlwaysForwardPaperCode => 7,
         }
     }
 
@@ -133,7 +141,9 @@ impl Method {
         match self {
             Method::Random => Some(BaselineKind::Random),
             Method::ForwardBias => Some(BaselineKind::ForwardBias),
-            Method::AlwaysForward => Some(BaselineKind::AlwaysForward),
+            Method::AlwaysForward | Method::AlwaysForwardPaperCode => {
+                Some(BaselineKind::AlwaysForward)
+            }
             _ => None,
         }
     }
@@ -444,6 +454,45 @@ pub fn run_baseline(
         last = Some(outcome);
     }
     track
+}
+
+/// Runs always-forward on the rollouts of one start together, as the paper's code did: each
+/// rollout first makes its opening turns ([`BaselinePolicy::paper_code`]), and a bump counts
+/// for all of them, and only when every rollout's last move was blocked.
+pub fn run_paper_code_always_forward(
+    robots: &mut [SimRobot],
+    rngs: &mut [ChaCha8Rng],
+    turn_rad: f32,
+    steps: u32,
+) -> Vec<EpisodeReport> {
+    let n = robots.len();
+    let mut policies: Vec<BaselinePolicy> = (0..n)
+        .map(|i| BaselinePolicy::paper_code(turn_rad, i, n))
+        .collect();
+    let mut tracks: Vec<EpisodeReport> = robots
+        .iter()
+        .map(|r| EpisodeReport::starting_at(Some(r.current_pose()), steps))
+        .collect();
+    let mut all_blocked = false;
+    for _ in 0..steps {
+        let mut blocked = true;
+        for (((robot, policy), rng), track) in robots
+            .iter_mut()
+            .zip(&mut policies)
+            .zip(rngs.iter_mut())
+            .zip(&mut tracks)
+        {
+            let action = policy.act_after(all_blocked, rng);
+            let outcome = match robot.execute(action) {
+                Ok(o) => o,
+                Err(never) => match never {},
+            };
+            track.record(action, outcome, Some(robot.current_pose()));
+            blocked &= outcome.is_collision();
+        }
+        all_blocked = blocked;
+    }
+    tracks
 }
 
 /// α and π at one batch size (the runtime's executor), with the frame machinery to feed them.
@@ -830,6 +879,13 @@ fn run_unit(
             .map(|&(s, r)| policy_rng(seed, method, s, r))
             .collect();
         let tracks = match method.baseline() {
+            Some(_) if method == Method::AlwaysForwardPaperCode => robots
+                .chunks_mut(settings.rollouts)
+                .zip(rngs.chunks_mut(settings.rollouts))
+                .flat_map(|(robots, rngs)| {
+                    run_paper_code_always_forward(robots, rngs, turn_rad, settings.steps)
+                })
+                .collect(),
             Some(kind) => robots
                 .iter_mut()
                 .zip(rngs.iter_mut())

@@ -131,7 +131,11 @@ fn bootstrap_key(name: &str) -> Option<u64> {
     let method = Method::ALL.into_iter().find(|m| m.name() == name)?;
     Some(match Method::CORE.iter().position(|&x| x == method) {
         Some(p) => p as u64,
-        None => 16 + Method::ALL.iter().position(|&x| x == method)? as u64,
+        None => match method {
+            Method::Curiosity => 19,
+            Method::Diayn => 20,
+            _ => 24,
+        },
     })
 }
 
