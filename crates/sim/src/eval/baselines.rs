@@ -132,7 +132,8 @@ pub fn opening_turns(index: usize, batch: usize, turn_rad: f32) -> (Action, u32)
     } else {
         (Action::Left, r as i64)
     };
-    // The paper's code turns nothing for a negative count (a batch of more than 12).
+    // Past 360° the count is negative, and the paper's code turns nothing (the last rollout
+    // of a batch of 8).
     let angle = (thirties.max(0) as f32) * 30f32.to_radians();
     let count = if turn_rad > 0.0 {
         (angle / turn_rad).round() as u32
