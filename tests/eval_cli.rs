@@ -146,8 +146,7 @@ fn writes_table_json_pictures_and_consistency_deterministically() {
         let img = image::open(a.join(png)).unwrap();
         assert!(img.width() >= 600, "{png}");
     }
-    let c: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(a.join("consistency.json")).unwrap()).unwrap();
+    let c = json(&a.join("consistency.json"));
     let same = c["consistency"]["same_subroutine_iou"].as_f64().unwrap();
     assert!((0.0..=1.0).contains(&same));
     // Also over one subroutine period (T = 3 for the fixture), with what each z does.
@@ -162,6 +161,18 @@ fn writes_table_json_pictures_and_consistency_deterministically() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+fn succeeded(output: &Output) {
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+}
+
+fn json(path: &Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap()
+}
+
 fn refused(output: &Output, needle: &str) {
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(!output.status.success(), "should fail: {stderr}");
@@ -174,17 +185,10 @@ fn without_a_subroutine_method_the_study_still_takes_the_models_period() {
     let map = room_map(&dir);
     let mut args = small();
     args.extend(["--methods", "always-forward-paper-code"]);
-    let run = eval(&map, &dir.join("out"), &args);
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
-    let c: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(dir.join("out/consistency.json")).unwrap()).unwrap();
+    succeeded(&eval(&map, &dir.join("out"), &args));
+    let c = json(&dir.join("out/consistency.json"));
     assert_eq!(c["consistency_one_subroutine"]["steps"], 3);
-    let results: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(dir.join("out/results.json")).unwrap()).unwrap();
+    let results = json(&dir.join("out/results.json"));
     assert_eq!(results["table"][0]["method"], "always-forward (paper code)");
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -195,14 +199,8 @@ fn the_paper_text_protocol_is_kept() {
     let map = room_map(&dir);
     let mut args = small();
     args.extend(["--protocol", "paper-text"]);
-    let run = eval(&map, &dir.join("out"), &args);
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
-    let results: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(dir.join("out/results.json")).unwrap()).unwrap();
+    succeeded(&eval(&map, &dir.join("out"), &args));
+    let results = json(&dir.join("out/results.json"));
     assert_eq!(results["protocol"], "paper-text");
     assert_eq!(results["start_pool"], "any-free");
     assert!(results["table"][0]

@@ -20,11 +20,12 @@ use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};
+use vmsr_runtime::action::Action;
 use vmsr_runtime::config::{ActionMode, Config, PrevAction};
 use vmsr_runtime::control::preprocess::{PreprocessError, Preprocessor};
 use vmsr_runtime::control::EpisodeReport;
 use vmsr_runtime::executor::{AgentError, Decision, Executor, ExploreChooser, ZRule, MAX_HIDDEN};
-use vmsr_runtime::hal::Base;
+use vmsr_runtime::hal::{Base, Outcome};
 use vmsr_runtime::nets::{self, Affordance, NetError, Subroutine, TrainingSamples};
 use vmsr_runtime::pose::Pose;
 
@@ -137,13 +138,13 @@ impl Method {
         }
     }
 
+    /// The hand-made policy that runs one rollout at a time; none for the others
+    /// (always-forward (paper code) runs a start's rollouts together).
     fn baseline(self) -> Option<BaselineKind> {
         match self {
             Method::Random => Some(BaselineKind::Random),
             Method::ForwardBias => Some(BaselineKind::ForwardBias),
-            Method::AlwaysForward | Method::AlwaysForwardPaperCode => {
-                Some(BaselineKind::AlwaysForward)
-            }
+            Method::AlwaysForward => Some(BaselineKind::AlwaysForward),
             _ => None,
         }
     }
@@ -446,14 +447,19 @@ pub fn run_baseline(
     let mut last = None;
     for _ in 0..steps {
         let action = policy.act(last, rng);
-        let outcome = match robot.execute(action) {
-            Ok(o) => o,
-            Err(never) => match never {},
-        };
-        track.record(action, outcome, Some(robot.current_pose()));
-        last = Some(outcome);
+        last = Some(step(robot, action, &mut track));
     }
     track
+}
+
+/// One move of `robot`, recorded in `track`.
+fn step(robot: &mut SimRobot, action: Action, track: &mut EpisodeReport) -> Outcome {
+    let outcome = match robot.execute(action) {
+        Ok(o) => o,
+        Err(never) => match never {},
+    };
+    track.record(action, outcome, Some(robot.current_pose()));
+    outcome
 }
 
 /// Runs always-forward on the rollouts of one start together, as the paper's code did: each
@@ -483,12 +489,7 @@ pub fn run_paper_code_always_forward(
             .zip(&mut tracks)
         {
             let action = policy.act_after(all_blocked, rng);
-            let outcome = match robot.execute(action) {
-                Ok(o) => o,
-                Err(never) => match never {},
-            };
-            track.record(action, outcome, Some(robot.current_pose()));
-            blocked &= outcome.is_collision();
+            blocked &= step(robot, action, track).is_collision();
         }
         all_blocked = blocked;
     }
@@ -879,7 +880,8 @@ fn run_unit(
             .map(|&(s, r)| policy_rng(seed, method, s, r))
             .collect();
         let tracks = match method.baseline() {
-            Some(_) if method == Method::AlwaysForwardPaperCode => robots
+            // A start's rollouts run together (`keys` holds them start by start).
+            None if method == Method::AlwaysForwardPaperCode => robots
                 .chunks_mut(settings.rollouts)
                 .zip(rngs.chunks_mut(settings.rollouts))
                 .flat_map(|(robots, rngs)| {

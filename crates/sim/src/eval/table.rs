@@ -131,6 +131,7 @@ fn bootstrap_key(name: &str) -> Option<u64> {
     let method = Method::ALL.into_iter().find(|m| m.name() == name)?;
     Some(match Method::CORE.iter().position(|&x| x == method) {
         Some(p) => p as u64,
+        // The learned baselines keep the keys they had as ALL's places 3 and 4 (16 + place).
         None => match method {
             Method::Curiosity => 19,
             Method::Diayn => 20,
